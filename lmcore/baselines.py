@@ -1,0 +1,238 @@
+"""The two comparison methods of the paper, as this project reconstructs them (method.md section 6).
+
+Neither source paper could be read in full; these are the readings the whole project uses,
+with their parameters exposed as options:
+
+* **Method I** (Szczepanski et al. 2021, *Energies* 14:6642, "APF supported by augmented
+  reality"): look for a passage in the scan near the goal direction; predict a local minimum
+  when the sector holds a hit and no gap is wide enough for the robot.
+* **Method II** (Szczepanski et al. 2022, *IEEE Access*, "predictive artificial potential
+  field"): cast a ray along ``F_tot``; predict a local minimum when its horizon
+  ``lambda_horizon`` is shorter than ``lambda_stagnation / 2``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from .config import Method1Params, Method2Params
+from .sensor import cast_rays
+from .simulator import Alarm, StepRecord, WorldContext
+
+__all__ = [
+    "passage_gaps",
+    "method1_predicts",
+    "method2_horizon",
+    "Method1Record",
+    "Method2Record",
+    "Method1Predictor",
+    "Method2Predictor",
+]
+
+
+def _wrap(angle: np.ndarray) -> np.ndarray:
+    """Angles wrapped into [-pi, pi)."""
+    return np.mod(np.asarray(angle) + math.pi, 2.0 * math.pi) - math.pi
+
+
+def passage_gaps(
+    position: np.ndarray,
+    angles: np.ndarray,
+    ranges: np.ndarray,
+    goal_direction: float,
+    beta: float,
+) -> tuple[np.ndarray, int]:
+    """Gaps between obstacles seen within ``+-beta`` of the goal direction (Method I).
+
+    Parameters
+    ----------
+    position : numpy.ndarray, shape (2,)
+        Robot position in metres.
+    angles : numpy.ndarray, shape (n_rays,)
+        World-frame ray angles in radians, increasing.
+    ranges : numpy.ndarray, shape (n_rays,)
+        Ray ranges in metres, ``inf`` for no return.
+    goal_direction : float
+        Direction from the robot to the goal in radians.
+    beta : float
+        Half-width of the searched sector in radians.
+
+    Returns
+    -------
+    gaps : numpy.ndarray, shape (g,)
+        In metres: the distances between angularly adjacent hit points, then the two edge
+        chords ``2 r sin(dphi/2)`` of the open angular runs between the outermost hits and
+        the sector's edges (``r`` the outermost hit's range). Empty when there is no hit.
+    n_hits : int
+        Number of hits in the sector.
+    """
+    in_sector = np.abs(_wrap(np.asarray(angles) - goal_direction)) <= beta + 1e-12
+    sector_angles = np.asarray(angles)[in_sector]
+    sector_ranges = np.asarray(ranges)[in_sector]
+    hit = np.isfinite(sector_ranges)
+    n_hits = int(np.count_nonzero(hit))
+    if n_hits == 0:
+        return np.zeros(0), 0
+    phi = sector_angles[hit]
+    r = sector_ranges[hit]
+    px = position[0] + r * np.cos(phi)
+    py = position[1] + r * np.sin(phi)
+    between = np.hypot(np.diff(px), np.diff(py))
+    # the open runs at the two edges of the sector, measured as chords at the outermost hits
+    dphi_first = phi[0] - sector_angles[0]
+    dphi_last = sector_angles[-1] - phi[-1]
+    edges = np.array([2.0 * r[0] * math.sin(dphi_first / 2.0),
+                      2.0 * r[-1] * math.sin(dphi_last / 2.0)])
+    return np.concatenate([between, edges]), n_hits
+
+
+def method1_predicts(
+    position: np.ndarray,
+    angles: np.ndarray,
+    ranges: np.ndarray,
+    goal: np.ndarray,
+    params: Method1Params = Method1Params(),
+) -> tuple[bool, float]:
+    """Method I: a local minimum when the goal sector holds a hit and no passage.
+
+    Parameters
+    ----------
+    position, goal : numpy.ndarray, shape (2,)
+        Robot and goal positions in metres.
+    angles, ranges : numpy.ndarray, shape (n_rays,)
+        The scan (radians, metres).
+    params : Method1Params
+        ``beta_deg`` and the passage width ``w_pass`` (metres).
+
+    Returns
+    -------
+    predicted : bool
+        Whether Method I predicts a local minimum.
+    widest_gap : float
+        The widest gap in metres (``nan`` when the sector holds no hit).
+    """
+    goal_direction = math.atan2(goal[1] - position[1], goal[0] - position[0])
+    gaps, n_hits = passage_gaps(position, angles, ranges, goal_direction,
+                                math.radians(params.beta_deg))
+    if n_hits == 0:
+        return False, float("nan")
+    widest = float(gaps.max())
+    return widest < params.w_pass, widest
+
+
+def method2_horizon(grid, position: np.ndarray, f_tot: np.ndarray, rho0: float) -> float:
+    """Method II's horizon: the range of a ray cast from the robot along ``F_tot``.
+
+    Parameters
+    ----------
+    grid : OccupancyGrid
+        The world (the same ray caster as the LiDAR).
+    position : numpy.ndarray, shape (2,)
+        Robot position in metres.
+    f_tot : numpy.ndarray, shape (2,)
+        Total force; only its direction is used.
+    rho0 : float
+        Sensor range in metres.
+
+    Returns
+    -------
+    float
+        ``lambda_horizon`` in metres, ``inf`` when nothing is hit within ``rho0``.
+    """
+    direction = math.atan2(f_tot[1], f_tot[0])
+    return float(cast_rays(grid, position, np.array([direction]), rho0)[0])
+
+
+@dataclass
+class Method1Record:
+    """Method I at one step: ``widest_gap`` in metres (``nan`` with no hit), ``predicted``."""
+
+    t: int
+    widest_gap: float
+    predicted: bool
+
+
+@dataclass
+class Method2Record:
+    """Method II at one step: ``horizon`` in metres (``inf`` with no hit), ``predicted``."""
+
+    t: int
+    horizon: float
+    predicted: bool
+
+
+class Method1Predictor:
+    """Method I (passage search) as an observer of the simulator; a reconstruction.
+
+    Parameters
+    ----------
+    params : Method1Params
+    """
+
+    name = "method1"
+
+    def __init__(self, params: Method1Params = Method1Params()):
+        self.params = params
+        self.alarm: Alarm | None = None
+        self.records: list[Method1Record] = []
+        self.context: WorldContext | None = None
+
+    def reset(self, context: WorldContext) -> None:
+        """Forget everything and take the world of a new episode."""
+        self.context, self.alarm, self.records = context, None, []
+
+    def observe(self, record: StepRecord) -> Alarm | None:
+        """Observe one step; returns the alarm if it fires at this step."""
+        predicted, widest = method1_predicts(record.position, record.angles, record.ranges,
+                                             self.context.goal, self.params)
+        self.records.append(Method1Record(record.t, widest, predicted))
+        if predicted and self.alarm is None:
+            self.alarm = Alarm(step=record.t, message=(
+                f"Method I: no passage of {self.params.w_pass:.2f} m towards the goal "
+                f"(widest gap {widest:.2f} m)"))
+            return self.alarm
+        return None
+
+
+class Method2Predictor:
+    """Method II (horizon along ``F_tot``) as an observer of the simulator; a reconstruction.
+
+    Parameters
+    ----------
+    params : Method2Params
+        ``lambda_stagnation`` (``None``: the sensor range).
+    """
+
+    name = "method2"
+
+    def __init__(self, params: Method2Params = Method2Params()):
+        self.params = params
+        self.alarm: Alarm | None = None
+        self.records: list[Method2Record] = []
+        self.context: WorldContext | None = None
+
+    def reset(self, context: WorldContext) -> None:
+        """Forget everything and take the world of a new episode."""
+        self.context, self.alarm, self.records = context, None, []
+
+    @property
+    def lambda_stagnation(self) -> float:
+        """``lambda_stagnation`` in metres."""
+        lam = self.params.lambda_stagnation
+        return self.context.lidar.range if lam is None else lam
+
+    def observe(self, record: StepRecord) -> Alarm | None:
+        """Observe one step; returns the alarm if it fires at this step."""
+        horizon = method2_horizon(self.context.grid, record.position, record.f_tot,
+                                  self.context.lidar.range)
+        predicted = horizon < self.lambda_stagnation / 2.0
+        self.records.append(Method2Record(record.t, horizon, predicted))
+        if predicted and self.alarm is None:
+            self.alarm = Alarm(step=record.t, message=(
+                f"Method II: horizon {horizon:.2f} m along F_tot is under "
+                f"lambda_stagnation/2 = {self.lambda_stagnation / 2.0:.2f} m"))
+            return self.alarm
+        return None

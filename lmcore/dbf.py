@@ -1,0 +1,583 @@
+"""Local-minimum prediction by Dynamic Bayesian filtering: Algorithm 1 of Lee et al. (2025).
+
+The reading of every step is fixed in ``method.md`` section 5; the names below are the
+paper's. In short:
+
+* **Trigger** (the parallel condition): ``|F_rep| > 0`` and the angle between ``F_att`` and
+  ``-F_rep`` is at most ``parallel_tol``.
+* **Initialisation** at ``t0``: ``u = F_tot/|F_tot|``; ``X_lm`` is the first root of the force
+  component along ``u`` on the ray ``X_t0 + s u`` with the obstacles seen at ``t0`` held fixed
+  (:func:`project_local_minimum`); ``AOI`` is the union of the sensing areas ``SA(X)`` along
+  ``X_t0 -> X_lm``; Group A are the points ``X_t0 + k Delta u``; ``bel_t0 = 1/|Group A|``.
+* **Recursion** over the two states {LocalMin, NotLocalMin} (:func:`bayes_update`)::
+
+      prediction     bbar_LM = a_t bel_LM(t-1)          bbar_N = (1 - a_t) bel_N(t-1)
+      correction     b_LM = L_t bbar_LM                 b_N = (1 - L_t) bbar_N
+      normalisation  bel_LM = b_LM/(b_LM + b_N)         bel_N = b_N/(b_LM + b_N)
+
+  with ``a_t = alpha/pi`` (Definition 4: the fraction of rays with a return) and
+  ``L_t = |RA(X_t) ∩ AOI| / |AOI|`` (Definition 5).
+* **Alarm** at the first step with ``bel_LM >= gamma``.
+
+Areas are measured on a raster of ``area_resolution`` metres laid over the AOI's bounding
+box; a sector's raster area is within 1 % of ``rho0^2 fov / 2`` at the default 0.1 m.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+
+import numpy as np
+from scipy.optimize import brentq
+
+from .config import DbfParams
+from .forces import angle_between, repulsive_force
+from .sensor import cast_rays
+from .simulator import Alarm, StepRecord, WorldContext
+
+__all__ = [
+    "occupied_ratio",
+    "project_local_minimum",
+    "group_a_points",
+    "AreaRaster",
+    "sector_mask",
+    "bayes_update",
+    "Hypothesis",
+    "DbfRecord",
+    "DbfPredictor",
+]
+
+_NEG_INF = float("-inf")
+
+
+# --------------------------------------------------------------------------- Definition 4
+def occupied_ratio(ranges: np.ndarray) -> float:
+    """State transition probability ``a_t = alpha / pi`` (Definition 4).
+
+    The fraction of the LiDAR's rays that return a hit (the paper's "angle of occupied
+    points" over the sensor's angle).
+
+    Parameters
+    ----------
+    ranges : numpy.ndarray, shape (n_rays,)
+        Ray ranges in metres, ``inf`` for no return.
+
+    Returns
+    -------
+    float
+        ``(# finite ranges) / n_rays`` in [0, 1].
+    """
+    ranges = np.asarray(ranges)
+    return float(np.count_nonzero(np.isfinite(ranges))) / ranges.size
+
+
+# --------------------------------------------------------------------------- X_lm
+def force_along(
+    s: float,
+    x_t0: np.ndarray,
+    u: np.ndarray,
+    goal: np.ndarray,
+    points: np.ndarray,
+    xi: float,
+    eta: float,
+    rho0: float,
+) -> float:
+    """Component along ``u`` of ``F_tot(X_t0 + s u)`` with the obstacle points held fixed.
+
+    Parameters
+    ----------
+    s : float
+        Distance along ``u`` in metres.
+    x_t0 : numpy.ndarray, shape (2,)
+        Where the hypothesis starts, metres.
+    u : numpy.ndarray, shape (2,)
+        Unit direction of ``F_tot(t0)``.
+    goal : numpy.ndarray, shape (2,)
+        Goal in metres.
+    points : numpy.ndarray, shape (k, 2)
+        Obstacle points seen at ``t0``, metres.
+    xi, eta, rho0 : float
+        Gains and cut-off distance (metres), as in eq. 1.
+
+    Returns
+    -------
+    float
+        ``F_tot(X_t0 + s u) . u``.
+    """
+    x = x_t0 + s * u
+    f = xi * (goal - x) + repulsive_force(x, points, eta, rho0)
+    return float(f[0] * u[0] + f[1] * u[1])
+
+
+def project_local_minimum(
+    x_t0: np.ndarray,
+    u: np.ndarray,
+    goal: np.ndarray,
+    points: np.ndarray,
+    xi: float,
+    eta: float,
+    rho0: float,
+    step: float,
+    s_max: float,
+) -> float | None:
+    """Distance ``s_lm`` from ``X_t0`` along ``u`` to the projected local minimum ``X_lm``.
+
+    ``X_lm`` is "the projected point where ``F_tot = 0``" of Algorithm 1, read as the first
+    ``s > 0`` where the force component along ``u`` changes sign (method.md section 5,
+    step 2). The sign change is bracketed by stepping ``s`` by ``Delta / 2`` up to
+    ``s_max`` (the nearest obstacle along ``u``) and solved with :func:`scipy.optimize.brentq`.
+
+    Parameters
+    ----------
+    x_t0, u, goal : numpy.ndarray, shape (2,)
+        Start of the hypothesis, unit direction of ``F_tot(t0)``, goal (metres).
+    points : numpy.ndarray, shape (k, 2)
+        Obstacle points seen at ``t0`` (metres), held fixed in the world.
+    xi, eta, rho0 : float
+        Gains and cut-off (metres).
+    step : float
+        The robot's step ``Delta`` in metres.
+    s_max : float
+        Search limit in metres, the distance to the nearest obstacle along ``u``.
+
+    Returns
+    -------
+    float or None
+        ``s_lm`` in metres, or ``None`` when the component does not change sign before
+        ``s_max`` (no hypothesis).
+    """
+    args = (x_t0, u, goal, points, xi, eta, rho0)
+    h = step / 2.0
+    s_lo, f_lo = 0.0, force_along(0.0, *args)
+    if f_lo <= 0.0:
+        return 0.0 if f_lo == 0.0 else None
+    while s_lo < s_max:
+        s_hi = min(s_lo + h, s_max)
+        f_hi = force_along(s_hi, *args)
+        if f_hi <= 0.0:
+            if f_hi == 0.0:
+                return s_hi
+            return float(brentq(force_along, s_lo, s_hi, args=args, xtol=1e-9))
+        s_lo, f_lo = s_hi, f_hi
+    return None
+
+
+def group_a_points(x_t0: np.ndarray, u: np.ndarray, s_lm: float, step: float) -> np.ndarray:
+    """Group A: the points ``X_t0 + k Delta u``, ``k = 0..floor(s_lm/Delta)``, and ``X_lm``.
+
+    ``X_lm`` is appended when it is not one of them (method.md section 5, step 5).
+
+    Returns
+    -------
+    numpy.ndarray, shape (m, 2)
+        The points in metres; the initial belief is ``1/m``.
+    """
+    k_max = int(math.floor(s_lm / step + 1e-9))
+    ks = np.arange(k_max + 1) * step
+    if not math.isclose(ks[-1], s_lm, abs_tol=1e-9):
+        ks = np.append(ks, s_lm)
+    return x_t0[None, :] + ks[:, None] * u[None, :]
+
+
+# --------------------------------------------------------------------------- areas
+@dataclass(frozen=True)
+class AreaRaster:
+    """A square raster on which the sensing areas are measured.
+
+    Attributes
+    ----------
+    origin : tuple of float
+        (x, y) of the lower-left corner in metres.
+    resolution : float
+        Cell size in metres.
+    shape : tuple of int
+        (rows, cols).
+    """
+
+    origin: tuple[float, float]
+    resolution: float
+    shape: tuple[int, int]
+
+    @classmethod
+    def covering(cls, xmin: float, ymin: float, xmax: float, ymax: float, resolution: float):
+        """The raster of cell size ``resolution`` covering a bounding box (metres)."""
+        cols = max(1, int(math.ceil((xmax - xmin) / resolution)))
+        rows = max(1, int(math.ceil((ymax - ymin) / resolution)))
+        return cls((float(xmin), float(ymin)), float(resolution), (rows, cols))
+
+    @property
+    def cell_area(self) -> float:
+        """Area of one cell in square metres."""
+        return self.resolution**2
+
+    def centers(self) -> tuple[np.ndarray, np.ndarray]:
+        """Cell centres ``(X, Y)``, each of shape ``(rows, cols)``, in metres."""
+        rows, cols = self.shape
+        xs = self.origin[0] + (np.arange(cols) + 0.5) * self.resolution
+        ys = self.origin[1] + (np.arange(rows) + 0.5) * self.resolution
+        return np.meshgrid(xs, ys)
+
+    @property
+    def extent(self) -> tuple[float, float, float, float]:
+        """``(xmin, xmax, ymin, ymax)`` in metres, for ``imshow``."""
+        rows, cols = self.shape
+        x0, y0 = self.origin
+        return (x0, x0 + cols * self.resolution, y0, y0 + rows * self.resolution)
+
+
+def sector_mask(
+    xs: np.ndarray,
+    ys: np.ndarray,
+    center: np.ndarray,
+    heading: float,
+    rho0: float,
+    fov: float,
+    ranges: np.ndarray | None = None,
+    ray_angles: np.ndarray | None = None,
+) -> np.ndarray:
+    """Which points lie in the sensing area ``SA(X)`` (Definition 2).
+
+    The geometric footprint of the LiDAR: the circular sector of radius ``rho0`` and angle
+    ``fov`` centred on ``heading`` (occlusion ignored, method.md's reading). With ``ranges``
+    and ``ray_angles`` given, the sector is clipped by what each ray saw (the occlusion
+    option): a point counts when it is no farther than the range of the ray nearest its
+    bearing.
+
+    Parameters
+    ----------
+    xs, ys : numpy.ndarray, any shape (the same)
+        Point coordinates in metres.
+    center : numpy.ndarray, shape (2,)
+        Sensor position ``X`` in metres.
+    heading : float
+        Sensor heading in radians.
+    rho0 : float
+        Sensor range in metres.
+    fov : float
+        Field of view in radians.
+    ranges, ray_angles : numpy.ndarray, shape (n_rays,), optional
+        A scan taken from ``center``, for the occlusion option.
+
+    Returns
+    -------
+    numpy.ndarray of bool, the shape of ``xs``
+    """
+    dx = xs - center[0]
+    dy = ys - center[1]
+    d2 = dx * dx + dy * dy
+    inside = d2 <= rho0 * rho0
+    if fov < 2.0 * math.pi:
+        # angle to the heading <= fov/2  <=>  (p - X).h >= |p - X| cos(fov/2), no arctan
+        along = dx * math.cos(heading) + dy * math.sin(heading)
+        inside &= along >= np.sqrt(d2) * math.cos(fov / 2.0)
+    if ranges is not None and ray_angles is not None:
+        n = len(ray_angles)
+        first = ray_angles[0]
+        spacing = (ray_angles[-1] - first) / (n - 1)
+        rel = np.mod(np.arctan2(dy, dx) - first + 0.5 * spacing, 2.0 * math.pi) - 0.5 * spacing
+        idx = np.clip(np.rint(rel / spacing).astype(int), 0, n - 1)
+        reach = np.minimum(np.asarray(ranges)[idx], rho0)
+        inside &= np.sqrt(d2) <= reach
+    return inside
+
+
+# --------------------------------------------------------------------------- the filter
+def _log(p: float) -> float:
+    return math.log(p) if p > 0.0 else _NEG_INF
+
+
+def bayes_update(
+    log_bel_lm: float, log_bel_n: float, a_t: float, l_t: float
+) -> tuple[float, float]:
+    """One step of the two-state Dynamic Bayesian filter, in log space.
+
+    Parameters
+    ----------
+    log_bel_lm, log_bel_n : float
+        ``log bel_LM(t-1)`` and ``log bel_N(t-1)`` (``-inf`` for a zero belief).
+    a_t : float
+        State transition probability ``alpha/pi`` (Definition 4), in [0, 1].
+    l_t : float
+        Observation likelihood ``|RA ∩ AOI| / |AOI|`` (Definition 5), in [0, 1].
+
+    Returns
+    -------
+    log_bel_lm, log_bel_n : float
+        The normalised log beliefs at ``t``; the previous ones unchanged when
+        ``b_LM + b_N = 0``.
+
+    Notes
+    -----
+    Long hypotheses multiply many small factors; in log space they never underflow to an
+    exact 0, while ``a_t = 1`` or ``L_t = 1`` still gives ``bel_LM = 1`` exactly.
+    """
+    # prediction (Definition 4):  bbar_LM = a_t bel_LM,  bbar_N = (1 - a_t) bel_N
+    log_bbar_lm = log_bel_lm + _log(a_t)
+    log_bbar_n = log_bel_n + _log(1.0 - a_t)
+    # correction (Definition 5):  b_LM = L_t bbar_LM,  b_N = (1 - L_t) bbar_N
+    log_b_lm = log_bbar_lm + _log(l_t)
+    log_b_n = log_bbar_n + _log(1.0 - l_t)
+    # normalisation:  nu = 1/(b_LM + b_N)
+    log_sum = np.logaddexp(log_b_lm, log_b_n)
+    if log_sum == _NEG_INF:
+        return log_bel_lm, log_bel_n
+    return float(log_b_lm - log_sum), float(log_b_n - log_sum)
+
+
+@dataclass
+class Hypothesis:
+    """A live local-minimum hypothesis: everything Algorithm 1's initialisation built.
+
+    Attributes
+    ----------
+    t0 : int
+        Step at which the parallel condition started it.
+    x_t0 : numpy.ndarray, shape (2,)
+        Robot position at ``t0`` (metres).
+    u : numpy.ndarray, shape (2,)
+        Unit direction of ``F_tot(t0)``.
+    s_lm : float
+        Distance from ``X_t0`` to ``X_lm`` along ``u`` (metres).
+    x_lm : numpy.ndarray, shape (2,)
+        The projected local minimum (metres).
+    group_a : numpy.ndarray, shape (m, 2)
+        Group A (metres).
+    bel_t0 : float
+        Initial belief ``1/m``.
+    raster : AreaRaster
+        The raster the areas are measured on.
+    aoi : numpy.ndarray of bool, shape raster.shape
+        Area of interest.
+    ra : numpy.ndarray of bool, shape raster.shape
+        Recognised area so far, within the AOI (``RA ∩ AOI``).
+    points_t0 : numpy.ndarray, shape (k, 2)
+        The obstacle points seen at ``t0`` that ``X_lm`` was projected from.
+    """
+
+    t0: int
+    x_t0: np.ndarray
+    u: np.ndarray
+    s_lm: float
+    x_lm: np.ndarray
+    group_a: np.ndarray
+    bel_t0: float
+    raster: AreaRaster
+    aoi: np.ndarray
+    ra: np.ndarray
+    points_t0: np.ndarray
+    log_bel_lm: float = 0.0
+    log_bel_n: float = 0.0
+    # flattened AOI cell centres and RA membership over them: the per-step work
+    _aoi_x: np.ndarray = field(default=None, repr=False)
+    _aoi_y: np.ndarray = field(default=None, repr=False)
+    _aoi_idx: np.ndarray = field(default=None, repr=False)
+    _ra_flat: np.ndarray = field(default=None, repr=False)
+
+    @property
+    def aoi_area(self) -> float:
+        """``|AOI|`` in square metres."""
+        return float(self._aoi_idx.size) * self.raster.cell_area
+
+    @property
+    def ua(self) -> np.ndarray:
+        """Unknown area ``UA = AOI \\ RA`` (bool, raster.shape)."""
+        return self.aoi & ~self.ra
+
+
+@dataclass
+class DbfRecord:
+    """The Bayesian predictor's state after observing one step.
+
+    Attributes
+    ----------
+    t : int
+        Time step.
+    parallel_angle_deg : float
+        Angle between ``F_att`` and ``-F_rep`` in degrees (``nan`` when ``F_rep = 0``).
+    event : str or None
+        ``"trigger"`` (a hypothesis started), ``"no_root"`` (parallel, but no sign change
+        of the force along ``u``), ``"dropped_parallel"`` or ``"dropped_passed"``.
+    active : bool
+        Whether a hypothesis lives after this step.
+    t0 : int or None
+        Its start step.
+    x_lm : numpy.ndarray or None, shape (2,)
+        Its projected local minimum (metres).
+    a_t, l_t : float
+        Definitions 4 and 5 (``nan`` when no hypothesis lives).
+    bel_lm, bel_n : float
+        The normalised beliefs (``nan`` when no hypothesis lives).
+    alarm : bool
+        ``bel_lm >= gamma``.
+    ra : numpy.ndarray of bool or None
+        Snapshot of ``RA ∩ AOI`` on the hypothesis raster (when ``keep_areas``).
+    """
+
+    t: int
+    parallel_angle_deg: float
+    event: str | None
+    active: bool
+    t0: int | None = None
+    x_lm: np.ndarray | None = None
+    a_t: float = float("nan")
+    l_t: float = float("nan")
+    bel_lm: float = float("nan")
+    bel_n: float = float("nan")
+    alarm: bool = False
+    ra: np.ndarray | None = None
+
+
+class DbfPredictor:
+    """Algorithm 1 of Lee et al. (2025) as an observer of the simulator.
+
+    Parameters
+    ----------
+    params : DbfParams
+        ``gamma``, ``parallel_tol_deg``, ``recheck_parallel``, ``area_resolution``,
+        ``occlusion``.
+    keep_areas : bool
+        Store a copy of ``RA ∩ AOI`` in every record (for drawing); costs memory only.
+
+    Attributes
+    ----------
+    alarm : Alarm or None
+        The first alarm.
+    records : list of DbfRecord
+        One per observed step.
+    hypotheses : list of Hypothesis
+        Every hypothesis started, in order.
+    """
+
+    name = "dbf"
+
+    def __init__(self, params: DbfParams = DbfParams(), keep_areas: bool = True):
+        self.params = params
+        self.keep_areas = keep_areas
+        self.alarm: Alarm | None = None
+        self.records: list[DbfRecord] = []
+        self.hypotheses: list[Hypothesis] = []
+        self.hypothesis: Hypothesis | None = None
+        self.context: WorldContext | None = None
+
+    def reset(self, context: WorldContext) -> None:
+        """Forget everything and take the world of a new episode."""
+        self.context = context
+        self.alarm = None
+        self.records = []
+        self.hypotheses = []
+        self.hypothesis = None
+
+    # ------------------------------------------------------------------ one step
+    def observe(self, record: StepRecord) -> Alarm | None:
+        """Observe one simulator step; returns the alarm if it fires at this step."""
+        p = self.params
+        tol = math.radians(p.parallel_tol_deg)
+        rep_norm = math.hypot(record.f_rep[0], record.f_rep[1])
+        angle = angle_between(record.f_att, -record.f_rep) if rep_norm > 0.0 else float("nan")
+        event = None
+
+        hyp = self.hypothesis
+        if hyp is not None:
+            # hypothesis life (method.md section 5, our extension)
+            if p.recheck_parallel and not (angle <= 2.0 * tol):
+                event = "dropped_parallel"
+            elif float(np.dot(record.position - hyp.x_lm, hyp.u)) > self.context.apf.step:
+                event = "dropped_passed"
+            if event is not None:
+                hyp = self.hypothesis = None
+
+        if hyp is None and rep_norm > 0.0 and angle <= tol:
+            hyp = self._initialise(record)
+            event = "trigger" if hyp is not None else "no_root"
+            self.hypothesis = hyp
+
+        rec = DbfRecord(t=record.t, parallel_angle_deg=math.degrees(angle), event=event,
+                        active=hyp is not None)
+        fired = None
+        if hyp is not None:
+            a_t, l_t = self._recursive_step(hyp, record)
+            bel_lm = math.exp(hyp.log_bel_lm)
+            rec.t0, rec.x_lm = hyp.t0, hyp.x_lm
+            rec.a_t, rec.l_t = a_t, l_t
+            rec.bel_lm, rec.bel_n = bel_lm, math.exp(hyp.log_bel_n)
+            rec.alarm = bel_lm >= p.gamma
+            if self.keep_areas:
+                rec.ra = hyp.ra.copy()
+            if rec.alarm and self.alarm is None:
+                fired = self.alarm = self._make_alarm(record, hyp, bel_lm)
+        self.records.append(rec)
+        return fired
+
+    # ------------------------------------------------------------------ initialisation
+    def _initialise(self, record: StepRecord) -> Hypothesis | None:
+        """Algorithm 1, initialisation step (method.md section 5, steps 1-5)."""
+        ctx = self.context
+        apf, lidar = ctx.apf, ctx.lidar
+        x_t0 = record.position
+        f_tot = record.f_tot
+        norm = math.hypot(f_tot[0], f_tot[1])
+        if norm == 0.0:
+            return None
+        u = f_tot / norm
+        # search X_lm up to the nearest obstacle along u, as the robot's own sensor sees it
+        heading_u = math.atan2(u[1], u[0])
+        s_obstacle = float(cast_rays(ctx.grid, x_t0, np.array([heading_u]), lidar.range)[0])
+        s_max = s_obstacle if math.isfinite(s_obstacle) else lidar.range
+        s_lm = project_local_minimum(
+            x_t0, u, ctx.goal, record.points, apf.xi, apf.eta, lidar.range, apf.step, s_max
+        )
+        if s_lm is None:
+            return None
+        x_lm = x_t0 + s_lm * u
+        group_a = group_a_points(x_t0, u, s_lm, apf.step)
+
+        # AOI: union of SA(X) along X_t0 -> X_lm every Delta, X_lm included (heading u)
+        rho0 = lidar.range
+        res = self.params.area_resolution
+        lo = np.minimum(x_t0, x_lm) - rho0
+        hi = np.maximum(x_t0, x_lm) + rho0
+        raster = AreaRaster.covering(lo[0], lo[1], hi[0], hi[1], res)
+        xs, ys = raster.centers()
+        aoi = np.zeros(raster.shape, dtype=bool)
+        for centre in group_a:
+            aoi |= sector_mask(xs, ys, centre, heading_u, rho0, lidar.fov)
+        idx = np.flatnonzero(aoi)
+        hyp = Hypothesis(
+            t0=record.t, x_t0=x_t0.copy(), u=u, s_lm=float(s_lm), x_lm=x_lm, group_a=group_a,
+            bel_t0=1.0 / len(group_a), raster=raster, aoi=aoi,
+            ra=np.zeros(raster.shape, dtype=bool), points_t0=record.points,
+            _aoi_x=xs.ravel()[idx], _aoi_y=ys.ravel()[idx], _aoi_idx=idx,
+            _ra_flat=np.zeros(idx.size, dtype=bool),
+        )
+        # bel_LM(t0 - 1) = bel_t0, bel_N(t0 - 1) = 1 - bel_t0
+        hyp.log_bel_lm = math.log(hyp.bel_t0)
+        hyp.log_bel_n = _log(1.0 - hyp.bel_t0)
+        self.hypotheses.append(hyp)
+        return hyp
+
+    # ------------------------------------------------------------------ recursion
+    def _recursive_step(self, hyp: Hypothesis, record: StepRecord) -> tuple[float, float]:
+        """Algorithm 1, recursive step: update RA, then a_t, L_t and the beliefs."""
+        lidar = self.context.lidar
+        clip = (record.ranges, record.angles) if self.params.occlusion else (None, None)
+        # RA(X_t) = RA(X_{t-1}) ∪ SA(X_t, psi_t), kept only inside the AOI
+        seen = sector_mask(hyp._aoi_x, hyp._aoi_y, record.position, record.heading,
+                           lidar.range, lidar.fov, *clip)
+        hyp._ra_flat |= seen
+        hyp.ra.ravel()[hyp._aoi_idx] = hyp._ra_flat
+        a_t = occupied_ratio(record.ranges)                                # Definition 4
+        l_t = float(np.count_nonzero(hyp._ra_flat)) / hyp._aoi_idx.size    # Definition 5
+        hyp.log_bel_lm, hyp.log_bel_n = bayes_update(hyp.log_bel_lm, hyp.log_bel_n, a_t, l_t)
+        return a_t, l_t
+
+    def _make_alarm(self, record: StepRecord, hyp: Hypothesis, bel_lm: float) -> Alarm:
+        steps_remaining = int(math.ceil(
+            float(np.hypot(*(hyp.x_lm - record.position))) / self.context.apf.step - 1e-9))
+        g = self.params.gamma
+        return Alarm(
+            step=record.t, belief=bel_lm, x_lm=hyp.x_lm.copy(), steps_remaining=steps_remaining,
+            message=(f"UGV is likely to get stuck in X_lm = ({hyp.x_lm[0]:.2f}, "
+                     f"{hyp.x_lm[1]:.2f}) with {g * 100:.0f} % confidence, "
+                     f"in about {steps_remaining} steps"),
+        )
