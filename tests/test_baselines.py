@@ -1,0 +1,74 @@
+"""Methods I and II on constructed scans (method.md section 6)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from lmcore.baselines import method1_predicts, method2_horizon, passage_gaps
+from lmcore.config import Method1Params
+from lmcore.world import Rectangle, empty_grid, rasterize
+
+# a robot at the origin facing the goal at (0, 10): 181 rays from 0 to 180 degrees
+ANGLES = np.radians(np.arange(181.0))
+GOAL = np.array([0.0, 10.0])
+ORIGIN = np.zeros(2)
+
+
+def ring(r=2.0, open_deg=()):
+    """A scan of a circle of radius r around the robot, with some rays open (no return)."""
+    ranges = np.full(181, r)
+    ranges[list(open_deg)] = np.inf
+    return ranges
+
+
+def test_closed_ring_has_no_passage():
+    # adjacent hits 1 degree apart at r = 2: gap 2 * 2 * sin(0.5 deg) = 0.0349 m < 0.6
+    gaps, n = passage_gaps(ORIGIN, ANGLES, ring(), math.pi / 2, math.pi / 2)
+    assert n == 181
+    assert gaps.max() == pytest.approx(4 * math.sin(math.radians(0.5)))
+    assert method1_predicts(ORIGIN, ANGLES, ring(), GOAL) == (True, pytest.approx(gaps.max()))
+
+
+def test_wide_opening_is_a_passage():
+    # rays 80..100 open: the hits at 79 and 101 deg are 22 deg apart at r = 2:
+    # chord 2 * 2 * sin(11 deg) = 0.763 m >= 0.6  ->  a passage, no prediction
+    predicted, widest = method1_predicts(ORIGIN, ANGLES, ring(open_deg=range(80, 101)), GOAL)
+    assert not predicted and widest == pytest.approx(4 * math.sin(math.radians(11)))
+
+
+def test_narrow_opening_is_no_passage():
+    # rays 86..94 open: hits at 85 and 95 deg, chord 4 sin(5 deg) = 0.349 m < 0.6
+    predicted, widest = method1_predicts(ORIGIN, ANGLES, ring(open_deg=range(86, 95)), GOAL)
+    assert predicted and widest == pytest.approx(4 * math.sin(math.radians(5)))
+
+
+def test_edge_runs_count_as_gaps():
+    # rays 0..19 open on the right edge: the outermost hit at 20 deg, r = 2,
+    # open run dphi = 20 deg: chord 2 * 2 * sin(10 deg) = 0.695 m >= 0.6
+    gaps, _ = passage_gaps(ORIGIN, ANGLES, ring(open_deg=range(0, 20)), math.pi / 2, math.pi / 2)
+    assert gaps[-2] == pytest.approx(4 * math.sin(math.radians(10)))  # first edge
+    assert gaps[-1] == 0.0  # the left edge ray itself is a hit
+    assert not method1_predicts(ORIGIN, ANGLES, ring(open_deg=range(0, 20)), GOAL)[0]
+
+
+def test_beta_limits_the_sector():
+    # with beta = 30 deg only rays 60..120 count: the opening at 0..19 is outside it
+    params = Method1Params(beta_deg=30.0, w_pass=0.6)
+    assert method1_predicts(ORIGIN, ANGLES, ring(open_deg=range(0, 20)), GOAL, params)[0]
+
+
+def test_no_hit_means_no_prediction():
+    predicted, widest = method1_predicts(ORIGIN, ANGLES, np.full(181, np.inf), GOAL)
+    assert not predicted and math.isnan(widest)
+
+
+def test_method2_horizon_against_a_wall():
+    # a wall whose lower face is at y = 3.0 (a multiple of the 0.05 m cell): the ray along
+    # F_tot = (0, 1) from (5, 1) enters it after exactly 2.0 m
+    grid = rasterize(empty_grid(10, 10, 0.05), [Rectangle((0.0, 3.0), (10.0, 3.5))])
+    assert method2_horizon(grid, np.array([5.0, 1.0]), np.array([0.0, 1.0]), 5.0) == pytest.approx(2.0)
+    # 2.0 < lambda_stagnation / 2 = 2.5: predicted; from y = 0.4 the horizon is 2.6: not
+    assert method2_horizon(grid, np.array([5.0, 0.4]), np.array([0.0, 3.0]), 5.0) == pytest.approx(2.6)
+    # pointing away from the wall: nothing within rho0
+    assert method2_horizon(grid, np.array([5.0, 1.0]), np.array([0.0, -1.0]), 5.0) == math.inf
