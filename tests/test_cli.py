@@ -1,0 +1,90 @@
+"""The command line exactly as contracts.md says, run as a user would (a subprocess)."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from lmcore.scenario import bundled_scenarios
+
+
+def lmcore(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "lmcore", *args], capture_output=True,
+                          text=True, cwd=cwd, timeout=300)
+
+
+def test_run_json_matches_the_contract_field_by_field(bundled):
+    _, ep = bundled("wall")
+    res = lmcore("run", str(bundled_scenarios()["wall"]), "--json")
+    assert res.returncode == 0, res.stderr
+    out = json.loads(res.stdout)  # exactly one JSON object on stdout
+    assert list(out) == ["scenario", "outcome", "steps", "stuck_step", "final_position",
+                         "predictions"]
+    assert out["scenario"] == "wall" and out["outcome"] == "stuck"
+    assert out["steps"] == ep.steps and out["stuck_step"] == ep.stuck_step
+    assert out["final_position"] == pytest.approx(list(ep.final_position))
+    dbf = out["predictions"]["dbf"]
+    alarm = ep.predictions["dbf"]
+    assert dbf["step"] == alarm.step and dbf["belief"] == pytest.approx(alarm.belief)
+    assert dbf["x_lm"] == pytest.approx(list(alarm.x_lm))
+    assert dbf["steps_remaining"] == alarm.steps_remaining
+    for name in ("method1", "method2"):
+        assert out["predictions"][name] == {"step": None, "belief": None, "x_lm": None,
+                                            "steps_remaining": None}
+
+
+def test_run_gamma_and_plot(tmp_path):
+    png = tmp_path / "sub" / "wall.png"
+    res = lmcore("run", str(bundled_scenarios()["wall"]), "--gamma", "0.99", "--json",
+                 "--plot", str(png))
+    assert res.returncode == 0, res.stderr
+    late = json.loads(res.stdout)["predictions"]["dbf"]
+    assert late["belief"] >= 0.99
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_run_without_json_prints_a_summary():
+    res = lmcore("run", str(bundled_scenarios()["open_field"]))
+    assert res.returncode == 0 and "goal after" in res.stdout
+
+
+@pytest.mark.parametrize("content, message", [
+    (None, "no_such.json: (root): file not found"),
+    ("{not json", "invalid JSON at line 1"),
+    ('{"version": 1, "map": {"width": 10, "height": 10}, "start": [1, 1], "goal": [5, 5], '
+     '"sensor": {"rays": 1}}', "sensor.rays: must be"),
+    ('{"version": 1, "map": {"width": 10, "height": 10}, "start": [1, 1], "goal": [50, 5]}',
+     "goal"),
+])
+def test_bad_input_exits_2_with_one_clear_message(tmp_path, content, message):
+    path = tmp_path / ("no_such.json" if content is None else "bad.json")
+    if content is not None:
+        path.write_text(content)
+    res = lmcore("run", path.name, "--json", cwd=tmp_path)
+    assert res.returncode == 2
+    assert res.stdout == ""
+    assert message in res.stderr and "Traceback" not in res.stderr
+    assert res.stderr.startswith("lmcore run: error:")
+
+
+@pytest.mark.parametrize("gamma", ["0", "1.5", "abc", "nan"])
+def test_bad_gamma_exits_2(gamma):
+    res = lmcore("run", str(bundled_scenarios()["wall"]), "--gamma", gamma)
+    assert res.returncode == 2 and "--gamma" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_plot_must_be_png():
+    res = lmcore("run", str(bundled_scenarios()["wall"]), "--plot", "out.jpg")
+    assert res.returncode == 2 and "PNG" in res.stderr
+
+
+def test_reproduce_prints_table1_and_writes_figures(tmp_path):
+    res = lmcore("reproduce", "--out", str(tmp_path / "res"))
+    assert res.returncode == 0, res.stderr
+    assert "Table 1" in res.stdout and "108 (stall)" in res.stdout
+    assert "100 (belief 0.89)" in res.stdout and "54 (belief 0.90)" in res.stdout
+    for case in ("wall", "hallway"):
+        assert (tmp_path / "res" / f"{case}.png").stat().st_size > 10_000
+    assert "jupyter lab" in res.stdout
+    assert "[1/2]" in res.stderr  # progress is shown
