@@ -39,7 +39,7 @@ run_tests() {
     "$py" -m pytest -n 2 -q tests
     echo "== notebooks under strict nbval (outputs compared)"
     "$py" -m pytest -n 2 --dist loadfile -q -p no:cacheprovider --nbval \
-        --nbval-cell-timeout=600 --sanitize-with tests/nbval_sanitize.cfg \
+        --nbval-cell-timeout=600 --nbval-sanitize-with tests/nbval_sanitize.cfg \
         notebooks/*.ipynb notebooks/exercises/solutions/*.ipynb
     echo "== benchmark, quick mode (proves it runs; figures are rough)"
     "$VENV/bin/lmcore" bench --quick

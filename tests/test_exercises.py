@@ -1,0 +1,218 @@
+"""The lab exercises: solution notebooks (nbgrader style) and the generated student versions.
+
+nbval runs on the solution notebooks only (CI: ``pytest --nbval notebooks/exercises/solutions
+--nbval-sanitize-with tests/nbval_sanitize.cfg``); the student versions have no outputs and
+raise ``NotImplementedError`` by design. These tests check what nbval cannot: that the
+student versions are current, hold no solution code and fail in the right way, and that
+the solution notebooks are committed executed, so that nbval has outputs to compare.
+"""
+
+from __future__ import annotations
+
+import ast
+import importlib.util
+from pathlib import Path
+import re
+import shutil
+
+import nbformat
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPT = ROOT / "scripts" / "make_student_notebooks.py"
+SOLUTIONS = ROOT / "notebooks" / "exercises" / "solutions"
+STUDENT = ROOT / "notebooks" / "exercises" / "student"
+KERNELSPEC = {"name": "python3", "display_name": "Python 3 (ipykernel)", "language": "python"}
+#: The student notebook executed end to end (one keeps the suite fast; it has both a
+#: top-level answer stub and a stub inside a function).
+EXECUTED = ["ex01-at-and-lt-by-hand.ipynb"]
+FIGURE_MIMES = {"application/vnd.jupyter.widget-view+json", "image/png", "image/svg+xml"}
+
+
+def _load_generator():
+    spec = importlib.util.spec_from_file_location("make_student_notebooks", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+gen = _load_generator()
+SOLUTION_FILES = sorted(SOLUTIONS.glob("*.ipynb"))
+STUDENT_FILES = sorted(STUDENT.glob("*.ipynb"))
+
+
+def _read(path: Path):
+    return nbformat.read(path, as_version=4)
+
+
+def _answer_cells(nb):
+    return [(i, c) for i, c in enumerate(nb.cells) if gen.is_solution_cell(c)]
+
+
+def test_the_four_exercises_exist():
+    names = [p.name for p in SOLUTION_FILES]
+    for prefix in ("ex01-", "ex02-", "ex03-", "ex04-"):
+        assert any(n.startswith(prefix) for n in names), f"no {prefix}*.ipynb in {SOLUTIONS}"
+    assert [p.name for p in STUDENT_FILES] == names
+
+
+# --------------------------------------------------------------------------- (a) current
+def test_student_notebooks_are_current():
+    stale = gen.stale_files()
+    assert not stale, "stale student notebooks (run python scripts/make_student_notebooks.py): " + \
+        "; ".join(f"{p.name}: {why}" for p, why in stale)
+
+
+def test_check_mode_names_the_stale_file(tmp_path, capsys):
+    solutions, student = tmp_path / "solutions", tmp_path / "student"
+    shutil.copytree(SOLUTIONS, solutions)
+    assert gen.main(["--solutions", str(solutions), "--student", str(student)]) == 0
+    before = {p.name: p.read_bytes() for p in student.glob("*.ipynb")}
+    # generating again is byte-identical
+    assert gen.main(["--solutions", str(solutions), "--student", str(student)]) == 0
+    assert {p.name: p.read_bytes() for p in student.glob("*.ipynb")} == before
+    assert gen.main(["--check", "--solutions", str(solutions), "--student", str(student)]) == 0
+
+    victim = sorted(student.glob("*.ipynb"))[1]
+    victim.write_text(victim.read_text().replace("YOUR CODE HERE", "my answer", 1))
+    (student / "ex99-orphan.ipynb").write_text("{}")
+    capsys.readouterr()
+    assert gen.main(["--check", "--solutions", str(solutions), "--student", str(student)]) == 1
+    err = capsys.readouterr().err
+    assert victim.name in err and "differs" in err
+    assert "ex99-orphan.ipynb" in err and "no solution notebook" in err
+    assert sorted(SOLUTIONS.glob("*.ipynb"))[0].name not in err  # only the stale ones are named
+
+
+# --------------------------------------------------------------------------- (b) markers
+@pytest.mark.parametrize("path", SOLUTION_FILES, ids=lambda p: p.name)
+def test_solution_markers_match(path):
+    nb = _read(path)
+    answers = _answer_cells(nb)
+    assert answers, f"{path.name} has no nbgrader solution cell"
+    for index, cell in enumerate(nb.cells):
+        regions = gen.solution_regions(cell.source)  # raises on unmatched markers
+        if gen.is_solution_cell(cell):
+            assert regions, f"{path.name} cell {index} is a solution cell without a solution region"
+        else:
+            assert not regions, f"{path.name} cell {index}: solution region in a non-solution cell"
+    grade_ids = [c.metadata["nbgrader"]["grade_id"] for c in nb.cells if "nbgrader" in c.metadata]
+    assert len(grade_ids) == len(set(grade_ids)), f"{path.name}: duplicate nbgrader grade_id"
+    assert all(re.fullmatch(r"[A-Za-z0-9_\-]+", g) for g in grade_ids)
+    for index, cell in answers:
+        later = [c for c in nb.cells[index + 1:] if c.metadata.get("nbgrader", {}).get("grade")]
+        assert later, f"{path.name} cell {index}: no self-check (grade) cell after the answer"
+
+
+def _solution_lines(cell) -> set[str]:
+    """Code lines of a cell's solution regions that do not also occur outside them."""
+    lines = cell.source.split("\n")
+    inside = set()
+    for begin, end in gen.solution_regions(cell.source):
+        inside.update(range(begin + 1, end))
+    outside = {lines[i].strip() for i in range(len(lines)) if i not in inside}
+    return {lines[i].strip() for i in inside
+            if lines[i].strip() and not lines[i].strip().startswith("#")} - outside
+
+
+@pytest.mark.parametrize("path", SOLUTION_FILES, ids=lambda p: p.name)
+def test_student_notebook_has_no_solution_left(path):
+    solution, student = _read(path), _read(STUDENT / path.name)
+    assert student.metadata == {"kernelspec": KERNELSPEC}
+    assert [c.get("id") for c in student.cells] == [c.get("id") for c in solution.cells]
+    for sol_cell, stu_cell in zip(solution.cells, student.cells):
+        assert gen.BEGIN not in stu_cell.source and gen.END not in stu_cell.source
+        if stu_cell.cell_type == "code":
+            assert stu_cell.outputs == [] and stu_cell.execution_count is None
+        if gen.is_solution_cell(sol_cell):
+            assert "raise NotImplementedError()" in stu_cell.source
+            student_lines = {line.strip() for line in stu_cell.source.split("\n")}
+            left = _solution_lines(sol_cell) & student_lines
+            assert not left, f"{path.name} cell {sol_cell.id}: solution code left: {sorted(left)}"
+        else:
+            assert stu_cell.source == sol_cell.source
+
+
+def test_clear_solutions_follows_nbgrader():
+    source = "def f(x):\n    ### BEGIN SOLUTION\n    return x\n    ### END SOLUTION\ny = 1"
+    assert gen.clear_solutions(source) == (
+        "def f(x):\n    # YOUR CODE HERE\n    raise NotImplementedError()\ny = 1")
+    assert gen.clear_solutions("### BEGIN SOLUTION\nIt is 4.\n### END SOLUTION", "markdown") == \
+        "YOUR ANSWER HERE"
+    for bad in ("### BEGIN SOLUTION\nx = 1", "x = 1\n### END SOLUTION",
+                "### BEGIN SOLUTION\n### BEGIN SOLUTION\n### END SOLUTION"):
+        with pytest.raises(gen.SolutionError):
+            gen.solution_regions(bad)
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("### BEGIN SOLUTION\nx = 1\n"
+                                                                   "### END SOLUTION")])
+    with pytest.raises(gen.SolutionError, match="not mark it as an nbgrader solution cell"):
+        gen.student_notebook(nb)
+
+
+# --------------------------------------------------------------------------- (c) execution
+def _assigned_names(source: str) -> set[str]:
+    """Names a cell binds (assignments, loop targets, defs, imports); magics are skipped."""
+    code = "\n".join(line for line in source.split("\n") if not line.lstrip().startswith("%"))
+    names = set()
+    for node in ast.walk(ast.parse(code)):
+        if isinstance(node, ast.Name) and isinstance(node.ctx, ast.Store):
+            names.add(node.id)
+        elif isinstance(node, (ast.FunctionDef, ast.ClassDef)):
+            names.add(node.name)
+        elif isinstance(node, (ast.Import, ast.ImportFrom)):
+            names.update((a.asname or a.name).split(".")[0] for a in node.names)
+    return names
+
+
+@pytest.mark.parametrize("name", EXECUTED)
+def test_student_answers_raise_not_implemented(name):
+    from nbclient import NotebookClient
+
+    solution, student = _read(SOLUTIONS / name), _read(STUDENT / name)
+    NotebookClient(student, timeout=120, kernel_name="python3", allow_errors=True,
+                   resources={"metadata": {"path": str(STUDENT)}}).execute()
+    errors = {}
+    for index, cell in enumerate(student.cells):
+        for out in cell.get("outputs", []):
+            if out.output_type == "error":
+                errors[index] = (out.ename, out.evalue)
+    answers = [i for i, _ in _answer_cells(solution)]
+
+    # the setup before the first answer runs cleanly
+    early = {i: e for i, e in errors.items() if i < answers[0]}
+    assert not early, f"{name}: cells before the first answer fail: {early}"
+    # every answer stub raises NotImplementedError: in its own cell, or (a stub inside a
+    # function) in a cell after it and before the next answer
+    for k, i in enumerate(answers):
+        stop = answers[k + 1] if k + 1 < len(answers) else len(student.cells)
+        raised = [j for j in range(i, stop) if errors.get(j, ("",))[0] == "NotImplementedError"]
+        assert raised, f"{name} cell {i} ({student.cells[i].id}): no NotImplementedError up to cell {stop}"
+    # anything else is a NameError for something an unanswered (or failed) cell would define
+    definable = set()
+    for i in set(answers) | set(errors):
+        definable |= _assigned_names(solution.cells[i].source)
+    for i, (ename, evalue) in errors.items():
+        if ename == "NotImplementedError":
+            continue
+        assert ename == "NameError", f"{name} cell {i}: {ename}: {evalue}"
+        missing = re.search(r"name '(\w+)' is not defined", evalue).group(1)
+        assert missing in definable, f"{name} cell {i}: NameError for {missing!r}, which no answer defines"
+
+
+# --------------------------------------------------------------------------- (d) committed
+@pytest.mark.parametrize("path", SOLUTION_FILES, ids=lambda p: p.name)
+def test_solution_notebook_is_committed_executed(path):
+    nb = _read(path)
+    assert nb.metadata.get("kernelspec") == KERNELSPEC
+    assert "widgets" not in nb.metadata, f"{path.name}: saved widget state (metadata.widgets)"
+    code_cells = [c for c in nb.cells if c.cell_type == "code"]
+    assert re.fullmatch(r"%matplotlib (widget|inline)", code_cells[0].source.split("\n")[0])
+    # run top to bottom on one kernel: nbval compares nothing in a cell never run
+    assert [c.execution_count for c in code_cells] == list(range(1, len(code_cells) + 1)), \
+        f"{path.name}: not executed top to bottom (jupyter nbconvert --execute --inplace)"
+    for cell in code_cells:
+        assert not any(o.output_type == "error" for o in cell.outputs), f"{path.name} {cell.id}"
+        assert "execution" not in cell.metadata, f"{path.name} {cell.id}: timing metadata"
+        shows_figure = any(FIGURE_MIMES & set(o.get("data", {})) for o in cell.outputs)
+        if shows_figure:
+            assert "# NBVAL_IGNORE_OUTPUT" in cell.source, f"{path.name} {cell.id}: figure cell"
