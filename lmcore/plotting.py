@@ -25,6 +25,14 @@ __all__ = [
     "draw_hypothesis",
     "draw_belief",
     "episode_figure",
+    "force_field_data",
+    "draw_force_field",
+    "draw_sector",
+    "draw_force_along",
+    "draw_method1",
+    "draw_method2",
+    "obstacle_patch",
+    "draw_obstacles",
 ]
 
 #: One colour per concept, used by every figure and widget.
@@ -77,8 +85,10 @@ def draw_grid(ax, grid, **kwargs):
     xmin, xmax, ymin, ymax = grid.extent
     rgba = np.zeros(grid.occupied.shape + (4,))
     rgba[grid.occupied] = (0.13, 0.13, 0.13, 1.0)
+    # above the area shading and the rays, below the hit points
+    kwargs.setdefault("zorder", 2.5)
     img = ax.imshow(rgba, origin="lower", extent=(xmin, xmax, ymin, ymax),
-                    interpolation="nearest", zorder=1, **kwargs)
+                    interpolation="nearest", **kwargs)
     ax.set_xlim(xmin, xmax)
     ax.set_ylim(ymin, ymax)
     ax.set_aspect("equal")
@@ -317,15 +327,25 @@ def episode_figure(scenario, episode, title: str | None = None, zoom: float | No
             draw_areas(ax_map, hyp, rec.ra if rec.ra is not None and rec.t0 == hyp.t0 else None)
             draw_hypothesis(ax_map, hyp)
     draw_scan(ax_map, record, scenario.lidar.range, every=3)
-    draw_trajectory(ax_map, episode.positions())
+    path = episode.positions()
+    draw_trajectory(ax_map, path[: show_t + 1])
+    if len(path) > show_t + 1:  # where the robot goes on after the alarm, observed only
+        (after,) = ax_map.plot(path[show_t:, 0], path[show_t:, 1], ":", lw=1.5,
+                               color=COLORS["trajectory"], alpha=0.7, zorder=4)
+    ax_map.plot(*record.position, "o", color=COLORS["trajectory"], mec="k", ms=7, zorder=7)
+    if episode.stuck_step is not None:
+        ax_map.plot(*episode.final_position, "x", color=COLORS["stall"], ms=9, mew=2,
+                    zorder=8, label=f"stuck (step {episode.stuck_step})")
     draw_start_goal(ax_map, scenario.start, scenario.goal)
     draw_forces(ax_map, record, length=min(2.0, scenario.lidar.range / 2))
     if zoom is not None and hyp is not None:
         cx, cy = (hyp.x_t0 + hyp.x_lm) / 2
         ax_map.set_xlim(cx - zoom, cx + zoom)
         ax_map.set_ylim(cy - zoom * 0.8, cy + zoom * 0.8)
-    ax_map.set_title(f"step {show_t}: forces (green att, red rep, black tot), "
-                     "RA cyan, UA olive", fontsize=9)
+    ax_map.set_title(f"step {show_t}" + (" (the alarm)" if alarm is not None else "")
+                     + ": forces (green att, red rep, black tot), RA cyan, UA olive",
+                     fontsize=9)
+    ax_map.legend(loc="lower left", fontsize=7)
     if dbf is not None:
         draw_belief(ax_bel, dbf.records, dbf.params.gamma, episode.stuck_step,
                     alarm.step if alarm else None)
@@ -337,3 +357,341 @@ def episode_figure(scenario, episode, title: str | None = None, zoom: float | No
         fig.suptitle(title)
     return fig
 
+
+
+# --------------------------------------------------------------------------- notebook figures
+# Added for the lab notebooks (01, 03, 05): the force field over a map, a sensing sector,
+# the force profile along u that X_lm is projected from, and the two comparison methods.
+
+
+def force_field_data(grid, goal, apf, lidar, xs, ys):
+    """``F_tot`` over a set of points, each sensed by the LiDAR facing the goal.
+
+    At every point the robot is imagined standing still with its heading towards the goal
+    (its heading at ``t = 0``), scanning with ``lidar``; the hit points of that scan give
+    ``F_rep`` exactly as in the simulator (eq. 1). Points inside an obstacle get ``nan``.
+
+    Parameters
+    ----------
+    grid : OccupancyGrid
+    goal : array_like, shape (2,)
+        Goal in metres.
+    apf : ApfParams
+        ``xi`` and ``eta``.
+    lidar : Lidar
+        Field of view, ray count and range ``rho0`` (also the repulsion cut-off).
+    xs, ys : numpy.ndarray, the same shape
+        Points in metres.
+
+    Returns
+    -------
+    f_tot : numpy.ndarray, shape xs.shape + (2,)
+        The total force at every point.
+    """
+    from .forces import total_force
+    from .sensor import hit_points, scan
+
+    goal = np.asarray(goal, dtype=float)
+    xs = np.asarray(xs, dtype=float)
+    ys = np.asarray(ys, dtype=float)
+    out = np.full(xs.shape + (2,), np.nan)
+    rel = lidar.relative_angles()
+    for idx in np.ndindex(xs.shape):
+        x = np.array([xs[idx], ys[idx]])
+        if grid.is_occupied(x):
+            continue
+        heading = float(np.arctan2(goal[1] - x[1], goal[0] - x[0]))
+        ranges = scan(grid, x, heading, lidar)
+        points = hit_points(x, heading + rel, ranges)
+        out[idx] = total_force(x, goal, points, apf.xi, apf.eta, lidar.range)[2]
+    return out
+
+
+def draw_force_field(ax, grid, goal, apf, lidar, spacing: float = 1.0, bounds=None):
+    """Unit arrows of ``F_tot`` on a coarse lattice (see :func:`force_field_data`).
+
+    Arrows show the direction only (the magnitude spans orders of magnitude near
+    obstacles); their colour is ``log10 |F_tot|``.
+
+    Parameters
+    ----------
+    spacing : float
+        Lattice spacing in metres.
+    bounds : tuple of float, optional
+        ``(xmin, xmax, ymin, ymax)`` in metres; default the map's extent.
+
+    Returns
+    -------
+    matplotlib.quiver.Quiver
+    """
+    xmin, xmax, ymin, ymax = grid.extent if bounds is None else bounds
+    gx = np.arange(xmin + spacing / 2, xmax, spacing)
+    gy = np.arange(ymin + spacing / 2, ymax, spacing)
+    xs, ys = np.meshgrid(gx, gy)
+    f = force_field_data(grid, goal, apf, lidar, xs, ys)
+    norm = np.hypot(f[..., 0], f[..., 1])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        u, v = f[..., 0] / norm, f[..., 1] / norm
+        colour = np.log10(norm)
+    ok = np.isfinite(u) & np.isfinite(v)
+    q = ax.quiver(xs[ok], ys[ok], u[ok], v[ok], colour[ok], cmap="viridis",
+                  angles="xy", scale_units="xy", scale=1.1 / spacing, width=0.005,
+                  pivot="mid", zorder=3)
+    q.set_clim(0.0, 3.0)  # |F_tot| from 1 to 1000: beyond that only the wall's skin
+    return q
+
+
+def draw_sector(ax, center, heading: float, rho0: float, fov: float, **kwargs):
+    """The sensing area ``SA(X)`` outline: a sector of radius ``rho0`` and angle ``fov``.
+
+    Parameters
+    ----------
+    center : array_like, shape (2,)
+        Sensor position in metres.
+    heading, fov : float
+        Radians.
+    rho0 : float
+        Metres.
+
+    Returns
+    -------
+    matplotlib.patches.Wedge
+    """
+    from matplotlib.patches import Wedge
+
+    kwargs.setdefault("fill", False)
+    kwargs.setdefault("edgecolor", COLORS["aoi"])
+    kwargs.setdefault("lw", 1.0)
+    theta = np.degrees(heading)
+    half = np.degrees(fov) / 2
+    wedge = Wedge(tuple(center), rho0, theta - half, theta + half, zorder=4, **kwargs)
+    ax.add_patch(wedge)
+    return wedge
+
+
+def draw_force_along(ax, hypothesis, goal, apf, rho0: float, s_max: float | None = None,
+                     n: int = 400):
+    """The force component along ``u`` against ``s``, with its root ``s_lm`` and Group A.
+
+    ``F_tot(X_t0 + s u) . u`` computed from the obstacle points seen at ``t0``
+    (:func:`lmcore.dbf.force_along`): positive where the field still pushes the robot on,
+    negative beyond ``X_lm``.
+
+    Parameters
+    ----------
+    hypothesis : Hypothesis
+    goal : array_like, shape (2,)
+    apf : ApfParams
+    rho0 : float
+        Repulsion cut-off in metres.
+    s_max : float, optional
+        Right end of the plot in metres (default ``1.5 s_lm``, stopping short of the
+        nearest obstacle point ahead).
+    n : int
+        Number of samples.
+
+    Returns
+    -------
+    dict of str to artist
+        ``curve``, ``zero``, ``root``, ``group_a``.
+    """
+    from .dbf import force_along
+
+    h = hypothesis
+    goal = np.asarray(goal, dtype=float)
+    if s_max is None:
+        ahead = (h.points_t0 - h.x_t0) @ h.u
+        wall = float(ahead[ahead > 0].min()) if np.any(ahead > 0) else 2.0 * h.s_lm
+        s_max = min(1.5 * h.s_lm, h.s_lm + 0.6 * (wall - h.s_lm))
+    s = np.linspace(0.0, s_max, n)
+    args = (h.x_t0, h.u, goal, h.points_t0, apf.xi, apf.eta, rho0)
+    f = np.array([force_along(v, *args) for v in s])
+    artists = {}
+    (artists["curve"],) = ax.plot(s, f, color=COLORS["f_tot"], lw=1.5,
+                                  label="F_tot(X_t0 + s u) . u")
+    artists["zero"] = ax.axhline(0.0, color=COLORS["gamma"], lw=0.8)
+    s_group = (h.group_a - h.x_t0) @ h.u
+    artists["group_a"] = ax.scatter(s_group, np.zeros_like(s_group), s=8, marker="|",
+                                    color=COLORS["group_a"], zorder=5,
+                                    label=f"Group A ({len(s_group)} points)")
+    (artists["root"],) = ax.plot([h.s_lm], [0.0], "X", color=COLORS["x_lm"], ms=10, mec="k",
+                                 zorder=6, label=f"X_lm: s = {h.s_lm:.3f} m")
+    f0 = abs(f[0]) if f[0] != 0 else 1.0
+    ax.set_ylim(-1.5 * f0, 1.3 * f0)  # the repulsion blows up near the wall: keep the root in view
+    ax.set_xlabel("s, distance from X_t0 along u (m)")
+    ax.set_ylabel("force along u")
+    ax.legend(loc="lower left", fontsize=8)
+    return artists
+
+
+def _sector_hits(position, angles, ranges, goal_direction, beta):
+    """Angles, ranges and points of the hits within ``+-beta`` of the goal direction,
+    with the sector's first and last ray angles (the geometry behind
+    :func:`lmcore.baselines.passage_gaps`)."""
+    wrapped = np.mod(np.asarray(angles) - goal_direction + np.pi, 2 * np.pi) - np.pi
+    in_sector = np.abs(wrapped) <= beta + 1e-12
+    a, r = np.asarray(angles)[in_sector], np.asarray(ranges)[in_sector]
+    hit = np.isfinite(r)
+    phi, rr = a[hit], r[hit]
+    pts = np.column_stack([position[0] + rr * np.cos(phi), position[1] + rr * np.sin(phi)])
+    return phi, rr, pts, (a[0], a[-1]) if a.size else (goal_direction, goal_direction)
+
+
+def draw_method1(ax, position, angles, ranges, goal, params, rho0: float):
+    """Method I on one scan: the searched sector, its hits, and every gap coloured by
+    whether the robot fits (green: at least ``w_pass``; red: narrower).
+
+    Parameters
+    ----------
+    position, goal : array_like, shape (2,)
+        Metres.
+    angles, ranges : numpy.ndarray, shape (n_rays,)
+        The scan (radians, metres; ``inf`` for no return).
+    params : Method1Params
+        ``beta_deg`` and ``w_pass``.
+    rho0 : float
+        Sensor range in metres (radius of the drawn sector).
+
+    Returns
+    -------
+    dict of str to artist
+        ``sector``, ``hits``, ``gaps`` (a LineCollection: the between-hit gaps, then the two
+        edge chords), ``widest`` (float, metres; ``nan`` with no hit).
+    """
+    from .baselines import passage_gaps
+
+    position = np.asarray(position, dtype=float)
+    goal_dir = float(np.arctan2(goal[1] - position[1], goal[0] - position[0]))
+    beta = np.radians(params.beta_deg)
+    gaps, n_hits = passage_gaps(position, angles, ranges, goal_dir, beta)
+    artists = {"sector": draw_sector(ax, position, goal_dir, rho0, 2 * beta, fill=True,
+                                     facecolor=_rgba(COLORS["goal"], 0.08),
+                                     edgecolor=COLORS["goal"], ls="--")}
+    phi, r, pts, (a_first, a_last) = _sector_hits(position, angles, ranges, goal_dir, beta)
+    artists["hits"] = ax.scatter(pts[:, 0], pts[:, 1], s=5, color=COLORS["hit"], zorder=5,
+                                 label="hits in the sector")
+    segs = []
+    if n_hits:
+        segs = [pts[i:i + 2] for i in range(len(pts) - 1)]
+        # edge chords: from the outermost hit to the same range on the sector's edge
+        for p, rr, a_edge in ((pts[0], r[0], a_first), (pts[-1], r[-1], a_last)):
+            edge = position + rr * np.array([np.cos(a_edge), np.sin(a_edge)])
+            segs.append(np.array([p, edge]))
+    colours = [COLORS["goal"] if g >= params.w_pass else COLORS["hit"] for g in gaps]
+    widths = [2.5 if g >= params.w_pass else 1.0 for g in gaps]
+    artists["gaps"] = LineCollection(segs, colors=colours, linewidths=widths, zorder=6)
+    ax.add_collection(artists["gaps"])
+    artists["widest"] = float(gaps.max()) if n_hits else float("nan")
+    ax.plot([position[0]], [position[1]], "s", color=COLORS["start"], ms=7, zorder=7)
+    return artists
+
+
+def draw_method2(ax, position, f_tot, horizon: float, rho0: float, lambda_stagnation: float):
+    """Method II on one step: the ray along ``F_tot`` up to its horizon and the circle of
+    radius ``lambda_stagnation / 2`` (red ray: the horizon is inside, a prediction).
+
+    Parameters
+    ----------
+    position, f_tot : array_like, shape (2,)
+    horizon : float
+        ``lambda_horizon`` in metres (``inf`` when nothing is hit within ``rho0``).
+    rho0, lambda_stagnation : float
+        Metres.
+
+    Returns
+    -------
+    dict of str to artist
+        ``ray``, ``circle``, and ``hit`` when the ray hits.
+    """
+    from matplotlib.patches import Circle as CirclePatch
+
+    position = np.asarray(position, dtype=float)
+    d = np.asarray(f_tot, dtype=float) / np.hypot(*f_tot)
+    predicted = horizon < lambda_stagnation / 2
+    length = horizon if np.isfinite(horizon) else rho0
+    end = position + length * d
+    artists = {}
+    (artists["ray"],) = ax.plot([position[0], end[0]], [position[1], end[1]],
+                                "-" if np.isfinite(horizon) else ":", lw=2,
+                                color=COLORS["hit"] if predicted else COLORS["f_tot"],
+                                zorder=6, label=f"ray along F_tot: horizon {horizon:.2f} m")
+    artists["circle"] = CirclePatch(tuple(position), lambda_stagnation / 2, fill=False,
+                                    ls="--", edgecolor=COLORS["gamma"], zorder=4,
+                                    label=f"lambda_stagnation/2 = {lambda_stagnation / 2:.2f} m")
+    ax.add_patch(artists["circle"])
+    if np.isfinite(horizon):
+        (artists["hit"],) = ax.plot([end[0]], [end[1]], "o", color=COLORS["hit"], ms=6,
+                                    zorder=7)
+    ax.plot([position[0]], [position[1]], "s", color=COLORS["start"], ms=7, zorder=7)
+    return artists
+
+
+# --------------------------------------------------------------------------- obstacle shapes
+# Added for lmcore.widgets: the obstacles as vector patches (exact geometry, drawn over the
+# raster), so a dragged obstacle can move on its own before the map is rasterised again.
+
+
+def obstacle_patch(obstacle, **kwargs):
+    """A :class:`matplotlib.patches.Patch` with the exact outline of one obstacle.
+
+    A :class:`~lmcore.world.Segment` becomes its capsule (the points within
+    ``thickness/2`` of the centre line); a zero-thickness segment is drawn as its edge line.
+
+    Parameters
+    ----------
+    obstacle : Rectangle, Circle, Polygon or Segment
+        Metres.
+    **kwargs
+        Patch properties (default: filled in ``COLORS["obstacle"]``).
+
+    Returns
+    -------
+    matplotlib.patches.Patch
+        Not yet added to an axes.
+    """
+    from matplotlib import patches
+
+    from .world import Circle, Polygon, Rectangle, Segment
+
+    kwargs.setdefault("facecolor", COLORS["obstacle"])
+    kwargs.setdefault("edgecolor", COLORS["obstacle"])
+    kwargs.setdefault("linewidth", 1.0)
+    kwargs.setdefault("zorder", 1.2)
+    if isinstance(obstacle, Rectangle):
+        (x0, y0), (x1, y1) = obstacle.min, obstacle.max
+        return patches.Rectangle((x0, y0), x1 - x0, y1 - y0, **kwargs)
+    if isinstance(obstacle, Circle):
+        return patches.Circle(obstacle.center, obstacle.radius, **kwargs)
+    if isinstance(obstacle, Polygon):
+        return patches.Polygon(np.asarray(obstacle.points), closed=True, **kwargs)
+    if isinstance(obstacle, Segment):
+        return patches.Polygon(_capsule(obstacle), closed=True, **kwargs)
+    raise TypeError(f"not an obstacle: {obstacle!r}")
+
+
+def _capsule(segment, n_cap: int = 12) -> np.ndarray:
+    """Outline of a thick segment, shape (2 * n_cap, 2): two half circles joined."""
+    start, end = np.asarray(segment.start), np.asarray(segment.end)
+    r = segment.thickness / 2
+    d = end - start
+    length = float(np.hypot(*d))
+    u = d / length if length > 0 else np.array([1.0, 0.0])
+    n = np.array([-u[1], u[0]])
+    a = np.linspace(-np.pi / 2, np.pi / 2, n_cap)
+    cap_end = end + r * (np.cos(a)[:, None] * u + np.sin(a)[:, None] * n)
+    cap_start = start - r * (np.cos(a)[:, None] * u + np.sin(a)[:, None] * n)
+    return np.vstack([cap_end, cap_start])
+
+
+def draw_obstacles(ax, obstacles, **kwargs):
+    """Every obstacle as a patch (see :func:`obstacle_patch`).
+
+    Returns
+    -------
+    list of matplotlib.patches.Patch
+        In the order of ``obstacles``.
+    """
+    out = []
+    for obstacle in obstacles:
+        out.append(ax.add_patch(obstacle_patch(obstacle, **kwargs)))
+    return out

@@ -50,10 +50,13 @@ def test_the_trigger_and_the_hypothesis_of_the_wall_case(bundled):
     scenario, ep = bundled("wall")
     dbf = ep.predictors["dbf"]
     (hyp,) = dbf.hypotheses
-    # the first step with a return: the wall face is 15 m ahead, the sensor reaches 8 m,
-    # so the first hit comes when the robot is within 8 m: t0 = ceil((15 - 8) / 0.1) = 70 or so
+    # the trigger needs |F_rep| > 0: the wall face is 15 m ahead and the sensor reaches 8 m,
+    # so the first return comes at step (15 - 8) / 0.1 = 70, exactly at rho0, where eq. 1's
+    # factor (1/d - 1/rho0) is 0; the first push, and the trigger, come one step later
     first_hit = next(r.t for r in ep.records if len(r.points))
-    assert hyp.t0 == first_hit
+    first_push = next(r.t for r in ep.records if np.any(r.f_rep != 0))
+    assert (first_hit, first_push) == (70, 71)
+    assert hyp.t0 == first_push
     # symmetric scene: X_lm straight ahead, on the line x = 20, between robot and wall
     assert hyp.x_lm[0] == pytest.approx(20.0, abs=1e-9)
     assert hyp.x_t0[1] < hyp.x_lm[1] < 25.0
