@@ -220,8 +220,16 @@ class Scenario:
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Scenario):
             return NotImplemented
+        # the same map file is the same scene, however the relative path to it is written
+        # (saving to another folder rewrites it); the grids are compared cell by cell below
+        if self.ros_map_path is not None and other.ros_map_path is not None:
+            if Path(self.ros_map_path).resolve() != Path(other.ros_map_path).resolve():
+                return False
+            skip = ("path", "ros_map_path", "ros_map")
+        else:
+            skip = ("path", "ros_map_path")
         for f in fields(self):
-            if f.name in ("path", "ros_map_path"):
+            if f.name in skip:
                 continue
             a, b = getattr(self, f.name), getattr(other, f.name)
             if isinstance(a, OccupancyGrid) or isinstance(b, OccupancyGrid):

@@ -991,3 +991,21 @@ def test_random_valid_scenarios_round_trip(data):
     assert d["map"]["obstacles"] == data["map"]["obstacles"]
     assert math.isclose(d["map"]["width"], data["map"]["width"], rel_tol=1e-9)
     assert d["max_steps"] == data.get("max_steps", 1000)
+
+
+def test_ros_map_scenario_saved_elsewhere_loads_back_equal(tmp_path):
+    # saving to another folder rewrites the relative ros_map path; it is still the same scene
+    office = load_scenario(bundled_scenarios()["office"])
+    target = tmp_path / "deeper" / "office_copy.json"
+    target.parent.mkdir()
+    save_scenario(office, target)
+    again = load_scenario(target)
+    assert again.ros_map != office.ros_map and again == office
+    # a different map file is a different scene, even with the same cells
+    other = tmp_path / "maps"
+    other.mkdir()
+    from lmcore.world import load_ros_map, save_ros_map
+
+    save_ros_map(load_ros_map(office.ros_map_path), other / "copy.yaml")
+    moved = office.with_changes(ros_map=str(other / "copy.yaml"))
+    assert moved != office
