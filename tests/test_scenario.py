@@ -721,7 +721,8 @@ def test_ros_map_save_and_load_round_trip(tmp_path):
         assert moved.ros_map == expected
         assert moved.ros_map_path == original.ros_map_path
         assert moved.base_grid == original.base_grid and moved.grid == original.grid
-        assert moved == original.with_changes(ros_map=expected, base_grid=original.base_grid)
+        # the same map file: the same scene, whatever relative path now names it
+        assert moved == original
 
     # An absolute ros_map stays absolute.
     absolute = str((tmp_path / "maps" / "tiny.yaml").resolve())
@@ -753,7 +754,7 @@ def test_ros_map_from_a_dict_resolves_against_base_dir(tmp_path):
     # saved anywhere, the map is still found
     saved = save_scenario(s, tmp_path / "maps" / "here.json")
     assert json.loads(saved.read_text())["map"]["ros_map"] == "tiny.yaml"
-    assert load_scenario(saved) == s.with_changes(ros_map="tiny.yaml", base_grid=s.base_grid)
+    assert load_scenario(saved) == s
 
 
 # ---------------------------------------------------------------------------------------------
