@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import math
 
 import numpy as np
+from numba import njit
 
 from .config import Method1Params, Method2Params
 from .sensor import cast_rays
@@ -123,6 +124,63 @@ def method1_predicts(
     return widest < params.w_pass, widest
 
 
+# Fast path of method1_predicts (numba): passage_gaps costs ~25 us of NumPy calls on one
+# scan, this loop ~1 us. The same gaps with the same arithmetic (so the same widest gap to
+# the bit, tests/test_fast_paths.py); only their maximum is kept.
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _widest_gap_kernel(x, y, angles, ranges, goal_direction, beta):
+    """``(widest gap, n_hits)`` of :func:`passage_gaps` (``nan`` when no hit)."""
+    two_pi = 2.0 * math.pi
+    limit = beta + 1e-12
+    n_hits = 0
+    widest = -np.inf
+    in_sector = 0  # rays in the sector so far
+    sector_first = sector_last = 0.0  # angles of the first and last ray in the sector
+    first_phi = first_r = last_phi = last_r = 0.0  # the outermost hits
+    prev_x = prev_y = 0.0
+    for i in range(angles.shape[0]):
+        phi = angles[i]
+        # _wrap(phi - goal_direction): Python's % on floats is NumPy's np.mod
+        if not abs((phi - goal_direction + math.pi) % two_pi - math.pi) <= limit:
+            continue
+        if in_sector == 0:
+            sector_first = phi
+        sector_last = phi
+        in_sector += 1
+        r = ranges[i]
+        if not math.isfinite(r):
+            continue
+        px = x + r * math.cos(phi)
+        py = y + r * math.sin(phi)
+        if n_hits == 0:
+            first_phi, first_r = phi, r
+        else:  # the gap to the angularly previous hit
+            widest = max(widest, math.hypot(px - prev_x, py - prev_y))
+        prev_x, prev_y = px, py
+        last_phi, last_r = phi, r
+        n_hits += 1
+    if n_hits == 0:
+        return np.nan, 0
+    # the open runs at the two edges of the sector, chords at the outermost hits
+    widest = max(widest, 2.0 * first_r * math.sin((first_phi - sector_first) / 2.0))
+    widest = max(widest, 2.0 * last_r * math.sin((sector_last - last_phi) / 2.0))
+    return widest, n_hits
+
+
+def _method1_predicts_fast(position, angles, ranges, goal, params=Method1Params()):
+    """:func:`method1_predicts` through :func:`_widest_gap_kernel` (same result)."""
+    goal_direction = math.atan2(goal[1] - position[1], goal[0] - position[0])
+    widest, n_hits = _widest_gap_kernel(float(position[0]), float(position[1]),
+                                        np.asarray(angles, dtype=float),
+                                        np.asarray(ranges, dtype=float), goal_direction,
+                                        math.radians(params.beta_deg))
+    if n_hits == 0:
+        return False, float("nan")
+    return widest < params.w_pass, widest
+
+
 def method2_horizon(grid, position: np.ndarray, f_tot: np.ndarray, rho0: float) -> float:
     """Method II's horizon: the range of a ray cast from the robot along ``F_tot``.
 
@@ -186,8 +244,8 @@ class Method1Predictor:
 
     def observe(self, record: StepRecord) -> Alarm | None:
         """Observe one step; returns the alarm if it fires at this step."""
-        predicted, widest = method1_predicts(record.position, record.angles, record.ranges,
-                                             self.context.goal, self.params)
+        predicted, widest = _method1_predicts_fast(record.position, record.angles,
+                                                   record.ranges, self.context.goal, self.params)
         self.records.append(Method1Record(record.t, widest, predicted))
         if predicted and self.alarm is None:
             self.alarm = Alarm(step=record.t, message=(

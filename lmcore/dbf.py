@@ -29,10 +29,11 @@ from dataclasses import dataclass, field
 import math
 
 import numpy as np
+from numba import njit
 from scipy.optimize import brentq
 
 from .config import DbfParams
-from .forces import angle_between, repulsive_force
+from .forces import _as_points, angle_between, repulsive_force
 from .sensor import cast_rays
 from .simulator import Alarm, StepRecord, WorldContext
 
@@ -42,6 +43,7 @@ __all__ = [
     "group_a_points",
     "AreaRaster",
     "sector_mask",
+    "aoi_mask",
     "bayes_update",
     "Hypothesis",
     "DbfRecord",
@@ -163,6 +165,67 @@ def project_local_minimum(
     return None
 
 
+# Fast path of force_along / project_local_minimum (numba). The search above evaluates the
+# force ~2 s_max/Delta times with NumPy (~30 us each, ~5 ms a trigger); the kernels do the
+# same arithmetic in the same order, so the root is bit for bit the same
+# (tests/test_fast_paths.py). brentq itself stays in SciPy.
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _force_along_kernel(s, x0, y0, ux, uy, gx, gy, points, xi, eta, rho0):
+    """``F_tot(X_t0 + s u) . u`` with scalar arguments; accelerates :func:`force_along`.
+
+    Eq. 1 is written out here rather than calling ``forces._repulsive_force_kernel``: numba's
+    on-disk cache would not notice a change to a kernel of another module.
+    """
+    x = x0 + s * ux
+    y = y0 + s * uy
+    rep_x = rep_y = 0.0
+    for i in range(points.shape[0]):  # repulsive_force(x, points, eta, rho0)
+        dx = x - points[i, 0]
+        dy = y - points[i, 1]
+        d = math.hypot(dx, dy)
+        if d > 0.0 and d < rho0:
+            magnitude = eta * (1.0 / d - 1.0 / rho0) / d**2
+            rep_x += magnitude * dx / d
+            rep_y += magnitude * dy / d
+    fx = xi * (gx - x) + rep_x
+    fy = xi * (gy - y) + rep_y
+    return fx * ux + fy * uy
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _bracket_sign_change_kernel(x0, y0, ux, uy, gx, gy, points, xi, eta, rho0, h, s_max):
+    """The bracketing loop of :func:`project_local_minimum`.
+
+    Returns ``(found, s_lo, s_hi)``: ``found`` 0 for no sign change before ``s_max``, 1 for
+    an exact zero at ``s_hi``, 2 for a sign change inside ``[s_lo, s_hi]``.
+    """
+    s_lo = 0.0
+    f_lo = _force_along_kernel(0.0, x0, y0, ux, uy, gx, gy, points, xi, eta, rho0)
+    if f_lo <= 0.0:
+        return (1, 0.0, 0.0) if f_lo == 0.0 else (0, 0.0, 0.0)
+    while s_lo < s_max:
+        s_hi = min(s_lo + h, s_max)
+        f_hi = _force_along_kernel(s_hi, x0, y0, ux, uy, gx, gy, points, xi, eta, rho0)
+        if f_hi <= 0.0:
+            return (1, s_hi, s_hi) if f_hi == 0.0 else (2, s_lo, s_hi)
+        s_lo = s_hi
+    return 0, 0.0, 0.0
+
+
+def _project_local_minimum_fast(x_t0, u, goal, points, xi, eta, rho0, step, s_max):
+    """:func:`project_local_minimum` through the kernels above (same arguments, same result)."""
+    args = (float(x_t0[0]), float(x_t0[1]), float(u[0]), float(u[1]), float(goal[0]),
+            float(goal[1]), _as_points(points), float(xi), float(eta), float(rho0))
+    found, s_lo, s_hi = _bracket_sign_change_kernel(*args, step / 2.0, float(s_max))
+    if found == 0:
+        return None
+    if found == 1:
+        return s_hi
+    return float(brentq(_force_along_kernel, s_lo, s_hi, args=args, xtol=1e-9))
+
+
 def group_a_points(x_t0: np.ndarray, u: np.ndarray, s_lm: float, step: float) -> np.ndarray:
     """Group A: the points ``X_t0 + k Delta u``, ``k = 0..floor(s_lm/Delta)``, and ``X_lm``.
 
@@ -282,6 +345,147 @@ def sector_mask(
     return inside
 
 
+def aoi_mask(xs: np.ndarray, ys: np.ndarray, group_a: np.ndarray, heading: float, rho0: float,
+             fov: float) -> np.ndarray:
+    """The area of interest, ``AOI = union of SA(X)`` for ``X`` in Group A (method.md §5, step 4).
+
+    Parameters
+    ----------
+    xs, ys : numpy.ndarray, any shape (the same)
+        Raster cell centres in metres.
+    group_a : numpy.ndarray, shape (m, 2)
+        The sensor positions ``X`` (metres), all with heading ``heading`` (radians).
+    heading, rho0, fov : float
+        As in :func:`sector_mask`.
+
+    Returns
+    -------
+    numpy.ndarray of bool, the shape of ``xs``
+    """
+    aoi = np.zeros(np.shape(xs), dtype=bool)
+    for centre in group_a:
+        aoi |= sector_mask(xs, ys, centre, heading, rho0, fov)
+    return aoi
+
+
+# Fast paths of sector_mask (numba), for the geometric footprint (the default). The AOI is
+# the union of up to ~100 sectors over a raster of ~50 000 cells, and RA is updated over the
+# AOI cells at every step: ~10 ms and ~0.5 ms with NumPy. Same test, same arithmetic as
+# sector_mask (so the same cells, tests/test_fast_paths.py); a cell leaves the work once
+# inside, since a union only grows.
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _in_sector(dx, dy, r2, cos_h, sin_h, check_fov, cos_half):
+    """sector_mask's test for one point at ``(dx, dy)`` from the sensor."""
+    d2 = dx * dx + dy * dy
+    if not d2 <= r2:
+        return False
+    if check_fov:
+        return dx * cos_h + dy * sin_h >= math.sqrt(d2) * cos_half
+    return True
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _union_of_sectors_kernel(xs, ys, centres, cos_h, sin_h, r2, check_fov, cos_half, out):
+    """``out |= sector_mask(xs, ys, c, ...)`` for every row ``c`` of ``centres`` (flat arrays);
+    accelerates the AOI loop of :meth:`DbfPredictor._initialise`.
+
+    Two cheap tests skip the cells no sector can reach before the loop over the centres:
+    farther than ``rho0`` from the centres' bounding box, or (fov <= 180 deg) behind every
+    centre along the heading. Their 1e-6 m margin is far above rounding (~1e-13 m), so no
+    cell that the loop would accept is skipped.
+    """
+    margin = 1e-6
+    reach2 = (math.sqrt(r2) + margin) ** 2
+    behind_fails = check_fov and cos_half >= 0.0  # the sector then lies ahead of its centre
+    x_lo = y_lo = rearmost = np.inf  # bounding box, and min over the centres of c . heading
+    x_hi = y_hi = -np.inf
+    for k in range(centres.shape[0]):
+        cx, cy = centres[k, 0], centres[k, 1]
+        x_lo, x_hi, y_lo, y_hi = min(x_lo, cx), max(x_hi, cx), min(y_lo, cy), max(y_hi, cy)
+        rearmost = min(rearmost, cx * cos_h + cy * sin_h)
+    for i in range(xs.shape[0]):
+        if out[i]:
+            continue
+        gap_x = max(x_lo - xs[i], 0.0, xs[i] - x_hi)
+        gap_y = max(y_lo - ys[i], 0.0, ys[i] - y_hi)
+        if gap_x * gap_x + gap_y * gap_y > reach2:
+            continue
+        if behind_fails and xs[i] * cos_h + ys[i] * sin_h - rearmost < -margin:
+            continue
+        for k in range(centres.shape[0]):
+            if _in_sector(xs[i] - centres[k, 0], ys[i] - centres[k, 1], r2, cos_h, sin_h,
+                          check_fov, cos_half):
+                out[i] = True
+                break
+    return out
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _recognize_kernel(aoi_x, aoi_y, unseen, n_unseen, cx, cy, cos_h, sin_h, r2, check_fov,
+                      cos_half, newly):
+    """Test the AOI cells ``unseen[:n_unseen]`` against ``SA(X_t)``; accelerates the RA update
+    of :meth:`DbfPredictor._recursive_step`.
+
+    The cells found inside are written to ``newly`` and the others moved to the front of
+    ``unseen``; returns ``(n_unseen_left, n_newly)``.
+    """
+    kept = 0
+    found = 0
+    for k in range(n_unseen):
+        j = unseen[k]
+        if _in_sector(aoi_x[j] - cx, aoi_y[j] - cy, r2, cos_h, sin_h, check_fov, cos_half):
+            newly[found] = j
+            found += 1
+        else:
+            unseen[kept] = j
+            kept += 1
+    return kept, found
+
+
+def _sector_constants(heading: float, rho0: float, fov: float) -> tuple:
+    """``(cos_h, sin_h, r2, check_fov, cos_half)`` of the sector test, as sector_mask
+    computes them."""
+    return (math.cos(heading), math.sin(heading), rho0 * rho0, fov < 2.0 * math.pi,
+            math.cos(fov / 2.0))
+
+
+def _aoi_mask_fast(xs, ys, group_a, heading, rho0, fov):
+    """:func:`aoi_mask` through :func:`_union_of_sectors_kernel` (the same cells)."""
+    aoi = np.zeros(np.shape(xs), dtype=bool)
+    _union_of_sectors_kernel(np.ascontiguousarray(xs, dtype=float).reshape(-1),
+                             np.ascontiguousarray(ys, dtype=float).reshape(-1),
+                             np.ascontiguousarray(group_a, dtype=float).reshape(-1, 2),
+                             *_sector_constants(heading, rho0, fov), aoi.reshape(-1))
+    return aoi
+
+
+def _recognize_fast(hyp, position, heading, rho0, fov, ranges=None, ray_angles=None):
+    """``RA |= SA(X_t, psi_t)`` over the AOI cells of ``hyp`` not recognised yet.
+
+    The same cells as ``hyp._ra_flat |= sector_mask(hyp._aoi_x, hyp._aoi_y, position,
+    heading, rho0, fov, ranges, ray_angles)``; only the cells still unseen are tested (RA only
+    grows), the geometric footprint by :func:`_recognize_kernel`, the occlusion option by
+    :func:`sector_mask` itself. Updates ``hyp._ra_flat``, ``hyp.ra`` and ``hyp._n_unseen``.
+    """
+    unseen = hyp._unseen[:hyp._n_unseen]
+    if ranges is not None and ray_angles is not None:
+        seen = sector_mask(hyp._aoi_x[unseen], hyp._aoi_y[unseen], position, heading, rho0,
+                           fov, ranges, ray_angles)
+        newly, left = unseen[seen], unseen[~seen]
+        hyp._unseen[:left.size] = left
+        hyp._n_unseen = left.size
+    else:
+        newly = np.empty(unseen.size, dtype=hyp._unseen.dtype)
+        hyp._n_unseen, n_newly = _recognize_kernel(
+            hyp._aoi_x, hyp._aoi_y, hyp._unseen, hyp._n_unseen, float(position[0]),
+            float(position[1]), *_sector_constants(heading, rho0, fov), newly)
+        newly = newly[:n_newly]
+    hyp._ra_flat[newly] = True
+    hyp.ra.reshape(-1)[hyp._aoi_idx[newly]] = True
+
+
 # --------------------------------------------------------------------------- the filter
 def _log(p: float) -> float:
     return math.log(p) if p > 0.0 else _NEG_INF
@@ -373,6 +577,10 @@ class Hypothesis:
     _aoi_y: np.ndarray = field(default=None, repr=False)
     _aoi_idx: np.ndarray = field(default=None, repr=False)
     _ra_flat: np.ndarray = field(default=None, repr=False)
+    # AOI cells (indices into _aoi_x) not yet in RA, in unseen[:n_unseen]: each step tests
+    # only those, as RA only grows
+    _unseen: np.ndarray = field(default=None, repr=False)
+    _n_unseen: int = 0
 
     @property
     def aoi_area(self) -> float:
@@ -524,7 +732,7 @@ class DbfPredictor:
         heading_u = math.atan2(u[1], u[0])
         s_obstacle = float(cast_rays(ctx.grid, x_t0, np.array([heading_u]), lidar.range)[0])
         s_max = s_obstacle if math.isfinite(s_obstacle) else lidar.range
-        s_lm = project_local_minimum(
+        s_lm = _project_local_minimum_fast(
             x_t0, u, ctx.goal, record.points, apf.xi, apf.eta, lidar.range, apf.step, s_max
         )
         if s_lm is None:
@@ -539,9 +747,7 @@ class DbfPredictor:
         hi = np.maximum(x_t0, x_lm) + rho0
         raster = AreaRaster.covering(lo[0], lo[1], hi[0], hi[1], res)
         xs, ys = raster.centers()
-        aoi = np.zeros(raster.shape, dtype=bool)
-        for centre in group_a:
-            aoi |= sector_mask(xs, ys, centre, heading_u, rho0, lidar.fov)
+        aoi = _aoi_mask_fast(xs, ys, group_a, heading_u, rho0, lidar.fov)  # aoi_mask, compiled
         idx = np.flatnonzero(aoi)
         hyp = Hypothesis(
             t0=record.t, x_t0=x_t0.copy(), u=u, s_lm=float(s_lm), x_lm=x_lm, group_a=group_a,
@@ -549,6 +755,7 @@ class DbfPredictor:
             ra=np.zeros(raster.shape, dtype=bool), points_t0=record.points,
             _aoi_x=xs.ravel()[idx], _aoi_y=ys.ravel()[idx], _aoi_idx=idx,
             _ra_flat=np.zeros(idx.size, dtype=bool),
+            _unseen=np.arange(idx.size), _n_unseen=idx.size,
         )
         # bel_LM(t0 - 1) = bel_t0, bel_N(t0 - 1) = 1 - bel_t0
         hyp.log_bel_lm = math.log(hyp.bel_t0)
@@ -561,13 +768,13 @@ class DbfPredictor:
         """Algorithm 1, recursive step: update RA, then a_t, L_t and the beliefs."""
         lidar = self.context.lidar
         clip = (record.ranges, record.angles) if self.params.occlusion else (None, None)
-        # RA(X_t) = RA(X_{t-1}) ∪ SA(X_t, psi_t), kept only inside the AOI
-        seen = sector_mask(hyp._aoi_x, hyp._aoi_y, record.position, record.heading,
-                           lidar.range, lidar.fov, *clip)
-        hyp._ra_flat |= seen
-        hyp.ra.ravel()[hyp._aoi_idx] = hyp._ra_flat
+        # RA(X_t) = RA(X_{t-1}) ∪ SA(X_t, psi_t), kept only inside the AOI: the new cells of
+        # sector_mask(AOI cells, X_t, psi_t), compiled
+        _recognize_fast(hyp, record.position, record.heading, lidar.range, lidar.fov, *clip)
+        n_aoi = hyp._aoi_idx.size
+        n_ra = n_aoi - hyp._n_unseen  # |RA ∩ AOI| in cells
         a_t = occupied_ratio(record.ranges)                                # Definition 4
-        l_t = float(np.count_nonzero(hyp._ra_flat)) / hyp._aoi_idx.size    # Definition 5
+        l_t = float(n_ra) / n_aoi                                          # Definition 5
         hyp.log_bel_lm, hyp.log_bel_n = bayes_update(hyp.log_bel_lm, hyp.log_bel_n, a_t, l_t)
         return a_t, l_t
 

@@ -13,7 +13,10 @@ with ``d = |X(t) - p|``. Every LiDAR hit point counts as one obstacle point.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 
 __all__ = ["attractive_force", "repulsive_force", "total_force", "angle_between", "unit"]
 
@@ -102,10 +105,58 @@ def total_force(
     Returns
     -------
     f_att, f_rep, f_tot : numpy.ndarray, each shape (2,)
+
+    Notes
+    -----
+    Computed by the compiled :func:`_total_force_kernel`: the values of
+    ``attractive_force(position, goal, xi)``, ``repulsive_force(position, points, eta, rho0)``
+    and their sum, to the bit.
     """
-    f_att = attractive_force(position, goal, xi)
-    f_rep = repulsive_force(position, points, eta, rho0)
-    return f_att, f_rep, f_att + f_rep
+    x, y = float(position[0]), float(position[1])
+    att_x, att_y, rep_x, rep_y = _total_force_kernel(
+        x, y, float(goal[0]), float(goal[1]), _as_points(points), float(xi), float(eta),
+        float(rho0))
+    return (np.array((att_x, att_y)), np.array((rep_x, rep_y)),
+            np.array((att_x + rep_x, att_y + rep_y)))
+
+
+# --------------------------------------------------------------------------------------------
+# Fast path (numba) of eq. 1, used by total_force, so by the simulator at every step: NumPy
+# spends ~15 us on the small arrays of one scan, this loop ~1 us. Same arithmetic in the same
+# order (NumPy sums the (k, 2) rows one after another), so the result is bit for bit that of
+# attractive_force and repulsive_force; tests/test_fast_paths.py checks it.
+# --------------------------------------------------------------------------------------------
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _repulsive_force_kernel(x, y, points, eta, rho0):
+    """``(F_rep_x, F_rep_y)`` of eq. 1 at ``(x, y)``; accelerates :func:`repulsive_force`."""
+    fx = 0.0
+    fy = 0.0
+    for i in range(points.shape[0]):
+        dx = x - points[i, 0]
+        dy = y - points[i, 1]
+        d = math.hypot(dx, dy)
+        if d > 0.0 and d < rho0:
+            magnitude = eta * (1.0 / d - 1.0 / rho0) / d**2
+            fx += magnitude * dx / d
+            fy += magnitude * dy / d
+    return fx, fy
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _total_force_kernel(x, y, goal_x, goal_y, points, xi, eta, rho0):
+    """``(F_att_x, F_att_y, F_rep_x, F_rep_y)`` of eq. 1; accelerates :func:`total_force`."""
+    rep_x, rep_y = _repulsive_force_kernel(x, y, points, eta, rho0)
+    return xi * (goal_x - x), xi * (goal_y - y), rep_x, rep_y
+
+
+def _as_points(points) -> np.ndarray:
+    """``points`` as a C-contiguous float64 (k, 2) array (no copy when it already is one)."""
+    if (type(points) is not np.ndarray or points.dtype != np.float64 or points.ndim != 2
+            or not points.flags.c_contiguous):
+        points = np.ascontiguousarray(np.asarray(points, dtype=float).reshape(-1, 2))
+    return points
 
 
 def unit(v: np.ndarray) -> np.ndarray:

@@ -24,7 +24,7 @@ import numpy as np
 
 from .config import ApfParams, Lidar, StuckParams
 from .forces import total_force
-from .sensor import hit_points, scan
+from .sensor import _hit_points_fast, scan
 
 if TYPE_CHECKING:  # pragma: no cover
     from .world import OccupancyGrid
@@ -264,7 +264,7 @@ def simulate(
             break
         angles = heading + rel_angles
         ranges = scan(grid, x, heading, lidar)
-        points = hit_points(x, angles, ranges)
+        points = _hit_points_fast(x, angles, ranges)  # hit_points, compiled
         f_att, f_rep, f_tot = total_force(x, goal, points, apf.xi, apf.eta, lidar.range)
         record = StepRecord(t, x.copy(), heading, angles, ranges, points, f_att, f_rep, f_tot)
         records.append(record)
@@ -293,11 +293,9 @@ def simulate(
 
         # eq. 2: a fixed step along F_tot
         nxt = x + delta * f_tot / norm
-        if not grid.contains(nxt):
-            outcome = "out_of_bounds"
-            break
-        if grid.is_occupied(nxt):
-            outcome = "collision"
+        blocked = _blocked(grid, nxt)
+        if blocked is not None:
+            outcome = blocked
             break
         heading = math.atan2(f_tot[1], f_tot[0])
         x = nxt
@@ -313,6 +311,19 @@ def simulate(
         predictors=predictors,
         final_position=x,
     )
+
+
+def _blocked(grid, point) -> str | None:
+    """``"out_of_bounds"`` when ``point`` leaves the map, ``"collision"`` when it lies in an
+    occupied cell, else None: ``grid.contains`` and ``grid.is_occupied`` from one
+    ``grid.cell_of`` instead of two (a few microseconds a step)."""
+    row, col = grid.cell_of(point)
+    rows, cols = grid.occupied.shape
+    if not (0 <= row < rows and 0 <= col < cols):
+        return "out_of_bounds"
+    if grid.occupied[row, col]:
+        return "collision"
+    return None
 
 
 def _cos_angle(a: np.ndarray, b: np.ndarray) -> float:

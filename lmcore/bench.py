@@ -1,0 +1,547 @@
+"""Speed figures of lmcore, each measured against a plain NumPy reference (``lmcore bench``).
+
+The figures and their targets (2-core machine, medians unless said):
+
+=====================  ===============================================================  ==========
+figure                 what is timed                                                    target
+=====================  ===============================================================  ==========
+``scan_us``            one LiDAR scan (181 rays, 180 deg, 5 m) on the 0.05 m maps of     <= 40 us
+                       the bundled scenarios, from the poses of their episodes
+``episode_ms``         the wall case (Table 1, case 1) simulated to its end with all     <= 20 ms
+                       three predictors observing
+``drag_ms_median``     the explorer (``lmcore.widgets.Explorer("wall")``, Agg backend):  <= 50 ms
+``drag_ms_p95``        a synthesised press / motion / release on the wall, to the end    <= 100 ms
+                       of ``fig.canvas.draw()``
+``steps_per_s_1core``  simulated steps per second over the bundled scenarios, each       >= 20 000
+                       run to its end with all predictors observing, one process
+``steps_per_s_2cores`` the same over two processes (``multiprocessing``, spawn)          >= 1.7 x
+``first_call_s``       a fresh ``python -c "import lmcore ...; run one episode"`` with   <= 5 s
+                       numba's on-disk cache empty (compilation included)
+=====================  ===============================================================  ==========
+
+The reference is kept here, in plain NumPy: a fixed-step sampling ray caster
+(:func:`reference_cast_rays`) and an episode written as a per-step Python loop over the
+readable versions of every equation (:func:`reference_episode`). It runs in the same process,
+so every speed-up is a ratio measured now (``reference_scan_us``, ``reference_episode_ms``).
+
+The benchmark is not a test: CI runs ``lmcore bench --quick`` once to prove that it works
+(few repetitions, rough figures).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import json
+import math
+import multiprocessing
+import os
+from pathlib import Path
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+from .config import Lidar
+from .dbf import (AreaRaster, _log, bayes_update, group_a_points, occupied_ratio,
+                  project_local_minimum, sector_mask)
+from .baselines import method1_predicts
+from .experiment import run_scenario
+from .forces import angle_between, attractive_force, repulsive_force
+from .scenario import bundled_scenarios, load_scenario
+from .sensor import scan
+
+__all__ = ["TARGETS", "Figures", "reference_cast_rays", "reference_episode", "measure",
+           "format_table", "main"]
+
+#: The issue's targets: (comparison, value, unit) per figure.
+TARGETS = {
+    "scan_us": ("<=", 40.0, "us"),
+    "episode_ms": ("<=", 20.0, "ms"),
+    "drag_ms_median": ("<=", 50.0, "ms"),
+    "drag_ms_p95": ("<=", 100.0, "ms"),
+    "steps_per_s_1core": (">=", 20_000.0, "steps/s"),
+    "steps_per_s_2cores": (">=", 1.7, "x one core"),  # relative to steps_per_s_1core
+    "first_call_s": ("<=", 5.0, "s"),
+}
+
+#: The case of the episode and drag figures.
+CASE = "wall"
+
+
+def _progress(text: str) -> None:
+    """Progress goes to stderr, so ``--json`` keeps stdout to the one object."""
+    print(text, file=sys.stderr, flush=True)
+
+
+# =============================================================================================
+# The reference: plain NumPy, a fixed-step sampling ray caster and a per-step Python loop
+# =============================================================================================
+
+
+def reference_cast_rays(grid, position, angles, max_range, samples_per_cell: int = 2):
+    """Ranges by sampling every ray at fixed steps (the plain NumPy ray caster).
+
+    Every ray is sampled at ``t = k * resolution / samples_per_cell``, ``0 < t <= max_range``;
+    the range is the first sample that falls in an occupied cell (``inf`` for none, or when
+    the samples leave the map, which is free). An approximation of the exact traversal of
+    :func:`lmcore.sensor.cast_rays`, within one sample step.
+
+    Parameters
+    ----------
+    grid : OccupancyGrid
+    position : array_like, shape (2,)
+        Ray origin in metres.
+    angles : array_like, shape (n,)
+        World-frame ray angles in radians.
+    max_range : float
+        Range in metres.
+    samples_per_cell : int
+        Samples per cell length.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n,)
+        Ranges in metres.
+    """
+    angles = np.asarray(angles, dtype=float).reshape(-1)
+    res = grid.resolution
+    step = res / samples_per_cell
+    t = np.arange(1, int(math.floor(max_range / step)) + 1) * step  # (m,)
+    xs = position[0] + np.cos(angles)[:, None] * t[None, :]  # (n, m)
+    ys = position[1] + np.sin(angles)[:, None] * t[None, :]
+    col = np.floor((xs - grid.origin[0]) / res).astype(np.intp)
+    row = np.floor((ys - grid.origin[1]) / res).astype(np.intp)
+    rows, cols = grid.occupied.shape
+    inside = (row >= 0) & (row < rows) & (col >= 0) & (col < cols)
+    hit = np.zeros(xs.shape, dtype=bool)
+    hit[inside] = grid.occupied[row[inside], col[inside]]
+    first = hit.argmax(axis=1)
+    found = hit[np.arange(angles.size), first]
+    return np.where(found, t[first], np.inf)
+
+
+def _reference_hypothesis(grid, x, f_tot, points, goal, apf, lidar):
+    """Algorithm 1's initialisation with the readable functions (or None: no root)."""
+    u = f_tot / math.hypot(f_tot[0], f_tot[1])
+    heading_u = math.atan2(u[1], u[0])
+    s_obstacle = reference_cast_rays(grid, x, [heading_u], lidar.range)[0]
+    s_max = s_obstacle if math.isfinite(s_obstacle) else lidar.range
+    s_lm = project_local_minimum(x, u, goal, points, apf.xi, apf.eta, lidar.range, apf.step,
+                                 s_max)
+    if s_lm is None:
+        return None
+    x_lm = x + s_lm * u
+    group_a = group_a_points(x, u, s_lm, apf.step)
+    lo = np.minimum(x, x_lm) - lidar.range
+    hi = np.maximum(x, x_lm) + lidar.range
+    raster = AreaRaster.covering(lo[0], lo[1], hi[0], hi[1], 0.1)
+    xs, ys = raster.centers()
+    aoi = np.zeros(raster.shape, dtype=bool)
+    for centre in group_a:
+        aoi |= sector_mask(xs, ys, centre, heading_u, lidar.range, lidar.fov)
+    bel_t0 = 1.0 / len(group_a)
+    return {"u": u, "x_lm": x_lm, "aoi_x": xs[aoi], "aoi_y": ys[aoi],
+            "ra": np.zeros(int(aoi.sum()), dtype=bool),
+            "log_bel": (math.log(bel_t0), _log(1.0 - bel_t0))}
+
+
+def reference_episode(scenario) -> int:
+    """One episode in plain NumPy with all three predictors observing; returns its steps.
+
+    A per-step Python loop over the readable version of every equation: the sampling ray
+    caster, eq. 1 (:func:`lmcore.forces.repulsive_force`), Method I
+    (:func:`lmcore.baselines.method1_predicts`), Method II (one sampled ray along ``F_tot``),
+    Algorithm 1 (:func:`lmcore.dbf.project_local_minimum`, :func:`lmcore.dbf.sector_mask`
+    over the AOI cells, :func:`lmcore.dbf.bayes_update`) and the ground-truth detector.
+    Its trajectory differs slightly from :func:`lmcore.simulator.simulate` (the ranges are
+    sampled); the work per step is the same.
+    """
+    grid, apf, lidar, dbf = scenario.grid, scenario.apf, scenario.lidar, scenario.dbf
+    goal = np.asarray(scenario.goal, dtype=float)
+    x = np.asarray(scenario.start, dtype=float).copy()
+    rho0, delta = lidar.range, apf.step
+    tol = math.radians(dbf.parallel_tol_deg)
+    lam = scenario.method2.lambda_stagnation
+    lam = rho0 if lam is None else lam
+    window = scenario.stuck.window
+    min_progress = scenario.stuck.min_progress_fraction * window * delta
+    cos_reverse = math.cos(math.radians(scenario.stuck.reverse_deg))
+    heading = math.atan2(goal[1] - x[1], goal[0] - x[0])
+    rel_angles = lidar.relative_angles()
+    trail, prev_f_tot, hyp = [], None, None
+    for t in range(scenario.max_steps + 1):
+        if math.hypot(goal[0] - x[0], goal[1] - x[1]) <= delta:
+            break
+        trail.append(x)
+        angles = heading + rel_angles
+        ranges = reference_cast_rays(grid, x, angles, rho0)
+        hit = np.isfinite(ranges)
+        points = x + ranges[hit, None] * np.column_stack((np.cos(angles[hit]),
+                                                          np.sin(angles[hit])))
+        f_att = attractive_force(x, goal, apf.xi)
+        f_rep = repulsive_force(x, points, apf.eta, rho0)
+        f_tot = f_att + f_rep
+        norm = math.hypot(f_tot[0], f_tot[1])
+
+        method1_predicts(x, angles, ranges, goal, scenario.method1)            # Method I
+        if norm > 0.0:                                                         # Method II
+            _ = reference_cast_rays(grid, x, [math.atan2(f_tot[1], f_tot[0])], rho0)[0] < lam / 2
+
+        # Algorithm 1: hypothesis life, trigger, RA, a_t, L_t and the filter
+        rep_norm = math.hypot(f_rep[0], f_rep[1])
+        angle = angle_between(f_att, -f_rep) if rep_norm > 0.0 else float("nan")
+        if hyp is not None and ((dbf.recheck_parallel and not angle <= 2.0 * tol)
+                                or float(np.dot(x - hyp["x_lm"], hyp["u"])) > delta):
+            hyp = None
+        if hyp is None and rep_norm > 0.0 and angle <= tol and norm > 0.0:
+            hyp = _reference_hypothesis(grid, x, f_tot, points, goal, apf, lidar)
+        if hyp is not None:
+            hyp["ra"] |= sector_mask(hyp["aoi_x"], hyp["aoi_y"], x, heading, rho0, lidar.fov)
+            a_t = occupied_ratio(ranges)
+            l_t = float(np.count_nonzero(hyp["ra"])) / hyp["ra"].size
+            hyp["log_bel"] = bayes_update(*hyp["log_bel"], a_t, l_t)
+
+        # ground truth, then eq. 2
+        if norm == 0.0:
+            break
+        if prev_f_tot is not None and float(np.dot(f_tot, prev_f_tot)) < (
+                cos_reverse * norm * math.hypot(prev_f_tot[0], prev_f_tot[1])):
+            break
+        if t >= window and math.hypot(*(x - trail[t - window])) < min_progress:
+            break
+        nxt = x + delta * f_tot / norm
+        if not grid.contains(nxt) or grid.is_occupied(nxt):
+            break
+        heading = math.atan2(f_tot[1], f_tot[0])
+        x, prev_f_tot = nxt, f_tot
+    return len(trail)
+
+
+# =============================================================================================
+# The figures
+# =============================================================================================
+
+
+@dataclass
+class Figures:
+    """Every figure of one run (the JSON object's keys, plus a few details for the table)."""
+
+    scan_us: float
+    reference_scan_us: float
+    episode_ms: float
+    reference_episode_ms: float
+    drag_ms_median: float
+    drag_ms_p95: float
+    steps_per_s_1core: float
+    steps_per_s_2cores: float
+    first_call_s: float            # numba's cache empty: compilation included
+    first_call_warm_s: float       # numba's cache filled by the cold run
+    detail: dict
+
+    def to_json(self) -> dict:
+        """The object ``lmcore bench --json`` prints."""
+        keys = ("scan_us", "episode_ms", "drag_ms_median", "drag_ms_p95", "steps_per_s_1core",
+                "steps_per_s_2cores", "first_call_s", "reference_scan_us",
+                "reference_episode_ms", "first_call_warm_s")
+        return {k: float(getattr(self, k)) for k in keys}
+
+
+def _scenarios() -> dict:
+    return {name: load_scenario(path) for name, path in bundled_scenarios().items()}
+
+
+def _scan_poses(scenarios: dict) -> list:
+    """``(grid, position, heading)`` of every step of every bundled episode."""
+    poses = []
+    for sc in scenarios.values():
+        for rec in run_scenario(sc, keep_areas=False).records:
+            poses.append((sc.grid, rec.position, rec.heading))
+    return poses
+
+
+def time_scan(poses: list, reps: int, ref_reps: int) -> tuple[float, float]:
+    """Median microseconds of one scan, ours and the reference's, over the poses."""
+    lidar = Lidar()  # 181 rays, 180 deg, 5 m
+    out = np.empty(lidar.n_rays)
+    for grid, p, h in poses[:50]:
+        scan(grid, p, h, lidar, out)  # warm: compiled, caches filled
+    clock = time.perf_counter_ns
+    ours = np.empty(reps)
+    for k in range(reps):
+        grid, p, h = poses[k % len(poses)]
+        t0 = clock()
+        scan(grid, p, h, lidar, out)
+        ours[k] = clock() - t0
+    ref = np.empty(ref_reps)
+    stride = max(1, len(poses) // ref_reps)
+    for k in range(ref_reps):
+        grid, p, h = poses[(k * stride) % len(poses)]
+        t0 = clock()
+        reference_cast_rays(grid, p, lidar.angles(h), lidar.range)
+        ref[k] = clock() - t0
+    return float(np.median(ours)) / 1e3, float(np.median(ref)) / 1e3
+
+
+def time_episode(scenario, reps: int, ref_reps: int) -> tuple[float, float, int, int]:
+    """Median milliseconds of one episode, ours and the reference's, and their steps."""
+    run_scenario(scenario)  # warm
+    ours = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        steps = len(run_scenario(scenario).records)
+        ours.append(time.perf_counter() - t0)
+    ref = []
+    for _ in range(ref_reps):
+        t0 = time.perf_counter()
+        ref_steps = reference_episode(scenario)
+        ref.append(time.perf_counter() - t0)
+    return float(np.median(ours)) * 1e3, float(np.median(ref)) * 1e3, steps, ref_steps
+
+
+def time_drags(drags: int, name: str = CASE) -> tuple[float, float, dict]:
+    """Median and 95th percentile milliseconds of one drag of the wall in the explorer.
+
+    Each drag is a synthesised left press on the first obstacle, one motion and a release
+    0.3 m to the side (alternately left and right, so the scene stays alike), sent through
+    ``fig.canvas.callbacks.process``; the time runs from the press to the end of a
+    ``fig.canvas.draw()`` after the release (the explorer re-rasterises, re-simulates and
+    updates its artists on release). ``draw_idle`` is deferred to that one draw, as an
+    interactive canvas coalesces it; Agg's would draw at once, and the figure twice.
+    """
+    import matplotlib
+
+    if matplotlib.get_backend().lower() != "agg":
+        matplotlib.use("Agg", force=True)
+    from matplotlib.backend_bases import MouseEvent
+
+    from .widgets import Explorer
+
+    explorer = Explorer(name)
+    try:
+        fig, ax = explorer.fig, explorer.ax
+        canvas = fig.canvas
+        canvas.draw()  # aspect='equal': the axes box is final only after a draw
+
+        def send(kind, x, y):
+            px, py = ax.transData.transform((x, y))
+            canvas.callbacks.process(kind, MouseEvent(kind, canvas, px, py, button=1))
+
+        canvas.draw_idle = lambda *args, **kwargs: None  # deferred to canvas.draw() below
+
+        times, split = [], {"press_ms": [], "release_ms": [], "draw_ms": []}
+        for k in range(drags + 1):  # the first drag warms the caches; not counted
+            wall = explorer.scenario.obstacles[0]
+            cx, cy = (np.asarray(wall.min) + np.asarray(wall.max)) / 2.0
+            dx = 0.3 if k % 2 == 0 else -0.3
+            t0 = time.perf_counter()
+            send("button_press_event", cx, cy)
+            send("motion_notify_event", cx + dx / 2, cy)
+            t1 = time.perf_counter()
+            send("button_release_event", cx + dx, cy)
+            t2 = time.perf_counter()
+            canvas.draw()
+            t3 = time.perf_counter()
+            if explorer.scenario.obstacles[0] == wall:
+                raise RuntimeError(f"the drag did not move the wall: {explorer.message}")
+            if k > 0:
+                times.append(t3 - t0)
+                split["press_ms"].append(t1 - t0)
+                split["release_ms"].append(t2 - t1)
+                split["draw_ms"].append(t3 - t2)
+        detail = {k: float(np.median(v)) * 1e3 for k, v in split.items()}
+    finally:
+        vars(explorer.fig.canvas).pop("draw_idle", None)
+        explorer.close()
+    times = np.asarray(times) * 1e3
+    return float(np.median(times)), float(np.percentile(times, 95)), detail
+
+
+# -- batch over processes -----------------------------------------------------------------
+
+_WORKER_SCENARIOS: dict = {}
+
+
+def _worker_init() -> None:
+    """Load the bundled scenarios and run each once (numba's cache loaded, caches warm)."""
+    _WORKER_SCENARIOS.update(_scenarios())
+    for sc in _WORKER_SCENARIOS.values():
+        run_scenario(sc)
+
+
+def _worker_episode(name: str) -> int:
+    """One episode with all predictors observing; returns its simulated steps."""
+    return len(run_scenario(_WORKER_SCENARIOS[name]).records)
+
+
+def _worker_ready(_: int) -> int:
+    return os.getpid()
+
+
+def steps_per_second(processes: int, names: list[str]) -> float:
+    """Simulated steps per second over the episodes ``names``, on ``processes`` processes.
+
+    The workers are started (spawn) and warmed before the clock starts; episodes are
+    handed out one at a time, longest first, so the processes finish together.
+    """
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Pool(processes, initializer=_worker_init) as pool:
+        # wait until every worker has finished its initializer
+        pids = set()
+        while len(pids) < processes:
+            pids.update(pool.map(_worker_ready, range(4 * processes), chunksize=1))
+        t0 = time.perf_counter()
+        steps = sum(pool.imap_unordered(_worker_episode, names, chunksize=1))
+        elapsed = time.perf_counter() - t0
+    return steps / elapsed
+
+
+# -- first call in a fresh interpreter ----------------------------------------------------
+
+_FIRST_CALL = """
+import time
+t0 = time.perf_counter()
+from lmcore.experiment import run_scenario
+from lmcore.scenario import bundled_scenarios, load_scenario
+t1 = time.perf_counter()
+run_scenario(load_scenario(bundled_scenarios()["wall"]))
+t2 = time.perf_counter()
+print(t1 - t0, t2 - t1)
+"""
+
+
+def first_call(cache_dir) -> tuple[float, float, float]:
+    """Wall time in seconds of a fresh ``python -c`` that imports lmcore and runs the wall
+    episode, with ``NUMBA_CACHE_DIR=cache_dir``; also its import and episode parts."""
+    root = str(Path(__file__).resolve().parents[1])
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache_dir))
+    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    t0 = time.perf_counter()
+    done = subprocess.run([sys.executable, "-c", _FIRST_CALL], env=env, capture_output=True,
+                          text=True)
+    total = time.perf_counter() - t0
+    if done.returncode != 0:
+        raise RuntimeError(f"the first-call subprocess failed:\n{done.stderr}")
+    t_import, t_episode = map(float, done.stdout.split())
+    return total, t_import, t_episode
+
+
+# -- all together -------------------------------------------------------------------------
+
+
+def measure(quick: bool = False) -> Figures:
+    """Run every figure (``quick``: few repetitions, rough figures)."""
+    reps = dict(scan=2_000 if quick else 20_000, ref_scan=20 if quick else 200,
+                episode=3 if quick else 30, ref_episode=1 if quick else 3,
+                drags=3 if quick else 40, batch=1 if quick else 8, batch_runs=1 if quick else 3,
+                first=1 if quick else 3)
+    detail: dict = {}
+    _progress("[1/6] loading the bundled scenarios ...")
+    scenarios = _scenarios()
+
+    _progress("[2/6] timing scans ...")
+    poses = _scan_poses(scenarios)
+    scan_us, ref_scan_us = time_scan(poses, reps["scan"], reps["ref_scan"])
+
+    _progress(f"[3/6] timing the {CASE} episode ...")
+    episode_ms, ref_episode_ms, steps, ref_steps = time_episode(
+        scenarios[CASE], reps["episode"], reps["ref_episode"])
+    detail.update(episode_steps=steps, reference_episode_steps=ref_steps)
+
+    _progress("[4/6] timing drags in the explorer ...")
+    drag_median, drag_p95, drag_detail = time_drags(reps["drags"])
+    detail.update(drag_detail)
+
+    _progress("[5/6] timing the batch on 1 and 2 processes ...")
+    lengths = {name: len(run_scenario(sc, keep_areas=False).records)
+               for name, sc in scenarios.items()}
+    names = sorted(lengths, key=lengths.get, reverse=True) * reps["batch"]
+    ones, twos = [], []
+    for _ in range(reps["batch_runs"]):  # alternated, so a busy spell hits both alike
+        ones.append(steps_per_second(1, names))
+        twos.append(steps_per_second(2, names))
+    one, two = float(np.median(ones)), float(np.median(twos))
+    detail.update(batch_steps=sum(lengths[n] for n in names), scaling=two / one)
+
+    _progress("[6/6] timing first calls in fresh interpreters ...")
+    cold, warm = [], []
+    for _ in range(reps["first"]):
+        with tempfile.TemporaryDirectory(prefix="lmcore-numba-") as cache:
+            cold.append(first_call(cache))  # empty cache: numba compiles and writes it
+            warm.append(first_call(cache))  # filled cache: numba loads
+    cold_total = float(np.median([c[0] for c in cold]))
+    warm_total = float(np.median([w[0] for w in warm]))
+    detail.update(first_import_cold_s=float(np.median([c[1] for c in cold])),
+                  first_episode_cold_s=float(np.median([c[2] for c in cold])),
+                  first_import_warm_s=float(np.median([w[1] for w in warm])),
+                  first_episode_warm_s=float(np.median([w[2] for w in warm])))
+
+    return Figures(scan_us=scan_us, reference_scan_us=ref_scan_us, episode_ms=episode_ms,
+                   reference_episode_ms=ref_episode_ms, drag_ms_median=drag_median,
+                   drag_ms_p95=drag_p95, steps_per_s_1core=one, steps_per_s_2cores=two,
+                   first_call_s=cold_total, first_call_warm_s=warm_total, detail=detail)
+
+
+def _met(key: str, value: float, one_core: float) -> str:
+    op, target, _ = TARGETS[key]
+    if key == "steps_per_s_2cores":
+        value = value / one_core
+    ok = value <= target if op == "<=" else value >= target
+    return "yes" if ok else "NO"
+
+
+def format_table(f: Figures) -> str:
+    """The figures as a plain-text table: ours, the reference, the ratio, the target."""
+    d = f.detail
+    rows = [("figure", "ours", "reference", "speed-up", "target", "met")]
+
+    def target(key):
+        op, value, unit = TARGETS[key]
+        return f"{op} {value:g} {unit}"
+
+    rows.append(("scan (us)", f"{f.scan_us:.1f}", f"{f.reference_scan_us:.0f}",
+                 f"{f.reference_scan_us / f.scan_us:.0f} x", target("scan_us"),
+                 _met("scan_us", f.scan_us, 0)))
+    rows.append((f"{CASE} episode (ms)", f"{f.episode_ms:.1f}", f"{f.reference_episode_ms:.0f}",
+                 f"{f.reference_episode_ms / f.episode_ms:.0f} x", target("episode_ms"),
+                 _met("episode_ms", f.episode_ms, 0)))
+    rows.append(("drag, median (ms)", f"{f.drag_ms_median:.1f}", "", "",
+                 target("drag_ms_median"), _met("drag_ms_median", f.drag_ms_median, 0)))
+    rows.append(("drag, p95 (ms)", f"{f.drag_ms_p95:.1f}", "", "", target("drag_ms_p95"),
+                 _met("drag_ms_p95", f.drag_ms_p95, 0)))
+    rows.append(("batch, 1 core (steps/s)", f"{f.steps_per_s_1core:,.0f}", "", "",
+                 target("steps_per_s_1core"),
+                 _met("steps_per_s_1core", f.steps_per_s_1core, 0)))
+    rows.append(("batch, 2 cores (steps/s)", f"{f.steps_per_s_2cores:,.0f}", "",
+                 f"{d['scaling']:.2f} x 1 core", target("steps_per_s_2cores"),
+                 _met("steps_per_s_2cores", f.steps_per_s_2cores, f.steps_per_s_1core)))
+    rows.append(("first call, cold cache (s)", f"{f.first_call_s:.2f}", "", "",
+                 target("first_call_s"), _met("first_call_s", f.first_call_s, 0)))
+    rows.append(("first call, warm cache (s)", f"{f.first_call_warm_s:.2f}", "", "", "", ""))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    lines = ["  ".join(v.rjust(w) if i in (1, 2, 3) else v.ljust(w)
+                       for i, (v, w) in enumerate(zip(r, widths))).rstrip() for r in rows]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    lines.append("")
+    lines.append(f"episode: {d['episode_steps']} steps (reference: {d['reference_episode_steps']}"
+                 f" steps); batch: {d['batch_steps']} steps per run")
+    lines.append(f"drag split (median ms): press + motion {d['press_ms']:.1f}, release "
+                 f"(re-rasterise, re-simulate, update artists) {d['release_ms']:.1f}, "
+                 f"draw {d['draw_ms']:.1f}")
+    lines.append(f"first call, cold: import {d['first_import_cold_s']:.2f} s + episode "
+                 f"{d['first_episode_cold_s']:.2f} s; warm: import {d['first_import_warm_s']:.2f}"
+                 f" s + episode {d['first_episode_warm_s']:.2f} s")
+    return "\n".join(lines)
+
+
+def main(json_output: bool = False, quick: bool = False) -> int:
+    """``lmcore bench``: measure, then print the table (or one JSON object); exit code 0."""
+    figures = measure(quick=quick)
+    if json_output:
+        print(json.dumps(figures.to_json()))
+    else:
+        print(format_table(figures))
+        if quick:
+            print("(--quick: few repetitions, the figures are rough)")
+    return 0

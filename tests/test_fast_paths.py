@@ -1,0 +1,332 @@
+"""Every compiled fast path against the readable NumPy version it accelerates.
+
+The fast paths do the same arithmetic in the same order, so they agree to the bit (not just
+to a tolerance): the episodes must stay the same step for step (the notebooks' committed
+outputs depend on them). The last tests run whole bundled episodes twice, once with every
+fast path swapped for its reference, and compare every record.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+import math
+
+from hypothesis import given, settings, strategies as st
+import numpy as np
+import pytest
+
+from lmcore import baselines, dbf, forces, simulator
+from lmcore.baselines import _method1_predicts_fast, method1_predicts
+from lmcore.config import Method1Params
+from lmcore.dbf import (AreaRaster, _aoi_mask_fast, _force_along_kernel,
+                        _project_local_minimum_fast, _recognize_fast, aoi_mask, force_along,
+                        group_a_points, project_local_minimum, sector_mask)
+from lmcore.experiment import default_predictors
+from lmcore.forces import attractive_force, repulsive_force, total_force
+from lmcore.sensor import _hit_points_fast, hit_points
+from lmcore.simulator import _blocked, simulate
+from lmcore.world import Rectangle, empty_grid, rasterize
+
+# coordinates on a 0.1 mm lattice: distances are 0 or >= 1e-4 m (the reference overflows
+# in 1/d**3 at subnormal distances, a case the simulator never meets)
+finite = st.floats(-20.0, 20.0, allow_nan=False, allow_infinity=False).map(
+    lambda v: round(v, 4))
+point = st.tuples(finite, finite).map(np.array)
+
+
+def points_strategy(max_size=60):
+    return st.lists(st.tuples(finite, finite), min_size=0, max_size=max_size).map(
+        lambda p: np.array(p, dtype=float).reshape(-1, 2))
+
+
+def same(a, b) -> bool:
+    """Equal to the bit, nan equal to nan."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    return a.shape == b.shape and bool(np.all((a == b) | (np.isnan(a) & np.isnan(b))))
+
+
+# ------------------------------------------------------------------------- S(t)
+@settings(max_examples=200, deadline=None)
+@given(position=point, heading=st.floats(-20.0, 20.0), n=st.integers(1, 400),
+       seed=st.integers(0, 100_000), hit_fraction=st.floats(0.0, 1.0))
+def test_hit_points_kernel_is_the_reference(position, heading, n, seed, hit_fraction):
+    rng = np.random.default_rng(seed)
+    angles = heading + np.linspace(-math.pi / 2, math.pi / 2, n)
+    ranges = rng.uniform(0.0, 8.0, n)
+    ranges[rng.random(n) >= hit_fraction] = np.inf
+    got = _hit_points_fast(position, angles, ranges)
+    expected = hit_points(position, angles, ranges)
+    assert got.shape == expected.shape and same(got, expected)
+
+
+# ------------------------------------------------------------------------- eq. 1
+@settings(max_examples=300, deadline=None)
+@given(position=point, points=points_strategy(), eta=st.floats(0.01, 100.0),
+       rho0=st.floats(0.5, 10.0))
+def test_repulsive_force_kernel_is_the_reference(position, points, eta, rho0):
+    assert same(_f_rep(position, points, eta, rho0), repulsive_force(position, points, eta, rho0))
+
+
+def _f_rep(position, points, eta, rho0):
+    """F_rep through the kernel (total_force's second result)."""
+    return total_force(position, [0.0, 0.0], points, 1.0, eta, rho0)[1]
+
+
+def test_repulsive_force_kernel_edge_cases():
+    # a point on the robot (d = 0) and one at exactly rho0 contribute nothing, as in the
+    # reference; lists and an empty set work too
+    x = np.array([1.0, 2.0])
+    pts = np.array([[1.0, 2.0], [4.0, 2.0], [1.5, 2.0]])
+    assert same(_f_rep(x, pts, 2.0, 3.0), repulsive_force(x, pts, 2.0, 3.0))
+    assert same(_f_rep([0, 0], [[1, 0]], 1.0, 2.0), [-0.5, 0.0])
+    assert same(_f_rep(x, np.zeros((0, 2)), 1.0, 2.0), [0.0, 0.0])
+
+
+@settings(max_examples=200, deadline=None)
+@given(position=point, goal=point, points=points_strategy(), xi=st.floats(0.01, 10.0),
+       eta=st.floats(0.01, 100.0), rho0=st.floats(0.5, 10.0))
+def test_total_force_is_the_readable_sum(position, goal, points, xi, eta, rho0):
+    f_att, f_rep, f_tot = total_force(position, goal, points, xi, eta, rho0)
+    ref_att = attractive_force(position, goal, xi)
+    ref_rep = repulsive_force(position, points, eta, rho0)
+    assert same(f_att, ref_att) and same(f_rep, ref_rep) and same(f_tot, ref_att + ref_rep)
+
+
+# ------------------------------------------------------------------------- X_lm
+def _ray_case(angle, spread, n, rng_seed):
+    """A wall-like cloud of points ahead of the robot along ``u``."""
+    rng = np.random.default_rng(rng_seed)
+    u = np.array([math.cos(angle), math.sin(angle)])
+    normal = np.array([-u[1], u[0]])
+    ahead = rng.uniform(2.0, 6.0)
+    offsets = rng.uniform(-spread, spread, n)
+    points = ahead * u + offsets[:, None] * normal + rng.normal(0, 0.05, (n, 2))
+    goal = 15.0 * u + rng.normal(0, 1.0, 2)
+    return u, points, goal
+
+
+@settings(max_examples=150, deadline=None)
+@given(angle=st.floats(-math.pi, math.pi), spread=st.floats(0.1, 6.0),
+       n=st.integers(0, 120), seed=st.integers(0, 10_000), eta=st.floats(0.1, 100.0),
+       s_max=st.floats(0.05, 8.0), step=st.sampled_from([0.05, 0.1, 0.2]))
+def test_project_local_minimum_kernel_is_the_reference(angle, spread, n, seed, eta, s_max,
+                                                       step):
+    u, points, goal = _ray_case(angle, spread, n, seed)
+    x_t0 = np.array([0.3, -0.2])
+    args = (x_t0, u, goal, points, 1.0, eta, 8.0, step, s_max)
+    expected = project_local_minimum(*args)
+    got = _project_local_minimum_fast(*args)
+    assert (got is None) == (expected is None)
+    if expected is not None:
+        assert got == expected  # to the bit
+
+
+@settings(max_examples=150, deadline=None)
+@given(s=st.floats(0.0, 8.0), angle=st.floats(-math.pi, math.pi), seed=st.integers(0, 1000))
+def test_force_along_kernel_is_the_reference(s, angle, seed):
+    u, points, goal = _ray_case(angle, 3.0, 50, seed)
+    x_t0 = np.array([1.0, 2.0])
+    expected = force_along(s, x_t0, u, goal, points, 1.0, 20.0, 5.0)
+    got = _force_along_kernel(s, 1.0, 2.0, u[0], u[1], goal[0], goal[1], points, 1.0, 20.0,
+                              5.0)
+    assert got == expected
+
+
+def test_project_local_minimum_kernel_on_a_symmetric_wall():
+    # the wall case's geometry: a row of points 4 m ahead, the goal behind it
+    xs = np.linspace(-5.0, 5.0, 101)
+    points = np.column_stack((xs, np.full_like(xs, 4.0)))
+    args = (np.zeros(2), np.array([0.0, 1.0]), np.array([0.0, 10.0]), points, 1.0, 5.0, 8.0,
+            0.1, 4.0)
+    s_lm = _project_local_minimum_fast(*args)
+    assert s_lm is not None and s_lm == project_local_minimum(*args)
+
+
+# ------------------------------------------------------------------------- areas
+fov_strategy = st.sampled_from([math.pi, 2.0 * math.pi, math.radians(270.0),
+                                math.radians(60.0)])
+
+
+@settings(max_examples=60, deadline=None)
+@given(x0=finite, y0=finite, angle=st.floats(-math.pi, math.pi), s_lm=st.floats(0.0, 6.0),
+       rho0=st.floats(0.5, 5.0), fov=fov_strategy, step=st.sampled_from([0.1, 0.25, 0.5]))
+def test_aoi_kernel_is_the_union_of_sector_masks(x0, y0, angle, s_lm, rho0, fov, step):
+    x_t0 = np.array([x0, y0])
+    u = np.array([math.cos(angle), math.sin(angle)])
+    group_a = group_a_points(x_t0, u, s_lm, step)
+    x_lm = x_t0 + s_lm * u
+    lo, hi = np.minimum(x_t0, x_lm) - rho0, np.maximum(x_t0, x_lm) + rho0
+    raster = AreaRaster.covering(lo[0], lo[1], hi[0], hi[1], 0.1)
+    xs, ys = raster.centers()
+    heading = math.atan2(u[1], u[0])
+    expected = aoi_mask(xs, ys, group_a, heading, rho0, fov)
+    np.testing.assert_array_equal(_aoi_mask_fast(xs, ys, group_a, heading, rho0, fov),
+                                  expected)
+    assert expected.any()
+
+
+def test_aoi_mask_is_the_loop_of_algorithm_1():
+    # two sensing positions 1 m apart along +x, 180 deg, rho0 = 1: the union of two half discs
+    xs, ys = AreaRaster.covering(-1.5, -1.5, 2.5, 1.5, 0.05).centers()
+    group_a = np.array([[0.0, 0.0], [1.0, 0.0]])
+    expected = (sector_mask(xs, ys, group_a[0], 0.0, 1.0, math.pi)
+                | sector_mask(xs, ys, group_a[1], 0.0, 1.0, math.pi))
+    np.testing.assert_array_equal(aoi_mask(xs, ys, group_a, 0.0, 1.0, math.pi), expected)
+
+
+def _hypothesis_over(xs, ys, aoi):
+    idx = np.flatnonzero(aoi)
+    return dbf.Hypothesis(
+        t0=0, x_t0=np.zeros(2), u=np.array([1.0, 0.0]), s_lm=1.0, x_lm=np.array([1.0, 0.0]),
+        group_a=np.zeros((1, 2)), bel_t0=1.0, raster=None, aoi=aoi,
+        ra=np.zeros(aoi.shape, dtype=bool), points_t0=np.zeros((0, 2)),
+        _aoi_x=xs.ravel()[idx], _aoi_y=ys.ravel()[idx], _aoi_idx=idx,
+        _ra_flat=np.zeros(idx.size, dtype=bool), _unseen=np.arange(idx.size),
+        _n_unseen=idx.size)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 10_000), steps=st.integers(1, 12), fov=fov_strategy,
+       occlusion=st.booleans())
+def test_incremental_recognized_area_is_the_union_of_sector_masks(seed, steps, fov, occlusion):
+    # RA after each step = the union of sector_mask over the AOI cells of every pose so far
+    rng = np.random.default_rng(seed)
+    xs, ys = AreaRaster.covering(-4.0, -4.0, 4.0, 4.0, 0.1).centers()
+    aoi = (xs**2 + ys**2 <= 9.0) & (ys > -1.0)
+    hyp = _hypothesis_over(xs, ys, aoi)
+    rho0 = 2.5
+    ray_angles = np.linspace(-fov / 2, fov / 2, 37) if fov < 2 * math.pi else np.linspace(
+        -math.pi, math.pi, 37, endpoint=False)
+    ra_ref = np.zeros(hyp._aoi_idx.size, dtype=bool)
+    for _ in range(steps):
+        position = rng.uniform(-3.0, 3.0, 2)
+        heading = float(rng.uniform(-math.pi, math.pi))
+        clip = ((rng.uniform(0.3, 4.0, 37), heading + ray_angles) if occlusion
+                else (None, None))
+        ra_ref |= sector_mask(hyp._aoi_x, hyp._aoi_y, position, heading, rho0, fov, *clip)
+        _recognize_fast(hyp, position, heading, rho0, fov, *clip)
+        np.testing.assert_array_equal(hyp._ra_flat, ra_ref)
+        assert hyp._n_unseen == np.count_nonzero(~ra_ref)
+        full = np.zeros(aoi.shape, dtype=bool)
+        full.ravel()[hyp._aoi_idx] = ra_ref
+        np.testing.assert_array_equal(hyp.ra, full)
+        assert set(hyp._unseen[:hyp._n_unseen]) == set(np.flatnonzero(~ra_ref))
+
+
+# ------------------------------------------------------------------------- Method I
+@settings(max_examples=300, deadline=None)
+@given(seed=st.integers(0, 100_000), n=st.integers(1, 400),
+       heading=st.floats(-10.0, 10.0), fov_deg=st.floats(1.0, 360.0),
+       beta_deg=st.floats(0.5, 180.0), w_pass=st.floats(0.05, 3.0),
+       hit_fraction=st.floats(0.0, 1.0))
+def test_method1_kernel_is_the_reference(seed, n, heading, fov_deg, beta_deg, w_pass,
+                                         hit_fraction):
+    rng = np.random.default_rng(seed)
+    fov = math.radians(fov_deg)
+    angles = heading + (np.linspace(-fov / 2, fov / 2, n) if n > 1 else np.zeros(1))
+    ranges = rng.uniform(0.05, 6.0, n)
+    ranges[rng.random(n) >= hit_fraction] = np.inf
+    position, goal = rng.uniform(-5, 5, 2), rng.uniform(-5, 5, 2)
+    params = Method1Params(beta_deg=beta_deg, w_pass=w_pass)
+    expected = method1_predicts(position, angles, ranges, goal, params)
+    got = _method1_predicts_fast(position, angles, ranges, goal, params)
+    assert got[0] == expected[0] and same(got[1], expected[1])
+
+
+# ------------------------------------------------------------------------- the simulator
+@settings(max_examples=300, deadline=None)
+@given(x=st.floats(-0.2, 2.2), y=st.floats(-0.2, 1.2))
+def test_blocked_is_contains_and_is_occupied(x, y):
+    grid = rasterize(empty_grid(2.0, 1.0, 0.05), [Rectangle((0.5, 0.25), (1.0, 0.5))])
+    p = np.array([x, y])
+    expected = ("out_of_bounds" if not grid.contains(p)
+                else "collision" if grid.is_occupied(p) else None)
+    assert _blocked(grid, p) == expected
+
+
+def test_blocked_on_cell_edges():
+    # cell boundaries are multiples of 0.05: the edges of the map and of the block
+    grid = rasterize(empty_grid(2.0, 1.0, 0.05), [Rectangle((0.5, 0.25), (1.0, 0.5))])
+    for x in np.arange(-0.05, 2.1, 0.05):
+        for y in np.arange(-0.05, 1.1, 0.05):
+            p = np.array([x, y])
+            expected = ("out_of_bounds" if not grid.contains(p)
+                        else "collision" if grid.is_occupied(p) else None)
+            assert _blocked(grid, p) == expected
+
+
+# ------------------------------------------------------------------------- whole episodes
+def _reference_total_force(position, goal, points, xi, eta, rho0):
+    f_att = attractive_force(position, goal, xi)
+    f_rep = repulsive_force(position, points, eta, rho0)
+    return f_att, f_rep, f_att + f_rep
+
+
+def _reference_recognize(hyp, position, heading, rho0, fov, ranges=None, ray_angles=None):
+    hyp._ra_flat |= sector_mask(hyp._aoi_x, hyp._aoi_y, position, heading, rho0, fov, ranges,
+                                ray_angles)
+    hyp.ra.ravel()[hyp._aoi_idx] = hyp._ra_flat
+    hyp._n_unseen = int(np.count_nonzero(~hyp._ra_flat))
+
+
+def _with_readable_references(monkeypatch):
+    monkeypatch.setattr(simulator, "_hit_points_fast", hit_points)
+    monkeypatch.setattr(simulator, "total_force", _reference_total_force)
+    monkeypatch.setattr(dbf, "_project_local_minimum_fast", project_local_minimum)
+    monkeypatch.setattr(dbf, "_aoi_mask_fast", aoi_mask)
+    monkeypatch.setattr(dbf, "_recognize_fast", _reference_recognize)
+    monkeypatch.setattr(baselines, "_method1_predicts_fast", method1_predicts)
+
+
+def _run(scenario, occlusion=False):
+    preds = default_predictors(scenario)
+    if occlusion:
+        preds["dbf"] = dbf.DbfPredictor(replace(scenario.dbf, occlusion=True))
+    return simulate(scenario.grid, scenario.start, scenario.goal, apf=scenario.apf,
+                    lidar=scenario.lidar, predictors=preds, max_steps=scenario.max_steps,
+                    stuck=scenario.stuck)
+
+
+def _assert_same_episode(a, b):
+    assert (a.outcome, a.steps, a.stuck_step, a.stuck_reason) == (
+        b.outcome, b.steps, b.stuck_step, b.stuck_reason)
+    assert same(a.positions(), b.positions())
+    for ra, rb in zip(a.records, b.records, strict=True):
+        assert same(ra.ranges, rb.ranges) and same(ra.f_tot, rb.f_tot)
+        assert same(ra.f_att, rb.f_att) and same(ra.f_rep, rb.f_rep)
+    for name in a.predictors:
+        pa, pb = a.predictors[name], b.predictors[name]
+        assert (pa.alarm is None) == (pb.alarm is None)
+        if pa.alarm is not None:
+            assert pa.alarm.step == pb.alarm.step and pa.alarm.message == pb.alarm.message
+        for x, y in zip(pa.records, pb.records, strict=True):
+            for key, value in vars(x).items():
+                other = getattr(y, key)
+                if isinstance(value, np.ndarray) or isinstance(other, np.ndarray):
+                    assert (value is None) == (other is None) and (
+                        value is None or np.array_equal(value, other)), (name, key)
+                elif isinstance(value, float):
+                    assert same(value, other), (name, key, x.t)
+                else:
+                    assert value == other, (name, key, x.t)
+    for ha, hb in zip(a.predictors["dbf"].hypotheses, b.predictors["dbf"].hypotheses,
+                      strict=True):
+        assert ha.t0 == hb.t0 and ha.s_lm == hb.s_lm
+        np.testing.assert_array_equal(ha.aoi, hb.aoi)
+        np.testing.assert_array_equal(ha.ra, hb.ra)
+
+
+@pytest.mark.parametrize("name", ["wall", "hallway", "u_trap", "office", "side_opening",
+                                  "open_field"])
+def test_bundled_episode_is_the_same_with_the_readable_references(name, bundled, monkeypatch):
+    scenario, _ = bundled(name)
+    fast = _run(scenario)
+    _with_readable_references(monkeypatch)
+    _assert_same_episode(fast, _run(scenario))
+
+
+def test_occlusion_episode_is_the_same_with_the_readable_references(bundled, monkeypatch):
+    scenario, _ = bundled("u_trap")
+    fast = _run(scenario, occlusion=True)
+    _with_readable_references(monkeypatch)
+    _assert_same_episode(fast, _run(scenario, occlusion=True))
