@@ -447,6 +447,12 @@ class OccupancyGrid:
             return int(row), int(col)
         return row, col
 
+    def _locate(self, xy):
+        """``(row, col, inside)``: the cell of each point and whether it is on the map."""
+        row, col = self.cell_of(xy)
+        rows, cols = self.shape
+        return row, col, (row >= 0) & (row < rows) & (col >= 0) & (col < cols)
+
     def contains(self, xy):
         """Whether each point lies inside the map rectangle (lower/left edges in, upper/right out).
 
@@ -459,9 +465,7 @@ class OccupancyGrid:
         -------
         bool or ndarray of bool, shape (...)
         """
-        row, col = self.cell_of(xy)
-        rows, cols = self.shape
-        inside = (row >= 0) & (row < rows) & (col >= 0) & (col < cols)
+        _, _, inside = self._locate(xy)
         return bool(inside) if np.ndim(inside) == 0 else inside
 
     def is_occupied(self, xy):
@@ -476,9 +480,7 @@ class OccupancyGrid:
         -------
         bool or ndarray of bool, shape (...)
         """
-        row, col = self.cell_of(xy)
-        rows, cols = self.shape
-        inside = (row >= 0) & (row < rows) & (col >= 0) & (col < cols)
+        row, col, inside = self._locate(xy)
         if np.ndim(inside) == 0:
             return bool(inside) and bool(self.occupied[row, col])
         result = np.zeros(np.shape(inside), dtype=bool)
