@@ -21,6 +21,7 @@ __all__ = [
     "draw_forces",
     "force_arrow_data",
     "area_image",
+    "aoi_edge",
     "draw_areas",
     "draw_hypothesis",
     "draw_belief",
@@ -197,7 +198,8 @@ def draw_forces(ax, record, length: float = 2.0):
                      width=0.006, zorder=7)
 
 
-def area_image(hypothesis, ra: np.ndarray | None = None) -> np.ndarray:
+def area_image(hypothesis, ra: np.ndarray | None = None, outline: str | None = None,
+               outline_mask: np.ndarray | None = None) -> np.ndarray:
     """RGBA image of the areas on the hypothesis raster: RA in cyan, UA in olive.
 
     Parameters
@@ -206,6 +208,12 @@ def area_image(hypothesis, ra: np.ndarray | None = None) -> np.ndarray:
     ra : numpy.ndarray of bool, optional
         ``RA ∩ AOI`` to show (a :class:`~lmcore.dbf.DbfRecord` snapshot); default the
         hypothesis' current one.
+    outline : str, optional
+        A colour: the AOI's edge cells (:func:`aoi_edge`) are painted in it, opaque. One
+        image instead of an image and a contour: the widgets redraw it at every drop.
+    outline_mask : numpy.ndarray of bool, optional
+        ``aoi_edge(hypothesis.aoi)``, when the caller keeps it (the AOI of a hypothesis is
+        fixed).
 
     Returns
     -------
@@ -216,7 +224,28 @@ def area_image(hypothesis, ra: np.ndarray | None = None) -> np.ndarray:
     img = np.zeros(hypothesis.aoi.shape + (4,))
     img[ra & hypothesis.aoi] = _rgba(COLORS["ra"], 0.35)
     img[ua] = _rgba(COLORS["ua"], 0.45)
+    if outline is not None:
+        edge = aoi_edge(hypothesis.aoi) if outline_mask is None else outline_mask
+        img[edge] = _rgba(outline, 1.0)
     return img
+
+
+def aoi_edge(aoi: np.ndarray) -> np.ndarray:
+    """The cells of ``aoi`` with a 4-neighbour outside it (or on the raster's border).
+
+    Parameters
+    ----------
+    aoi : numpy.ndarray of bool, shape (ny, nx)
+
+    Returns
+    -------
+    numpy.ndarray of bool, the same shape: the AOI's outline, one cell wide.
+    """
+    aoi = np.asarray(aoi, dtype=bool)
+    inner = np.zeros_like(aoi)
+    inner[1:-1, 1:-1] = (aoi[1:-1, 1:-1] & aoi[:-2, 1:-1] & aoi[2:, 1:-1]
+                         & aoi[1:-1, :-2] & aoi[1:-1, 2:])
+    return aoi & ~inner
 
 
 def _rgba(color: str, alpha: float) -> tuple:

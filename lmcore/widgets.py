@@ -20,13 +20,17 @@ few habits, each learnt the hard way (``design/notebooks.md``):
   or off the map, a scenario file that does not load) is refused with a message, and the
   widget keeps its last valid scene;
 * the simulation re-runs when a drag ends, never on every mouse move: during the drag only the
-  dragged artist moves (blitted when the canvas can).
+  dragged artist moves (blitted when the canvas can);
+* the Explorer answers a drop with a blit too (:class:`FigureBlitter`): the axes' ticks and
+  labels and the figure legend are drawn once and kept as pixels, the scene, the step and
+  the belief are drawn over them; code run from a cell still asks for a full draw.
 
 This module is imported by notebooks and tests only; nothing in the core imports it.
 """
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass, replace
 import functools
 import html
@@ -36,14 +40,17 @@ from typing import Callable
 
 import ipywidgets as widgets
 from matplotlib import transforms as mtransforms
+from matplotlib.colors import to_rgba
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 import matplotlib.pyplot as plt
+from matplotlib.text import Text
 import numpy as np
 
 from .experiment import METHODS, run_scenario
 from .plotting import (
     COLORS,
+    aoi_edge,
     area_image,
     draw_belief,
     draw_forces,
@@ -68,6 +75,7 @@ from .world import Circle, Polygon, Rectangle, Segment
 __all__ = [
     "DragTarget",
     "DragController",
+    "FigureBlitter",
     "Refused",
     "translate_obstacle",
     "obstacle_distance",
@@ -205,6 +213,10 @@ class DragController:
     blit : bool
         Blit the dragged artist during motion (when the canvas supports it) instead of
         redrawing the whole figure.
+    frame : FigureBlitter, optional
+        The figure's blitter, when it has one: the background under the dragged artist is
+        then made from its saved fixed parts and the other changing artists of the axes
+        (a few milliseconds), not from a draw of the axes or the figure.
 
     Notes
     -----
@@ -214,9 +226,10 @@ class DragController:
     """
 
     def __init__(self, ax, on_drop, on_error=None, tolerance_px: float = 8.0,
-                 snap: float = 0.01, blit: bool = True):
+                 snap: float = 0.01, blit: bool = True, frame: FigureBlitter | None = None):
         self.ax = ax
         self.canvas = ax.figure.canvas
+        self.frame = frame
         self.on_drop = on_drop
         self.on_error = on_error
         self.tolerance_px = float(tolerance_px)
@@ -225,6 +238,7 @@ class DragController:
         self.targets: list[DragTarget] = []
         self.active: DragTarget | None = None  # the lock: the target being dragged
         self._press_xy: tuple[float, float] | None = None
+        self._was_animated = False  # the dragged artist's own setting, given back on release
         self._background = None
         self._frame_is_ours = False  # the canvas' buffer holds its own last full draw
         self._cids = [
@@ -298,10 +312,16 @@ class DragController:
         if target is None:
             return
         self.active, self._press_xy = target, (x, y)
+        self._was_animated = target.artist.get_animated()
         if self.blit and self._can_blit():
-            self._capture_background(target.artist)
-            self.ax.draw_artist(target.artist)
-            self.canvas.blit(self._blit_box())
+            if self.frame is not None:
+                # nothing to show yet (the artist has not moved): ipympl would encode and
+                # send a frame for nothing, the first motion paints the artist
+                self._frame_background(target.artist)
+            else:
+                self._capture_background(target.artist)
+                self.ax.draw_artist(target.artist)
+                self.canvas.blit(self._blit_box())
 
     def _can_blit(self) -> bool:
         """Whether the canvas keeps a pixel buffer to copy from and paint into (Agg does).
@@ -335,10 +355,19 @@ class DragController:
             return
         self._background = self.canvas.copy_from_bbox(self._blit_box())
 
+    def _frame_background(self, artist) -> None:
+        """The background from the figure's blitter: its fixed parts, and the axes' other
+        changing artists drawn over them. When its saved copy is out of date, a blit
+        first (which refits a moved time axis) or else a full draw (the first press,
+        after a zoom), whose draw_event handler saves a new copy."""
+        if not self.frame.valid() and not self.frame.blit():
+            self.canvas.draw()
+        self._background = self.frame.axes_background(self.ax, exclude=artist)
+
     def _blit_box(self):
         """The axes box and a few pixels around it: clipping and the region copy round
         differently, and an edge line would leave a sliver outside an exact box."""
-        return self.ax.bbox.padded(3)
+        return _blit_box(self.ax)
 
     def on_motion(self, event) -> None:
         """Move the dragged artist with the mouse (nothing else is recomputed)."""
@@ -371,9 +400,281 @@ class DragController:
         """Release the lock and put the artist back (the owner redraws it if accepted)."""
         if self.active is not None:
             artist = self.active.artist
-            artist.set_animated(False)
+            artist.set_animated(self._was_animated)
             artist.set_transform(self.ax.transData)
         self.active, self._press_xy, self._background = None, None, None
+
+
+# ---------------------------------------------------------------------------------------------
+# Blitting a whole figure: the fixed parts drawn once, the changing artists over them
+# ---------------------------------------------------------------------------------------------
+
+
+def _blit_box(ax):
+    """The axes box and a few pixels around it (where the spines' line width reaches)."""
+    return ax.bbox.padded(3)
+
+
+class FigureBlitter:
+    """Redraw only what changes in a figure, over a saved picture of its fixed parts.
+
+    matplotlib's blitting recipe, applied to every axes of a lab. The *fixed* parts are the
+    figure (background, legends) and, per axes, its background patch and its x and y axis:
+    ticks, tick labels, axis labels, the text that makes a full draw slow. Every other
+    child of the axes (data artists, spines, titles) *changes*: it is marked animated, so a
+    full draw leaves it out; the ``draw_event`` handler then saves a copy of the fixed
+    parts and draws the changing artists on top, so a full draw still shows everything.
+    :meth:`blit` puts the copy back and draws the changing artists only, per axes in the
+    order of a full draw (``zorder``): the same picture, for a fraction of the cost.
+
+    Text is what costs most to draw (every glyph is rendered in Python): a text outside the
+    axes (a title) that reads and sits as it did is put back from a small pixel cache
+    instead of being drawn again.
+
+    The copy is valid while the canvas size, the dpi, the axes' boxes and their view limits
+    are those it was saved with. When only the limits of an axis listed in ``refit`` moved,
+    :meth:`blit` redraws that axis into the copy (its ticks and labels, a few
+    milliseconds); after any other change it does nothing and returns False, and the
+    caller asks for a full draw (which saves a new copy).
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+    axes : list of matplotlib.axes.Axes
+        The axes whose artists change (all axes of the figure with data).
+    refit : list of matplotlib.axis.Axis, optional
+        Axes' axes (``ax.xaxis``) whose limits change often, e.g. the belief's time axis
+        that follows the episode's length. Only a bottom x axis or a left y axis, ticks
+        pointing out, no grid, the axes' colour the figure's (else a full draw).
+
+    Notes
+    -----
+    Call :meth:`sync` after making new artists and before the figure is drawn: an artist
+    made after the last sync is drawn by a full draw as a fixed part, and the copy saved
+    then is thrown away (the next :meth:`blit` falls back to a full draw).
+    ``savefig`` draws animated artists itself (matplotlib does, while saving), so files and
+    snapshots are complete. In ipympl ``canvas.supports_blit`` is False, yet
+    ``restore_region`` / ``draw`` / ``canvas.blit`` work and send the changed pixels.
+    """
+
+    def __init__(self, fig, axes, refit=()):
+        self.fig = fig
+        self.canvas = fig.canvas
+        self.axes = list(axes)
+        self.refit = list(refit)
+        self._background = None  # the whole figure's fixed parts
+        self._boxes: dict = {}    # the same, per axes box (dragging restores one axes only)
+        self._regions: dict = {}  # where each refit axis drew (display pixels), or None
+        self._texts: dict = {}    # the pixels of texts outside the axes, by what they show
+        self._key = None
+        self._cid = self.canvas.mpl_connect("draw_event", self._on_draw)
+        self.sync()
+
+    def disconnect(self) -> None:
+        """Stop listening to the canvas."""
+        self.canvas.mpl_disconnect(self._cid)
+
+    def changing(self, ax) -> list:
+        """The changing artists of ``ax``, in the order ``Axes.draw`` draws them."""
+        fixed = (ax.patch, ax.xaxis, ax.yaxis)
+        if not (ax.axison and ax.get_frame_on()):
+            fixed += tuple(ax.spines.values())  # Axes.draw leaves them out then
+        return sorted((a for a in ax.get_children() if not any(a is f for f in fixed)),
+                      key=lambda a: a.get_zorder())
+
+    def sync(self) -> None:
+        """Mark every changing artist animated (the ones made since the last call too)."""
+        for ax in self.axes:
+            for a in self.changing(ax):
+                if not a.get_animated():
+                    a.set_animated(True)
+
+    def _state(self) -> tuple:
+        """What the saved copy depends on: canvas size and dpi; per axes its box and limits."""
+        w, h = self.canvas.get_width_height(physical=True)
+        return (w, h, self.fig.dpi), tuple(
+            (tuple(ax.bbox.bounds), tuple(ax.viewLim.intervalx), tuple(ax.viewLim.intervaly))
+            for ax in self.axes)
+
+    def _can_copy(self) -> bool:
+        return all(hasattr(self.canvas, m) for m in ("copy_from_bbox", "restore_region",
+                                                      "get_renderer"))
+
+    def _save(self, renderer) -> None:
+        """Copy the fixed parts the canvas holds now (nothing changing drawn yet)."""
+        self._background = self.canvas.copy_from_bbox(self.fig.bbox)
+        self._boxes = {ax: self.canvas.copy_from_bbox(_blit_box(ax)) for ax in self.axes}
+        self._regions = {axis: _axis_region(axis, renderer) for axis in self.refit}
+        self._key = self._state()
+        self._texts.clear()  # their pixels hold the fixed parts around them
+
+    #: How many texts' pixels to keep (the titles of the last few states).
+    TEXT_CACHE = 32
+
+    def _text_key(self, artist, renderer):
+        """What a text outside the axes' boxes shows (its pixels follow from it), with the
+        box it covers; None for any other artist."""
+        if (type(artist) is not Text or not artist.get_visible() or not artist.get_text()
+                or artist.get_bbox_patch() is not None or artist.get_path_effects()
+                or (artist.get_clip_on() and artist.get_clip_box() is not None)):
+            return None
+        box = artist.get_window_extent(renderer).padded(2)
+        if any(box.overlaps(_blit_box(ax)) for ax in self.axes):
+            return None  # changing artists may draw under or over it
+        key = (artist.get_text(), tuple(round(v, 3) for v in box.bounds),
+               artist.get_fontproperties(), to_rgba(artist.get_color(), artist.get_alpha()),
+               artist.get_rotation(), artist.get_rotation_mode(),
+               artist.get_horizontalalignment(), artist.get_verticalalignment(),
+               artist.get_antialiased())
+        return key, box
+
+    def _draw(self, artist, renderer, fresh: bool = False) -> None:
+        """Draw one changing artist; a text outside the axes from the cache when it can.
+        ``fresh``: draw it anyway (a full draw), and keep its pixels."""
+        found = self._text_key(artist, renderer)
+        if found is None:
+            artist.draw(renderer)
+            return
+        key, box = found
+        region = None if fresh else self._texts.get(key)
+        if region is not None:
+            self.canvas.restore_region(region)
+            return
+        artist.draw(renderer)
+        self._texts[key] = self.canvas.copy_from_bbox(box)
+        if len(self._texts) > self.TEXT_CACHE:
+            self._texts.pop(next(iter(self._texts)))  # the oldest
+
+    def _on_draw(self, event) -> None:
+        """After a full draw of the fixed parts: save them, then draw the changing artists."""
+        if event.canvas is not self.canvas or self.canvas.is_saving():
+            return  # savefig draws the animated artists itself
+        renderer = event.renderer
+        if "draw_path" in vars(renderer):
+            return  # Figure.draw_without_rendering: drawing is switched off, nothing to save
+        layers = [self.changing(ax) for ax in self.axes]
+        stray = any(not a.get_animated() for layer in layers for a in layer)
+        if stray or not self._can_copy():
+            self._background, self._boxes, self._regions, self._key = None, {}, {}, None
+        else:
+            self._save(renderer)
+        for layer in layers:
+            for a in layer:
+                if a.get_animated():  # a stray artist was drawn with the fixed parts
+                    if self._key is not None:
+                        self._draw(a, renderer, fresh=True)
+                    else:
+                        a.draw(renderer)
+        if stray:
+            self.sync()
+
+    def valid(self) -> bool:
+        """Whether the saved copy fits the figure as it is (else :meth:`blit` refits it or
+        a full draw is needed)."""
+        return self._background is not None and self._key == self._state()
+
+    def _refit(self) -> bool:
+        """Redraw the refit axes whose limits moved into the saved copy; False (nothing
+        done) when anything else changed. Leaves the new fixed parts on the canvas."""
+        if self._background is None:
+            return False
+        (fig_now, axes_now), (fig_then, axes_then) = self._state(), self._key
+        if fig_now != fig_then:
+            return False
+        moved = []
+        for ax, now, then in zip(self.axes, axes_now, axes_then):
+            if now[0] != then[0]:
+                return False  # a new layout
+            for axis, i in ((ax.xaxis, 1), (ax.yaxis, 2)):
+                if now[i] != then[i]:
+                    if self._regions.get(axis) is None:
+                        return False
+                    moved.append(axis)
+        renderer = self.canvas.get_renderer()
+        self.canvas.restore_region(self._background)
+        pixels = np.asarray(renderer.buffer_rgba())
+        height = pixels.shape[0]
+        colour = np.round(np.asarray(self.fig.patch.get_facecolor()) * 255).astype(np.uint8)
+        for axis in moved:
+            # Where the axis drew is the figure's plain background (and the edge of the
+            # axes' patch, of the same colour): paint it so, then draw the axis anew.
+            x0, y0, x1, y1 = self._regions[axis].extents
+            rows = slice(max(0, height - math.ceil(y1)), max(0, height - math.floor(y0)))
+            cols = slice(max(0, math.floor(x0)), max(0, math.ceil(x1)))
+            pixels[rows, cols] = colour
+        for axis in moved:
+            axis.draw(renderer)
+        self._save(renderer)
+        return True
+
+    def blit(self) -> bool:
+        """Show the current state: the saved fixed parts, the changing artists over them.
+
+        Returns
+        -------
+        bool
+            False, with nothing drawn, when the saved copy does not fit the figure any more
+            (the caller then asks for a full draw).
+        """
+        self.sync()
+        if self.valid():
+            self.canvas.restore_region(self._background)
+        elif not self._refit():
+            return False
+        renderer = self.canvas.get_renderer()
+        for ax in self.axes:
+            for a in self.changing(ax):
+                self._draw(a, renderer)
+        self.canvas.blit(self.fig.bbox)
+        return True
+
+    def axes_background(self, ax, exclude=None):
+        """The box of ``ax`` (:func:`_blit_box`) as it shows now without ``exclude``.
+
+        The fixed parts put back in the box, the other changing artists of the axes drawn
+        over them (its titles are outside the box and stay as they are), and the box
+        copied: the background a drag paints the dragged artist on. None when the saved
+        copy does not fit the figure any more.
+        """
+        self.sync()
+        if not self.valid():
+            return None
+        self.canvas.restore_region(self._boxes[ax])
+        renderer = self.canvas.get_renderer()
+        outside = (ax.title, getattr(ax, "_left_title", None), getattr(ax, "_right_title", None))
+        for a in self.changing(ax):
+            if a is not exclude and not any(a is t for t in outside):
+                a.draw(renderer)
+        return self.canvas.copy_from_bbox(_blit_box(ax))
+
+
+def _axis_region(axis, renderer):
+    """The pixels outside its axes box where ``axis`` draws (tick marks, tick labels, axis
+    label), as a display Bbox; None when it also draws inside the box or on a side this
+    does not handle (a grid, ticks pointing in, a top x or right y axis), or when the
+    axes' colour is not the figure's (the region's edge is painted in the figure's)."""
+    from matplotlib import rcParams
+    from matplotlib.colors import same_color
+    from matplotlib.transforms import Bbox
+
+    ax, name = axis.axes, axis.axis_name
+    side = axis.get_ticks_position()
+    direction = axis.get_tick_params().get("direction", rcParams[f"{name}tick.direction"])
+    gridded = any(t.gridline.get_visible()
+                  for t in (*axis.get_major_ticks(), *axis.get_minor_ticks()))
+    face, ax_face = ax.figure.patch.get_facecolor(), ax.patch.get_facecolor()
+    if (side != {"x": "bottom", "y": "left"}.get(name) or direction != "out" or gridded
+            or face[3] != 1.0 or not same_color(face, ax_face) or not axis.get_visible()):
+        return None
+    box, margin = ax.bbox, 3.0  # the end ticks' line width reaches past the box's corners
+    tight = axis.get_tightbbox(renderer)
+    if name == "x":
+        low = tight.y0 if tight is not None else box.y0 - 20.0
+        strip = Bbox([[box.x0 - margin, low], [box.x1 + margin, box.y0]])
+    else:
+        low = tight.x0 if tight is not None else box.x0 - 20.0
+        strip = Bbox([[low, box.y0 - margin], [box.x0, box.y1 + margin]])
+    return strip if tight is None else Bbox.union([tight, strip])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -457,9 +758,38 @@ class _Lab:
             self.fig.set_layout_engine("none")
 
     def _redraw(self) -> None:
-        """Ask for one redraw; ipympl coalesces, Agg draws at once (not before _finish)."""
-        if getattr(self, "_ready", False):
-            self.fig.canvas.draw_idle()
+        """Ask for one redraw; ipympl coalesces, Agg draws at once (not before _finish).
+
+        A lab with a :class:`FigureBlitter` (``self.frame``) answers a mouse drop with a
+        blit instead (see :meth:`_dropping`); anything else asks for a full draw, which
+        is what a notebook cell must do (ipympl #556).
+        """
+        if not getattr(self, "_ready", False):
+            return
+        frame = getattr(self, "frame", None)
+        if frame is not None:
+            frame.sync()  # new artists join the changing ones before any draw
+            if getattr(self, "_blit_drop", False) and frame.blit():
+                return
+        self.fig.canvas.draw_idle()
+
+    @contextlib.contextmanager
+    def _dropping(self):
+        """The handling of a mouse drop: the canvas is on screen and the user waits.
+
+        Its redraw is a blit (the fixed parts put back, the changing artists drawn), and
+        pyplot's redraw-when-stale is held off meanwhile: in an interactive session
+        (``%matplotlib widget``) it would ask for a full draw of the state the blit
+        already shows.
+        """
+        fig = self.fig
+        callback, fig.stale_callback = fig.stale_callback, None
+        self._blit_drop = True
+        try:
+            yield
+        finally:
+            self._blit_drop = False
+            fig.stale_callback = callback
 
     def _finish(self) -> None:
         """End of a constructor: fix the layout, then the first draw."""
@@ -469,9 +799,9 @@ class _Lab:
 
     def close(self) -> None:
         """Close the figure (and free pyplot's reference to it)."""
-        drag = getattr(self, "drag", None)
-        if drag is not None:
-            drag.disconnect()
+        for helper in (getattr(self, "drag", None), getattr(self, "frame", None)):
+            if helper is not None:
+                helper.disconnect()
         plt.close(self.fig)
 
     def _ipython_display_(self):  # ``explorer`` alone in a cell shows the widget
@@ -498,19 +828,27 @@ def _slider(kind, description, value, lo, hi, step, readout_format=None, **kw):
 class _SceneView:
     """Map axes artists: the ROS map, obstacle patches, start and goal, trajectory, and the
     per-step layers (vehicle, scan, forces, areas of Algorithm 1, ``X_lm``), all updated in
-    place. The belief axes (optional) holds ``bel_LM(t)``, ``gamma`` and a step cursor."""
+    place. The belief axes (optional) holds ``bel_LM(t)``, ``gamma`` and a step cursor.
+
+    ``belief_legend="axes"`` puts a legend in the belief axes whose labels carry the steps
+    (``stuck at step 108``); ``"figure"`` leaves it out and :meth:`legend_handles` adds
+    fixed entries for the figure's legend instead (the Explorer: its readout gives the
+    numbers, and a fixed legend is drawn once, not at every drop)."""
 
     def __init__(self, ax, ax_belief=None, layers=("scan", "forces", "areas"),
-                 ray_every: int = 4):
+                 ray_every: int = 4, belief_legend: str = "axes"):
+        if belief_legend not in ("axes", "figure"):
+            raise ValueError(f"belief_legend is 'axes' or 'figure', not {belief_legend!r}")
         self.ax, self.ax_belief = ax, ax_belief
         self.layers = set(layers)
         self.ray_every = ray_every
+        self.belief_legend = belief_legend
         self.scenario: Scenario | None = None
         self.episode = None
         self.base_image = None
         self.obstacle_patches: list = []
-        self._outline = None        # AOI outline (a contour set) of ...
-        self._outline_hyp = None    # ... this hypothesis
+        self._edge_hyp = None   # the hypothesis whose AOI outline (edge cells) ...
+        self._edge = None       # ... this is
         self.cursor = None
         self._extent = None
 
@@ -610,6 +948,8 @@ class _SceneView:
         place (clearing the axes would rebuild its ticks: a third of a redraw)."""
         ax = self.ax_belief
         self.belief_artists = draw_belief(ax, [], gamma, stuck_step=0, alarm_step=0)
+        if self.belief_legend != "axes":
+            ax.get_legend().remove()
         for name in ("method1", "method2"):
             self.belief_artists[name] = ax.axvline(0, color=_METHOD_COLOURS[name], ls="-.",
                                                    lw=1.2)
@@ -642,13 +982,18 @@ class _SceneView:
                 art[key].set_xdata([step, step])
                 art[key].set_label(label.format(step))
         # Zoom on the life of the hypotheses, where the belief moves (show() widens the
-        # view when the inspected step lies before it).
+        # view when the inspected step lies before it). The window starts at a whole ten
+        # and ends 3 steps after one: an edit that shifts the episode by a step or two
+        # keeps the axis and its ticks, and no tick label sits on the right end, where it
+        # would stick out of the axes (by more or less, as the episode changes).
         active = [r.t for r in records if r.active]
-        self._belief_xlim = (max(0, active[0] - 10) if active else 0, max(ep.steps, 1) + 3)
-        ax.set_xlim(*self._belief_xlim)
+        lo = max(0, active[0] - 10) if active else 0
+        self._belief_xlim = (_tens_below(lo), _tens_above(max(ep.steps, 1)) + 3)
+        _set_xlim(ax, self._belief_xlim)
         self.no_hypothesis.set_visible(not active)
-        shown = [a for key, a in art.items() if a.get_visible()]
-        ax.legend(handles=shown, loc="best", fontsize=8)
+        if self.belief_legend == "axes":
+            shown = [a for key, a in art.items() if a.get_visible()]
+            ax.legend(handles=shown, loc="best", fontsize=8)
 
     def show(self, t: int) -> int:
         """The layers of step ``t`` (clamped to the episode), in place."""
@@ -667,7 +1012,7 @@ class _SceneView:
         if self.cursor is not None:
             self.cursor.set_xdata([t, t])
             lo, hi = self._belief_xlim
-            self.ax_belief.set_xlim(min(lo, max(0, t - 5)), hi)
+            _set_xlim(self.ax_belief, (min(lo, _tens_below(max(0, t - 5))), hi))
             dbf = ep.predictors.get("dbf")
             b = dbf.records[t].bel_lm if dbf is not None and t < len(dbf.records) else math.nan
             belief = "no hypothesis" if math.isnan(b) else f"bel_LM = {b:.3f}"
@@ -695,24 +1040,22 @@ class _SceneView:
                 hyp = next((h for h in dbf.hypotheses if h.t0 == rec.t0), None)
         for artist in (self.area_img, self.projection, self.group_a, self.x_lm):
             artist.set_visible(hyp is not None)
-        if self._outline_hyp is not hyp and self._outline is not None:
-            self._outline.remove()
-            self._outline, self._outline_hyp = None, None
         if hyp is None:
             return
-        self.area_img.set_data(area_image(hyp, rec.ra))
+        if self._edge_hyp is not hyp:  # the AOI is fixed for a hypothesis: outline it once
+            self._edge_hyp, self._edge = hyp, aoi_edge(hyp.aoi)
+        # The AOI outline is the AOI's edge cells, in the same image as RA and UA: one
+        # image is cheaper to redraw than an image and a contour (and needs no contouring).
+        self.area_img.set_data(area_image(hyp, rec.ra, outline=COLORS["aoi"],
+                                          outline_mask=self._edge))
         self.area_img.set_extent(hyp.raster.extent)
         self.projection.set_data([hyp.x_t0[0], hyp.x_lm[0]], [hyp.x_t0[1], hyp.x_lm[1]])
         self.group_a.set_offsets(hyp.group_a)
         self.x_lm.set_data([hyp.x_lm[0]], [hyp.x_lm[1]])
-        if self._outline is None:  # the AOI is fixed for a hypothesis: contour it once
-            xs, ys = hyp.raster.centers()
-            self._outline = self.ax.contour(xs, ys, hyp.aoi.astype(float), levels=[0.5],
-                                            colors=[COLORS["aoi"]], linewidths=1.0, zorder=2)
-            self._outline_hyp = hyp
 
     def legend_handles(self) -> list:
-        """Proxy artists for a figure legend of the map (fixed, so drawn once)."""
+        """Proxy artists for a figure legend of the map, and of the belief axes with
+        ``belief_legend="figure"`` (fixed, so drawn once)."""
         h = [
             Patch(facecolor=COLORS["obstacle"], label="obstacle"),
             Line2D([], [], color=COLORS["trajectory"], lw=1.5, label="trajectory"),
@@ -736,7 +1079,32 @@ class _SceneView:
                 Line2D([], [], ls="none", marker=".", color=COLORS["group_a"],
                        label="Group A"),
             ]
+        if self.ax_belief is not None and self.belief_legend == "figure":
+            # the belief axes' lines, with fixed labels (the steps are in the readout)
+            h += [
+                Line2D([], [], color=COLORS["belief"], lw=2, label="bel_LM(t)"),
+                Line2D([], [], color=COLORS["gamma"], ls="--", lw=1, label="gamma (threshold)"),
+                Line2D([], [], color=COLORS["stall"], lw=1, label="stuck step"),
+                Line2D([], [], color=COLORS["belief"], ls=":", lw=1.5, label="DBF alarm"),
+                *(Line2D([], [], color=_METHOD_COLOURS[name], ls="-.", lw=1.2,
+                         label=METHODS[name] + " alarm") for name in ("method1", "method2")),
+            ]
         return h
+
+
+def _tens_below(t: float) -> int:
+    return int(math.floor(t / 10.0) * 10)
+
+
+def _tens_above(t: float) -> int:
+    return int(math.ceil(t / 10.0) * 10)
+
+
+def _set_xlim(ax, lim) -> None:
+    """Set the x limits only when they change: setting them marks the axes stale (in a
+    notebook, a full redraw) and would invalidate a blitter's saved copy for nothing."""
+    if tuple(ax.get_xlim()) != tuple(float(v) for v in lim):
+        ax.set_xlim(*lim)
 
 
 def _key_step(episode) -> int:
@@ -1177,8 +1545,14 @@ class Explorer(_Lab):
         self._syncing = False  # True while the code itself sets control values
         self.fig = self._new_figure(11.5, 5.6)
         self.ax, self.ax_belief = self.fig.subplots(1, 2, width_ratios=[1.05, 1.0])
-        self.view = _SceneView(self.ax, self.ax_belief, layers=("scan", "forces", "areas"))
-        self.drag = DragController(self.ax, self._on_drop, on_error=self._on_drag_error)
+        self.view = _SceneView(self.ax, self.ax_belief, layers=("scan", "forces", "areas"),
+                               belief_legend="figure")
+        # A drop is answered by a blit: the axes' ticks and labels and the figure legend are
+        # drawn once, the scene, the step and the belief over them (FigureBlitter).
+        self.frame = FigureBlitter(self.fig, [self.ax, self.ax_belief],
+                                   refit=[self.ax_belief.xaxis])
+        self.drag = DragController(self.ax, self._on_drop, on_error=self._on_drag_error,
+                                   frame=self.frame)
 
         names = list(bundled_scenarios())
         self.dropdown = widgets.Dropdown(options=names, description="scenario",
@@ -1262,7 +1636,8 @@ class Explorer(_Lab):
         from .plotting import new_figure
 
         fig, (ax, ax_belief) = new_figure(11.5, 5.6, ncols=2)
-        view = _SceneView(ax, ax_belief, layers=self.view.layers)
+        view = _SceneView(ax, ax_belief, layers=self.view.layers,
+                          belief_legend=self.view.belief_legend)
         view.set_scene(self.scenario)
         view.set_episode(self.scenario, self.episode)
         t = view.show(self.step_slider.value)
@@ -1346,8 +1721,7 @@ class Explorer(_Lab):
         """Simulate ``scenario``; only then adopt it (a failure keeps the old state)."""
         episode = run_scenario(scenario)
         self.scenario, self.episode = scenario, episode
-        if self.view.set_scene(scenario) and getattr(self, "_ready", False):
-            self._freeze_layout()  # a map of another shape: its tick labels need room
+        new_map = self.view.set_scene(scenario)
         self.view.set_episode(scenario, episode)
         self.drag.set_targets(self.view.drag_targets())
         step = self.step_slider
@@ -1359,6 +1733,8 @@ class Explorer(_Lab):
         finally:
             self._syncing = False
         self._show(step.value)
+        if new_map and getattr(self, "_ready", False):
+            self._freeze_layout()  # a map of another shape: its tick labels need room
         self.readout.value = _readout_html(episode)
         notes = _param_notes(scenario)
         if notes:
@@ -1478,17 +1854,18 @@ class Explorer(_Lab):
 
     @_guarded()
     def _on_drop(self, key, dx, dy) -> None:
-        if (dx, dy) == (0.0, 0.0):  # a click, not a drag: nothing to recompute
-            self._redraw()
-            return
-        if isinstance(key, tuple):
-            moved = self.move_obstacle(key[1], dx, dy)
-        else:
-            base = getattr(self.scenario, key)
-            moved = (self.move_start if key == "start" else self.move_goal)(
-                base[0] + dx, base[1] + dy)
-        if not moved:
-            self._redraw()  # refused: show the artist back at its place
+        with self._dropping():  # answered by a blit (FigureBlitter)
+            if (dx, dy) == (0.0, 0.0):  # a click, not a drag: nothing to recompute
+                self._redraw()
+                return
+            if isinstance(key, tuple):
+                moved = self.move_obstacle(key[1], dx, dy)
+            else:
+                base = getattr(self.scenario, key)
+                moved = (self.move_start if key == "start" else self.move_goal)(
+                    base[0] + dx, base[1] + dy)
+            if not moved:
+                self._redraw()  # refused: show the artist back at its place
 
     def _on_drag_error(self, exc) -> None:
         self.last_error = exc

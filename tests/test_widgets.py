@@ -237,7 +237,9 @@ def test_motion_moves_only_the_dragged_artist_and_simulates_nothing(explorer):
     assert own_transform(explorer.view.start_artist) is ax.transData  # unmoved
     process("button_release_event", _event("button_release_event", fig, ax, (25.0, 25.25)))
     assert explorer.drag.active is None
-    assert not any(p.get_animated() for p in explorer.view.obstacle_patches)
+    # the patches are among the explorer's changing artists (FigureBlitter): animated before
+    # and after the drag, which gives the dragged artist its own setting back
+    assert all(p.get_animated() for p in explorer.view.obstacle_patches)
     assert explorer.episode is not ep0
     assert np.array_equal(explorer.view.start_artist.get_xydata(), start_xy)
 
@@ -454,6 +456,210 @@ def test_callback_exception_goes_to_the_status(explorer, monkeypatch):
     assert explorer.to_scenario() == s0 and explorer.episode is ep0
     drag(explorer, WALL_CENTRE, (30.0, 25.25))  # a drag too: no exception escapes
     assert explorer.to_scenario() == s0 and explorer.drag.active is None
+
+
+# --------------------------------------------------------------------------- blitting
+def pixels(canvas) -> np.ndarray:
+    return np.asarray(canvas.buffer_rgba()).copy()
+
+
+def assert_same_picture(shown, full):
+    """The blitted buffer against a full redraw of the same state.
+
+    The blit draws the same artists, in the order of a full draw, over the very pixels a
+    full draw puts under them, so the two are expected to be equal byte for byte (and are,
+    with matplotlib 3.11). A sliver is tolerated all the same, at most 1 pixel in 10 000
+    off by at most a quarter of the range: antialiased edge pixels where a tick mark meets
+    a clipped artist could come out in another order with another rasteriser, invisibly,
+    while a missing or misplaced artist changes thousands of pixels.
+    """
+    assert shown.shape == full.shape
+    diff = np.abs(shown.astype(int) - full.astype(int)).max(axis=2)
+    assert np.mean(diff > 0) <= 1e-4 and diff.max() <= 64, (
+        f"{np.sum(diff > 0)} pixels differ, by up to {diff.max()}")
+
+
+@pytest.fixture
+def idle_draws(explorer):
+    """Record draw_idle instead of drawing at once (as an interactive canvas defers it)."""
+    calls = []
+    explorer.fig.canvas.draw_idle = lambda *args, **kwargs: calls.append(1)
+    return calls
+
+
+@pytest.mark.parametrize("end", [
+    (WALL_CENTRE[0] + 0.3, WALL_CENTRE[1]),  # the bench's drag: the episode barely changes
+    (WALL_CENTRE[0] + 5.0, WALL_CENTRE[1] + 5.0),  # a longer episode: the time axis moves
+    (WALL_CENTRE[0] + 18.0, WALL_CENTRE[1]),  # the goal is reached: no hypothesis at all
+])
+def test_a_drop_is_blitted_and_looks_like_a_full_redraw(explorer, idle_draws, end):
+    canvas = explorer.fig.canvas
+    xlim = explorer.ax_belief.get_xlim()
+    drag(explorer, WALL_CENTRE, end)
+    assert explorer.last_error is None, explorer.message
+    assert idle_draws == []  # answered by the blit alone
+    if end[1] != WALL_CENTRE[1]:
+        assert explorer.ax_belief.get_xlim() != xlim  # the time axis was redrawn (refit)
+    shown = pixels(canvas)
+    canvas.draw()  # the same state, drawn in full
+    # the blit draws every changing artist, so equal pictures also say the full draw (the
+    # fixed parts, then the changing artists from the draw_event) left none out
+    assert_same_picture(shown, pixels(canvas))
+    assert explorer.frame.valid()  # the full draw saved the fixed parts again
+
+
+def test_refused_drops_and_other_scenarios_are_blitted_right(explorer, idle_draws):
+    canvas = explorer.fig.canvas
+    drag(explorer, WALL_CENTRE, (WALL_CENTRE[0], 10.0))  # onto the start: refused
+    assert "Refused" in explorer.message and idle_draws == []
+    shown = pixels(canvas)
+    canvas.draw()
+    assert_same_picture(shown, pixels(canvas))
+    for name in ("office", "open_field"):  # a ROS map under everything; circles
+        explorer.dropdown.value = name
+        canvas.draw()  # a new map, a new layout: the browser's full draw
+        idle_draws.clear()  # (loading asked for it)
+        s = explorer.to_scenario()
+        start = tuple(s.start)
+        drag(explorer, start, (start[0] + 0.5, start[1] + 0.3))
+        assert explorer.last_error is None, explorer.message
+        assert idle_draws == []
+        shown = pixels(canvas)
+        canvas.draw()
+        assert_same_picture(shown, pixels(canvas))
+
+
+def test_after_a_zoom_the_press_draws_in_full_once(explorer, idle_draws):
+    fig, canvas = explorer.fig, explorer.fig.canvas
+    canvas.draw()
+    fig._drawn_for_tests = True  # (see drag)
+    explorer.ax.set_xlim(5, 35)  # what the toolbar's zoom does: the map's ticks change
+    assert not explorer.frame.valid() and explorer.frame.blit() is False
+    draws = []
+    cid = canvas.mpl_connect("draw_event", lambda event: draws.append(1))
+    drag(explorer, WALL_CENTRE, (WALL_CENTRE[0] + 2.0, WALL_CENTRE[1]))
+    canvas.mpl_disconnect(cid)
+    assert explorer.last_error is None, explorer.message
+    assert draws == [1] and idle_draws == []  # the press saved the new ticks; the drop blits
+    assert explorer.ax.get_xlim() == (5, 35)  # an edit keeps the user's zoom
+    shown = pixels(canvas)
+    canvas.draw()
+    assert_same_picture(shown, pixels(canvas))
+
+
+def test_motion_repaints_only_the_map(explorer):
+    fig, ax, canvas = explorer.fig, explorer.ax, explorer.fig.canvas
+    canvas.draw()
+    before = pixels(canvas)
+    process = canvas.callbacks.process
+    process("button_press_event", _event("button_press_event", fig, ax, WALL_CENTRE))
+    process("motion_notify_event", _event("motion_notify_event", fig, ax, (25.0, 28.0)))
+    during = pixels(canvas)
+    x0, y0, x1, y1 = np.round(lw._blit_box(ax).extents).astype(int)
+    height = during.shape[0]
+    inside = np.zeros(during.shape[:2], bool)
+    inside[height - y1:height - y0, x0:x1] = True
+    changed = np.any(during != before, axis=2)
+    assert changed[inside].any()  # the wall moved ...
+    assert not changed[~inside].any()  # ... and nothing outside the map's box was touched
+    process("button_release_event", _event("button_release_event", fig, ax, (25.0, 28.0)))
+
+
+def test_a_drop_does_not_trigger_pyplot_auto_redraw(explorer):
+    fig = explorer.fig
+    fig.canvas.draw()
+    fig._drawn_for_tests = True  # (see drag)
+    calls = []
+    fig.stale_callback = lambda artist, value: calls.append(value)
+    drag(explorer, WALL_CENTRE, (WALL_CENTRE[0] + 1.0, WALL_CENTRE[1]))
+    assert calls == []  # in a notebook each call would be a full redraw after the blit
+    assert fig.stale_callback is not None  # given back after the drop
+    explorer.sliders["xi"].value = 2.0  # other changes still reach it
+    assert calls
+
+
+def test_a_press_after_a_step_change_refits_instead_of_drawing(explorer):
+    fig, canvas = explorer.fig, explorer.fig.canvas
+    canvas.draw()
+    fig._drawn_for_tests = True  # (see drag)
+    explorer.ax_belief.set_xlim(40, 113)  # as the step slider does for an early step
+    draws = []
+    cid = canvas.mpl_connect("draw_event", lambda event: draws.append(1))
+    drag(explorer, WALL_CENTRE, (WALL_CENTRE[0] + 0.5, WALL_CENTRE[1]))
+    canvas.mpl_disconnect(cid)
+    assert draws == []  # the time axis was redrawn into the saved copy, no full draw
+    shown = pixels(canvas)
+    canvas.draw()
+    assert_same_picture(shown, pixels(canvas))
+
+
+def test_draw_without_rendering_keeps_the_saved_copy(explorer, idle_draws):
+    fig, canvas = explorer.fig, explorer.fig.canvas
+    canvas.draw()
+    fig._drawn_for_tests = True  # (see drag)
+    fig.draw_without_rendering()  # emits draw_event on this canvas, with nothing drawn
+    assert explorer.frame.valid()
+    drag(explorer, WALL_CENTRE, (WALL_CENTRE[0] + 0.5, WALL_CENTRE[1]))
+    assert idle_draws == []
+    shown = pixels(canvas)
+    canvas.draw()
+    assert_same_picture(shown, pixels(canvas))
+
+
+def test_unchanged_titles_come_from_the_pixel_cache(explorer, idle_draws, monkeypatch):
+    from matplotlib.text import Text
+
+    canvas = explorer.fig.canvas
+    canvas.draw()
+    drawn = []
+    draw = Text.draw
+    monkeypatch.setattr(Text, "draw", lambda self, renderer: (drawn.append(self),
+                                                              draw(self, renderer))[1])
+    titles = (explorer.ax.title, explorer.ax_belief.title)
+    assert explorer.frame.blit()  # the state the full draw showed: its titles' pixels
+    assert not any(t in drawn for t in titles)
+    shown = pixels(canvas)
+    canvas.draw()
+    assert_same_picture(shown, pixels(canvas))
+    drawn.clear()
+    explorer.ax.set_title("another title", fontsize=9)  # reads otherwise: drawn again
+    assert explorer.frame.blit()
+    assert explorer.ax.title in drawn and explorer.ax_belief.title not in drawn
+    shown = pixels(canvas)
+    canvas.draw()
+    assert_same_picture(shown, pixels(canvas))
+
+
+def test_savefig_shows_the_changing_artists(explorer, tmp_path):
+    import matplotlib.image as mimage
+
+    canvas = explorer.fig.canvas
+    canvas.draw()
+    shown = pixels(canvas)
+    path = tmp_path / "explorer.png"
+    explorer.fig.savefig(path, dpi=explorer.fig.dpi)  # matplotlib draws animated artists
+    saved = np.round(mimage.imread(path) * 255).astype(np.uint8)
+    assert_same_picture(saved, shown)
+    assert explorer.frame.valid()  # saving did not spoil the saved fixed parts
+    explorer.fig.savefig(tmp_path / "small.png", dpi=40)  # another renderer for a while
+    explorer.fig._drawn_for_tests = True  # (see drag)
+    drag(explorer, WALL_CENTRE, (WALL_CENTRE[0] + 0.5, WALL_CENTRE[1]))
+    assert explorer.last_error is None, explorer.message
+    shown = pixels(canvas)
+    canvas.draw()
+    assert_same_picture(shown, pixels(canvas))
+
+
+def test_aoi_edge_hand_computed():
+    # a 3 x 4 block in a 5 x 6 raster: its 10 border cells are the edge, the 2 inner not
+    aoi = np.zeros((5, 6), bool)
+    aoi[1:4, 1:5] = True
+    edge = lw.aoi_edge(aoi)
+    assert edge.sum() == 3 * 4 - 2
+    assert not edge[2, 2] and not edge[2, 3] and edge[1, 1] and edge[3, 4]
+    assert not (edge & ~aoi).any()
+    # cells on the raster's own border count as edge (nothing is known beyond them)
+    assert lw.aoi_edge(np.ones((3, 3), bool)).sum() == 8
 
 
 # --------------------------------------------------------------------------- the other labs
