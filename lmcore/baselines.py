@@ -21,7 +21,7 @@ from numba import njit
 
 from .config import Method1Params, Method2Params
 from .sensor import cast_rays
-from .simulator import Alarm, StepRecord, WorldContext
+from .simulator import Alarm, StepRecord, WorldContext, _Warmup
 
 __all__ = [
     "passage_gaps",
@@ -142,8 +142,12 @@ def _widest_gap_kernel(x, y, angles, ranges, goal_direction, beta):
     prev_x = prev_y = 0.0
     for i in range(angles.shape[0]):
         phi = angles[i]
-        # _wrap(phi - goal_direction): Python's % on floats is NumPy's np.mod
-        if not abs((phi - goal_direction + math.pi) % two_pi - math.pi) <= limit:
+        # _wrap(phi - goal_direction): Python's % on floats is NumPy's np.mod; it leaves a
+        # value in [0, 2 pi) as it is, so only the others need the (slow) division
+        shifted = phi - goal_direction + math.pi
+        if not 0.0 <= shifted < two_pi:
+            shifted = shifted % two_pi
+        if not abs(shifted - math.pi) <= limit:
             continue
         if in_sector == 0:
             sector_first = phi
@@ -169,8 +173,15 @@ def _widest_gap_kernel(x, y, angles, ranges, goal_direction, beta):
     return widest, n_hits
 
 
+#: Method I at every step: ~25 us in NumPy, ~2 us compiled, ~0.2 s to compile.
+_METHOD1_WARMUP = _Warmup(500)
+
+
 def _method1_predicts_fast(position, angles, ranges, goal, params=Method1Params()):
-    """:func:`method1_predicts` through :func:`_widest_gap_kernel` (same result)."""
+    """:func:`method1_predicts` through :func:`_widest_gap_kernel` (same result); itself
+    while warming up (see :class:`lmcore.simulator._Warmup`)."""
+    if _METHOD1_WARMUP():
+        return method1_predicts(position, angles, ranges, goal, params)
     goal_direction = math.atan2(goal[1] - position[1], goal[0] - position[0])
     widest, n_hits = _widest_gap_kernel(float(position[0]), float(position[1]),
                                         np.asarray(angles, dtype=float),
@@ -202,6 +213,14 @@ def method2_horizon(grid, position: np.ndarray, f_tot: np.ndarray, rho0: float) 
     """
     direction = math.atan2(f_tot[1], f_tot[0])
     return float(cast_rays(grid, position, np.array([direction]), rho0)[0])
+
+
+def _method2_horizon_fast(context, position, f_tot, rho0) -> float:
+    """:func:`method2_horizon` on the episode's prepared grid (one compiled scalar call, the
+    same range); ``context`` is the predictor's :class:`WorldContext`."""
+    direction = math.atan2(f_tot[1], f_tot[0])
+    return context._prepared_grid.cast(float(position[0]), float(position[1]), direction,
+                                       float(rho0))
 
 
 @dataclass
@@ -284,8 +303,8 @@ class Method2Predictor:
 
     def observe(self, record: StepRecord) -> Alarm | None:
         """Observe one step; returns the alarm if it fires at this step."""
-        horizon = method2_horizon(self.context.grid, record.position, record.f_tot,
-                                  self.context.lidar.range)
+        horizon = _method2_horizon_fast(self.context, record.position, record.f_tot,
+                                        self.context.lidar.range)  # method2_horizon
         predicted = horizon < self.lambda_stagnation / 2.0
         self.records.append(Method2Record(record.t, horizon, predicted))
         if predicted and self.alarm is None:

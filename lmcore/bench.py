@@ -10,8 +10,9 @@ figure                 what is timed                                            
 ``episode_ms``         the wall case (Table 1, case 1) simulated to its end with all     <= 20 ms
                        three predictors observing
 ``drag_ms_median``     the explorer (``lmcore.widgets.Explorer("wall")``, Agg backend):  <= 50 ms
-``drag_ms_p95``        a synthesised press / motion / release on the wall, to the end    <= 100 ms
-                       of ``fig.canvas.draw()``
+``drag_ms_p95``        a synthesised press / motion / release on the wall, until the     <= 100 ms
+                       canvas holds the new picture (the explorer's blit, or a full
+                       ``fig.canvas.draw()`` when it asks for one; see time_drags)
 ``steps_per_s_1core``  simulated steps per second over the bundled scenarios, each       >= 20 000
                        run to its end with all predictors observing, one process
 ``steps_per_s_2cores`` the same over two processes (``multiprocessing``, spawn)          >= 1.7 x
@@ -31,6 +32,7 @@ The benchmark is not a test: CI runs ``lmcore bench --quick`` once to prove that
 from __future__ import annotations
 
 from dataclasses import dataclass
+import gc
 import json
 import math
 import multiprocessing
@@ -305,10 +307,18 @@ def time_drags(drags: int, name: str = CASE) -> tuple[float, float, dict]:
 
     Each drag is a synthesised left press on the first obstacle, one motion and a release
     0.3 m to the side (alternately left and right, so the scene stays alike), sent through
-    ``fig.canvas.callbacks.process``; the time runs from the press to the end of a
-    ``fig.canvas.draw()`` after the release (the explorer re-rasterises, re-simulates and
-    updates its artists on release). ``draw_idle`` is deferred to that one draw, as an
-    interactive canvas coalesces it; Agg's would draw at once, and the figure twice.
+    ``fig.canvas.callbacks.process``. The time runs from the press until the canvas' buffer
+    holds the finished picture of the new state, which is what a user's screen gets: the
+    explorer answers a drop by re-rasterising, re-simulating, updating its artists and
+    blitting them over the saved fixed parts of the figure (``FigureBlitter``); in a
+    notebook ipympl then sends that very buffer (``canvas.blit``), as it does after a full
+    draw. When the explorer asks for a full draw instead (``draw_idle``, e.g. its saved copy
+    no longer fits the figure), that one draw is done and timed here too, as an interactive
+    canvas coalesces it (Agg's own ``draw_idle`` would draw at once, maybe twice).
+
+    The picture is checked, outside the timing: after the warm-up drag and after the last
+    one the buffer must equal a full redraw of the same state (:func:`_blit_matches_draw`),
+    else a RuntimeError.
     """
     import matplotlib
 
@@ -328,34 +338,63 @@ def time_drags(drags: int, name: str = CASE) -> tuple[float, float, dict]:
             px, py = ax.transData.transform((x, y))
             canvas.callbacks.process(kind, MouseEvent(kind, canvas, px, py, button=1))
 
-        canvas.draw_idle = lambda *args, **kwargs: None  # deferred to canvas.draw() below
+        requested = []  # draw_idle calls, done once after the release (see above)
+        canvas.draw_idle = lambda *args, **kwargs: requested.append(True)
 
         times, split = [], {"press_ms": [], "release_ms": [], "draw_ms": []}
+        full_draws = 0
         for k in range(drags + 1):  # the first drag warms the caches; not counted
             wall = explorer.scenario.obstacles[0]
             cx, cy = (np.asarray(wall.min) + np.asarray(wall.max)) / 2.0
             dx = 0.3 if k % 2 == 0 else -0.3
+            requested.clear()
             t0 = time.perf_counter()
             send("button_press_event", cx, cy)
             send("motion_notify_event", cx + dx / 2, cy)
             t1 = time.perf_counter()
             send("button_release_event", cx + dx, cy)
             t2 = time.perf_counter()
-            canvas.draw()
+            if requested:
+                canvas.draw()
             t3 = time.perf_counter()
             if explorer.scenario.obstacles[0] == wall:
                 raise RuntimeError(f"the drag did not move the wall: {explorer.message}")
+            if k == 0 or k == drags:
+                _blit_matches_draw(canvas)
             if k > 0:
+                full_draws += bool(requested)
                 times.append(t3 - t0)
                 split["press_ms"].append(t1 - t0)
                 split["release_ms"].append(t2 - t1)
                 split["draw_ms"].append(t3 - t2)
         detail = {k: float(np.median(v)) * 1e3 for k, v in split.items()}
+        detail["drag_full_draws"] = full_draws
     finally:
         vars(explorer.fig.canvas).pop("draw_idle", None)
         explorer.close()
     times = np.asarray(times) * 1e3
     return float(np.median(times)), float(np.percentile(times, 95)), detail
+
+
+#: How far the blitted picture may be from a full redraw: at most this fraction of the
+#: pixels may differ, by at most this much (0-255, any channel). The blit draws the
+#: changing artists in the order of a full draw, over the very pixels a full draw puts
+#: under them: the two are equal byte for byte with matplotlib 3.11. The sliver allowed
+#: is for antialiased edge pixels (a tick mark meeting a clipped artist) that another
+#: rasteriser could blend in another order; a missing artist changes thousands of pixels.
+DRAG_PIXEL_FRACTION = 1e-4
+DRAG_PIXEL_TOLERANCE = 64
+
+
+def _blit_matches_draw(canvas) -> None:
+    """Raise unless the canvas' buffer equals a full redraw of the same state."""
+    shown = np.asarray(canvas.buffer_rgba()).copy()
+    canvas.draw()
+    full = np.asarray(canvas.buffer_rgba())
+    diff = np.abs(shown.astype(int) - full.astype(int)).max(axis=2)
+    if diff.max() > DRAG_PIXEL_TOLERANCE or np.mean(diff > 0) > DRAG_PIXEL_FRACTION:
+        raise RuntimeError(f"the drag's picture differs from a full draw: {np.sum(diff > 0)} "
+                           f"pixels, by up to {diff.max()} of 255")
 
 
 # -- batch over processes -----------------------------------------------------------------
@@ -364,10 +403,18 @@ _WORKER_SCENARIOS: dict = {}
 
 
 def _worker_init() -> None:
-    """Load the bundled scenarios and run each once (numba's cache loaded, caches warm)."""
+    """Load the bundled scenarios and run each once (numba's cache loaded, caches warm).
+
+    Then freeze the heap as it stands: the ~2.5e5 objects that importing numba and SciPy
+    leaves would otherwise be rescanned by every full pass of the cyclic garbage collector
+    (~0.1 s each, one every few dozen episodes, as the episodes' records age), which would
+    time the collector rather than the simulation. A long-running batch worker does the same.
+    """
     _WORKER_SCENARIOS.update(_scenarios())
     for sc in _WORKER_SCENARIOS.values():
         run_scenario(sc)
+    gc.collect()
+    gc.freeze()
 
 
 def _worker_episode(name: str) -> int:
@@ -474,6 +521,8 @@ def measure(quick: bool = False) -> Figures:
     warm_total = float(np.median([w[0] for w in warm]))
     detail.update(first_import_cold_s=float(np.median([c[1] for c in cold])),
                   first_episode_cold_s=float(np.median([c[2] for c in cold])),
+                  # the interpreter's start and exit (its final garbage collections)
+                  first_rest_cold_s=float(np.median([c[0] - c[1] - c[2] for c in cold])),
                   first_import_warm_s=float(np.median([w[1] for w in warm])),
                   first_episode_warm_s=float(np.median([w[2] for w in warm])))
 
@@ -527,11 +576,13 @@ def format_table(f: Figures) -> str:
     lines.append(f"episode: {d['episode_steps']} steps (reference: {d['reference_episode_steps']}"
                  f" steps); batch: {d['batch_steps']} steps per run")
     lines.append(f"drag split (median ms): press + motion {d['press_ms']:.1f}, release "
-                 f"(re-rasterise, re-simulate, update artists) {d['release_ms']:.1f}, "
-                 f"draw {d['draw_ms']:.1f}")
+                 f"(re-rasterise, re-simulate, update artists, blit) {d['release_ms']:.1f}, "
+                 f"full draw when asked for {d['draw_ms']:.1f} "
+                 f"({d['drag_full_draws']} of the timed drags)")
     lines.append(f"first call, cold: import {d['first_import_cold_s']:.2f} s + episode "
-                 f"{d['first_episode_cold_s']:.2f} s; warm: import {d['first_import_warm_s']:.2f}"
-                 f" s + episode {d['first_episode_warm_s']:.2f} s")
+                 f"{d['first_episode_cold_s']:.2f} s (numba compiles) + interpreter start and "
+                 f"exit {d['first_rest_cold_s']:.2f} s; warm: import "
+                 f"{d['first_import_warm_s']:.2f} s + episode {d['first_episode_warm_s']:.2f} s")
     return "\n".join(lines)
 
 

@@ -30,12 +30,10 @@ import math
 
 import numpy as np
 from numba import njit
-from scipy.optimize import brentq
 
 from .config import DbfParams
-from .forces import _as_points, angle_between, repulsive_force
-from .sensor import cast_rays
-from .simulator import Alarm, StepRecord, WorldContext
+from .forces import _as_points, repulsive_force
+from .simulator import Alarm, StepRecord, WorldContext, _Warmup
 
 __all__ = [
     "occupied_ratio",
@@ -150,25 +148,41 @@ def project_local_minimum(
         ``s_max`` (no hypothesis).
     """
     args = (x_t0, u, goal, points, xi, eta, rho0)
-    h = step / 2.0
-    s_lo, f_lo = 0.0, force_along(0.0, *args)
+    found, s_lo, s_hi = _first_sign_change(force_along, args, step / 2.0, s_max)
+    if found == 0:
+        return None  # the component does not change sign before s_max
+    if found == 1:
+        return s_hi  # an exact zero on the way
+    from scipy.optimize import brentq  # here: its import costs ~0.2 s
+
+    return float(brentq(force_along, s_lo, s_hi, args=args, xtol=1e-9))
+
+
+def _first_sign_change(f, args: tuple, h: float, s_max: float) -> tuple[int, float, float]:
+    """Bracket the first sign change of ``f(s, *args)`` for ``s`` from 0 in steps of ``h``
+    up to ``s_max`` (the search of :func:`project_local_minimum`).
+
+    Returns ``(found, s_lo, s_hi)``: ``found`` 0 for no sign change before ``s_max`` (or a
+    non-positive ``f(0)``), 1 for an exact zero at ``s_hi``, 2 for a sign change inside
+    ``[s_lo, s_hi]``.
+    """
+    s_lo, f_lo = 0.0, f(0.0, *args)
     if f_lo <= 0.0:
-        return 0.0 if f_lo == 0.0 else None
+        return (1, 0.0, 0.0) if f_lo == 0.0 else (0, 0.0, 0.0)
     while s_lo < s_max:
         s_hi = min(s_lo + h, s_max)
-        f_hi = force_along(s_hi, *args)
+        f_hi = f(s_hi, *args)
         if f_hi <= 0.0:
-            if f_hi == 0.0:
-                return s_hi
-            return float(brentq(force_along, s_lo, s_hi, args=args, xtol=1e-9))
+            return (1, s_hi, s_hi) if f_hi == 0.0 else (2, s_lo, s_hi)
         s_lo, f_lo = s_hi, f_hi
-    return None
+    return 0, 0.0, 0.0
 
 
 # Fast path of force_along / project_local_minimum (numba). The search above evaluates the
 # force ~2 s_max/Delta times with NumPy (~30 us each, ~5 ms a trigger); the kernels do the
 # same arithmetic in the same order, so the root is bit for bit the same
-# (tests/test_fast_paths.py). brentq itself stays in SciPy.
+# (tests/test_fast_paths.py). The root is then refined by _brent_root, SciPy's brentq
+# operation for operation (so no scipy.optimize import on the way).
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -194,6 +208,70 @@ def _force_along_kernel(s, x0, y0, ux, uy, gx, gy, points, xi, eta, rho0):
     return fx * ux + fy * uy
 
 
+# The bracketing steps s = Delta/2, Delta, ... up to s_max evaluate the force at every one
+# (~2 s_max/Delta evaluations of ~k hit points each); where the force is far from zero that
+# is wasted. So the kernel first tries a cheap lower bound of the force over a run of steps
+# (_force_along_lower_bound): when it is positive, with a margin far above rounding, every
+# evaluation in the run would be positive too and the loop would step over them, so the run
+# is stepped over unevaluated (its s values accumulated as the loop does). Near a root the
+# bound fails and the steps are evaluated one by one. Same bracket, so the same root.
+
+#: Relative and absolute (metres) safety margin of the lower bound: far above the rounding
+#: of the force (~1e-14 relative) and of the positions (~1e-14 m).
+_BOUND_MARGIN = 1e-9
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _force_along_lower_bound(x0, y0, ux, uy, gx, gy, points, xi, eta, rho0, s_a, s_b):
+    """A lower bound of ``F_tot(X_t0 + s u) . u`` over ``s`` in ``[s_a, s_b]``, less a margin
+    for the rounding of its evaluation: positive only when every evaluation there is.
+
+    Attraction: linear in ``s``, its smaller end. Repulsion (eta >= 0): a point contributes
+    ``m(d) (X - p).u / d`` with ``m(d) = eta (1/d - 1/rho0) / d^2`` decreasing in ``d``, so
+    nothing negative while ``(X - p).u >= 0`` (behind the robot), and at least
+    ``-m(d_min) min(1, w_max / d_min)`` otherwise, ``d_min`` the distance from ``p`` to the
+    segment and ``w_max`` the largest ``|(X - p).u|`` on it; nothing beyond ``rho0``.
+    Returns ``-inf`` when it cannot tell (``eta < 0``, a point on the segment).
+    """
+    if not (eta >= 0.0 and s_b >= s_a):
+        return -np.inf
+    m = _BOUND_MARGIN
+    xa = x0 + s_a * ux
+    ya = y0 + s_a * uy
+    xb = x0 + s_b * ux
+    yb = y0 + s_b * uy
+    att_a = xi * (gx - xa) * ux + xi * (gy - ya) * uy
+    att_b = xi * (gx - xb) * ux + xi * (gy - yb) * uy
+    bound = att_a if att_a < att_b else att_b
+    # magnitudes that bound the rounding of an evaluation (its terms before they cancel)
+    scale = abs(xi) * (abs(gx - xa) + abs(gy - ya) + abs(gx - xb) + abs(gy - yb))
+    slack = m * (1.0 + abs(x0) + abs(y0) + abs(s_b))  # metres, the positions' rounding
+    for i in range(points.shape[0]):
+        px = points[i, 0]
+        py = points[i, 1]
+        w_a = (xa - px) * ux + (ya - py) * uy  # (X - p).u at both ends, linear in s
+        w_b = (xb - px) * ux + (yb - py) * uy
+        # distance from p to the segment: the closest point's s, clamped to [s_a, s_b]
+        s_c = s_a - w_a
+        s_c = s_a if s_c < s_a else (s_b if s_c > s_b else s_c)
+        cx = x0 + s_c * ux - px
+        cy = y0 + s_c * uy - py
+        d_min = math.sqrt(cx * cx + cy * cy) * (1.0 - m) - slack
+        if d_min > rho0 * (1.0 + m):
+            continue  # never within the cut-off: contributes nothing
+        if not d_min > 0.0:
+            return -np.inf
+        strength = eta * (1.0 / d_min - 1.0 / rho0) / (d_min * d_min)
+        strength = (strength if strength > 0.0 else 0.0) * (1.0 + m)
+        scale += strength
+        if w_a >= slack and w_b >= slack:
+            continue  # behind the robot all along: pushes it on, never back
+        w_max = (abs(w_a) if abs(w_a) > abs(w_b) else abs(w_b)) * (1.0 + m) + slack
+        ratio = w_max / d_min
+        bound -= strength * (ratio if ratio < 1.0 else 1.0)
+    return bound - m * scale
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def _bracket_sign_change_kernel(x0, y0, ux, uy, gx, gy, points, xi, eta, rho0, h, s_max):
     """The bracketing loop of :func:`project_local_minimum`.
@@ -205,7 +283,21 @@ def _bracket_sign_change_kernel(x0, y0, ux, uy, gx, gy, points, xi, eta, rho0, h
     f_lo = _force_along_kernel(0.0, x0, y0, ux, uy, gx, gy, points, xi, eta, rho0)
     if f_lo <= 0.0:
         return (1, 0.0, 0.0) if f_lo == 0.0 else (0, 0.0, 0.0)
+    run = 32  # steps the next lower bound tries to cover
     while s_lo < s_max:
+        if run >= 2:  # step over a run of steps whose forces are certainly positive
+            s_end = s_lo
+            n = 0
+            while n < run and s_end < s_max:
+                s_end = min(s_end + h, s_max)  # the loop's own steps
+                n += 1
+            if n >= 2 and _force_along_lower_bound(x0, y0, ux, uy, gx, gy, points, xi, eta,
+                                                   rho0, s_lo, s_end) > 0.0:
+                s_lo = s_end
+                continue
+            run //= 2
+        else:
+            run += 1  # tried again after a few evaluations one by one
         s_hi = min(s_lo + h, s_max)
         f_hi = _force_along_kernel(s_hi, x0, y0, ux, uy, gx, gy, points, xi, eta, rho0)
         if f_hi <= 0.0:
@@ -214,16 +306,101 @@ def _bracket_sign_change_kernel(x0, y0, ux, uy, gx, gy, points, xi, eta, rho0, h
     return 0, 0.0, 0.0
 
 
+#: The search for X_lm at a trigger (or a parallel step without a root): a few ms in NumPy,
+#: ~50 us compiled, ~0.6 s to compile.
+_SEARCH_WARMUP = _Warmup(16)
+
+
 def _project_local_minimum_fast(x_t0, u, goal, points, xi, eta, rho0, step, s_max):
-    """:func:`project_local_minimum` through the kernels above (same arguments, same result)."""
-    args = (float(x_t0[0]), float(x_t0[1]), float(u[0]), float(u[1]), float(goal[0]),
-            float(goal[1]), _as_points(points), float(xi), float(eta), float(rho0))
-    found, s_lo, s_hi = _bracket_sign_change_kernel(*args, step / 2.0, float(s_max))
+    """:func:`project_local_minimum` through the kernels above (same arguments, same result);
+    while warming up (see :class:`lmcore.simulator._Warmup`) its own NumPy search, with the
+    root refined by :func:`_brent_root` as here (no ``scipy.optimize`` to import)."""
+    if _SEARCH_WARMUP():
+        f, args = force_along, (x_t0, u, goal, points, xi, eta, rho0)
+        found, s_lo, s_hi = _first_sign_change(f, args, step / 2.0, s_max)
+    else:
+        f = _force_along_kernel
+        args = (float(x_t0[0]), float(x_t0[1]), float(u[0]), float(u[1]), float(goal[0]),
+                float(goal[1]), _as_points(points), float(xi), float(eta), float(rho0))
+        found, s_lo, s_hi = _bracket_sign_change_kernel(*args, step / 2.0, float(s_max))
     if found == 0:
         return None
     if found == 1:
         return s_hi
-    return float(brentq(_force_along_kernel, s_lo, s_hi, args=args, xtol=1e-9))
+    return _brent_root(f, s_lo, s_hi, args, xtol=1e-9)
+
+
+def _signbit(v: float) -> bool:
+    """C's ``signbit``: whether the sign bit of ``v`` is set (``-0.0`` included)."""
+    return math.copysign(1.0, v) < 0.0
+
+
+#: scipy.optimize.brentq's default relative tolerance and iteration limit.
+_BRENT_RTOL = 4.0 * float(np.finfo(float).eps)
+_BRENT_MAXITER = 100
+
+
+def _brent_root(f, a: float, b: float, args: tuple, xtol: float) -> float:
+    """``scipy.optimize.brentq(f, a, b, args=args, xtol=xtol)``, in Python.
+
+    Brent's method (R. P. Brent, *Algorithms for Minimization Without Derivatives*, 1973,
+    ch. 4): keep a bracket ``[x_cur, x_blk]`` of the root with ``|f(x_cur)| <= |f(x_blk)|``;
+    step from ``x_cur`` by inverse quadratic (or secant) interpolation when that step is short
+    enough, else bisect. Written to take the same steps with the same float operations as
+    SciPy's C implementation, so the same root to the bit (tests/test_fast_paths.py): the
+    fast path then needs no ``scipy.optimize``, whose import costs ~0.2 s of the first call.
+
+    Raises ValueError when ``f(a)`` and ``f(b)`` have the same sign or ``f`` is NaN, and
+    RuntimeError when 100 iterations do not converge, as ``brentq`` does.
+    """
+    def value(x):
+        fx = float(f(x, *args))
+        if math.isnan(fx):
+            raise ValueError(f"The function value at x={x} is NaN; solver cannot continue.")
+        return fx
+
+    x_pre, x_cur = float(a), float(b)  # the previous and the current estimate
+    f_pre, f_cur = value(x_pre), value(x_cur)
+    x_blk = f_blk = 0.0  # the other end of the bracket
+    s_pre = s_cur = 0.0  # the step before the last one, and the last one
+    if f_pre == 0.0:
+        return x_pre
+    if f_cur == 0.0:
+        return x_cur
+    if _signbit(f_pre) == _signbit(f_cur):
+        raise ValueError("f(a) and f(b) must have different signs")
+    for _ in range(_BRENT_MAXITER):
+        if f_pre != 0.0 and f_cur != 0.0 and _signbit(f_pre) != _signbit(f_cur):
+            x_blk, f_blk = x_pre, f_pre  # the root lies between x_pre and x_cur
+            s_pre = s_cur = x_cur - x_pre
+        if abs(f_blk) < abs(f_cur):  # keep |f(x_cur)| the smallest
+            x_pre, x_cur, x_blk = x_cur, x_blk, x_cur
+            f_pre, f_cur, f_blk = f_cur, f_blk, f_cur
+        delta = (xtol + _BRENT_RTOL * abs(x_cur)) / 2
+        s_bis = (x_blk - x_cur) / 2
+        if f_cur == 0.0 or abs(s_bis) < delta:
+            return x_cur
+        if abs(s_pre) > delta and abs(f_cur) < abs(f_pre):
+            if x_pre == x_blk:  # secant through the two ends
+                s_try = -f_cur * (x_cur - x_pre) / (f_cur - f_pre)
+            else:  # inverse quadratic through the three points
+                d_pre = (f_pre - f_cur) / (x_pre - x_cur)
+                d_blk = (f_blk - f_cur) / (x_blk - x_cur)
+                s_try = -f_cur * (f_blk * d_blk - f_pre * d_pre) / (d_blk * d_pre * (f_blk - f_pre))
+            limit = 3 * abs(s_bis) - delta
+            if 2 * abs(s_try) < (abs(s_pre) if abs(s_pre) < limit else limit):
+                s_pre, s_cur = s_cur, s_try  # a short interpolation step
+            else:
+                s_pre = s_cur = s_bis
+        else:
+            s_pre = s_cur = s_bis
+        x_pre, f_pre = x_cur, f_cur
+        if abs(s_cur) > delta:
+            x_cur += s_cur
+        else:
+            x_cur += delta if s_bis > 0 else -delta
+        f_cur = value(x_cur)
+    raise RuntimeError(f"Failed to converge after {_BRENT_MAXITER} iterations.")
 
 
 def group_a_points(x_t0: np.ndarray, u: np.ndarray, s_lm: float, step: float) -> np.ndarray:
@@ -403,13 +580,18 @@ def _union_of_sectors_kernel(xs, ys, centres, cos_h, sin_h, r2, check_fov, cos_h
     x_hi = y_hi = -np.inf
     for k in range(centres.shape[0]):
         cx, cy = centres[k, 0], centres[k, 1]
-        x_lo, x_hi, y_lo, y_hi = min(x_lo, cx), max(x_hi, cx), min(y_lo, cy), max(y_hi, cy)
-        rearmost = min(rearmost, cx * cos_h + cy * sin_h)
+        x_lo = cx if cx < x_lo else x_lo
+        x_hi = cx if cx > x_hi else x_hi
+        y_lo = cy if cy < y_lo else y_lo
+        y_hi = cy if cy > y_hi else y_hi
+        along = cx * cos_h + cy * sin_h
+        rearmost = along if along < rearmost else rearmost
     for i in range(xs.shape[0]):
         if out[i]:
             continue
-        gap_x = max(x_lo - xs[i], 0.0, xs[i] - x_hi)
-        gap_y = max(y_lo - ys[i], 0.0, ys[i] - y_hi)
+        # distance from the cell to the bounding box, per axis (0 inside it)
+        gap_x = x_lo - xs[i] if xs[i] < x_lo else (xs[i] - x_hi if xs[i] > x_hi else 0.0)
+        gap_y = y_lo - ys[i] if ys[i] < y_lo else (ys[i] - y_hi if ys[i] > y_hi else 0.0)
         if gap_x * gap_x + gap_y * gap_y > reach2:
             continue
         if behind_fails and xs[i] * cos_h + ys[i] * sin_h - rearmost < -margin:
@@ -424,24 +606,24 @@ def _union_of_sectors_kernel(xs, ys, centres, cos_h, sin_h, r2, check_fov, cos_h
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _recognize_kernel(aoi_x, aoi_y, unseen, n_unseen, cx, cy, cos_h, sin_h, r2, check_fov,
-                      cos_half, newly):
+                      cos_half, ra_flat, ra, aoi_idx):
     """Test the AOI cells ``unseen[:n_unseen]`` against ``SA(X_t)``; accelerates the RA update
     of :meth:`DbfPredictor._recursive_step`.
 
-    The cells found inside are written to ``newly`` and the others moved to the front of
-    ``unseen``; returns ``(n_unseen_left, n_newly)``.
+    The cells found inside are set in ``ra_flat`` (over the AOI cells) and ``ra`` (the raster,
+    raveled; cell ``aoi_idx[j]``), the others moved to the front of ``unseen``; returns the
+    number left unseen.
     """
     kept = 0
-    found = 0
     for k in range(n_unseen):
         j = unseen[k]
         if _in_sector(aoi_x[j] - cx, aoi_y[j] - cy, r2, cos_h, sin_h, check_fov, cos_half):
-            newly[found] = j
-            found += 1
+            ra_flat[j] = True
+            ra[aoi_idx[j]] = True
         else:
             unseen[kept] = j
             kept += 1
-    return kept, found
+    return kept
 
 
 def _sector_constants(heading: float, rho0: float, fov: float) -> tuple:
@@ -451,8 +633,17 @@ def _sector_constants(heading: float, rho0: float, fov: float) -> tuple:
             math.cos(fov / 2.0))
 
 
+#: The AOI at a trigger: ~10 ms in NumPy, ~0.3 ms compiled, ~0.3 s to compile.
+_AOI_WARMUP = _Warmup(4)
+#: The RA update at every step of a hypothesis: ~0.5 ms in NumPy, ~10 us compiled, ~0.15 s.
+_RECOGNIZE_WARMUP = _Warmup(64)
+
+
 def _aoi_mask_fast(xs, ys, group_a, heading, rho0, fov):
-    """:func:`aoi_mask` through :func:`_union_of_sectors_kernel` (the same cells)."""
+    """:func:`aoi_mask` through :func:`_union_of_sectors_kernel` (the same cells); itself
+    while warming up (see :class:`lmcore.simulator._Warmup`)."""
+    if _AOI_WARMUP():
+        return aoi_mask(xs, ys, group_a, heading, rho0, fov)
     aoi = np.zeros(np.shape(xs), dtype=bool)
     _union_of_sectors_kernel(np.ascontiguousarray(xs, dtype=float).reshape(-1),
                              np.ascontiguousarray(ys, dtype=float).reshape(-1),
@@ -466,24 +657,41 @@ def _recognize_fast(hyp, position, heading, rho0, fov, ranges=None, ray_angles=N
 
     The same cells as ``hyp._ra_flat |= sector_mask(hyp._aoi_x, hyp._aoi_y, position,
     heading, rho0, fov, ranges, ray_angles)``; only the cells still unseen are tested (RA only
-    grows), the geometric footprint by :func:`_recognize_kernel`, the occlusion option by
+    grows), the geometric footprint by :func:`_recognize_kernel`, the occlusion option (and
+    the footprint while warming up, see :class:`lmcore.simulator._Warmup`) by
     :func:`sector_mask` itself. Updates ``hyp._ra_flat``, ``hyp.ra`` and ``hyp._n_unseen``.
     """
-    unseen = hyp._unseen[:hyp._n_unseen]
-    if ranges is not None and ray_angles is not None:
+    if (ranges is not None and ray_angles is not None) or _RECOGNIZE_WARMUP():
+        unseen = hyp._unseen[:hyp._n_unseen]
         seen = sector_mask(hyp._aoi_x[unseen], hyp._aoi_y[unseen], position, heading, rho0,
                            fov, ranges, ray_angles)
         newly, left = unseen[seen], unseen[~seen]
         hyp._unseen[:left.size] = left
         hyp._n_unseen = left.size
+        hyp._ra_flat[newly] = True
+        hyp.ra.reshape(-1)[hyp._aoi_idx[newly]] = True
     else:
-        newly = np.empty(unseen.size, dtype=hyp._unseen.dtype)
-        hyp._n_unseen, n_newly = _recognize_kernel(
+        hyp._n_unseen = _recognize_kernel(
             hyp._aoi_x, hyp._aoi_y, hyp._unseen, hyp._n_unseen, float(position[0]),
-            float(position[1]), *_sector_constants(heading, rho0, fov), newly)
-        newly = newly[:n_newly]
-    hyp._ra_flat[newly] = True
-    hyp.ra.reshape(-1)[hyp._aoi_idx[newly]] = True
+            float(position[1]), *_sector_constants(heading, rho0, fov), hyp._ra_flat,
+            hyp.ra.reshape(-1), hyp._aoi_idx)
+
+
+def _cast_fast(context, position, angle, max_range) -> float:
+    """``cast_rays(context.grid, position, [angle], max_range)[0]`` on the episode's prepared
+    grid (one compiled scalar call, the same range)."""
+    return context._prepared_grid.cast(float(position[0]), float(position[1]), float(angle),
+                                       float(max_range))
+
+
+def _parallel_angle(f_att, f_rep) -> float:
+    """``angle_between(f_att, -f_rep)`` on Python floats: the same operations (a vector is
+    zero when both components are; cross and dot in the same order; NumPy's arctan2)."""
+    ax, ay = float(f_att[0]), float(f_att[1])
+    bx, by = -float(f_rep[0]), -float(f_rep[1])
+    if (ax == 0.0 and ay == 0.0) or (bx == 0.0 and by == 0.0):
+        return float("nan")
+    return float(abs(np.arctan2(ax * by - ay * bx, ax * bx + ay * by)))
 
 
 # --------------------------------------------------------------------------- the filter
@@ -682,7 +890,8 @@ class DbfPredictor:
         p = self.params
         tol = math.radians(p.parallel_tol_deg)
         rep_norm = math.hypot(record.f_rep[0], record.f_rep[1])
-        angle = angle_between(record.f_att, -record.f_rep) if rep_norm > 0.0 else float("nan")
+        # angle_between(f_att, -f_rep), on floats
+        angle = _parallel_angle(record.f_att, record.f_rep) if rep_norm > 0.0 else float("nan")
         event = None
 
         hyp = self.hypothesis
@@ -700,18 +909,16 @@ class DbfPredictor:
             event = "trigger" if hyp is not None else "no_root"
             self.hypothesis = hyp
 
-        rec = DbfRecord(t=record.t, parallel_angle_deg=math.degrees(angle), event=event,
-                        active=hyp is not None)
         fired = None
-        if hyp is not None:
+        if hyp is None:
+            rec = DbfRecord(record.t, math.degrees(angle), event, False)
+        else:
             a_t, l_t = self._recursive_step(hyp, record)
             bel_lm = math.exp(hyp.log_bel_lm)
-            rec.t0, rec.x_lm = hyp.t0, hyp.x_lm
-            rec.a_t, rec.l_t = a_t, l_t
-            rec.bel_lm, rec.bel_n = bel_lm, math.exp(hyp.log_bel_n)
-            rec.alarm = bel_lm >= p.gamma
-            if self.keep_areas:
-                rec.ra = hyp.ra.copy()
+            rec = DbfRecord(record.t, math.degrees(angle), event, True, t0=hyp.t0,
+                            x_lm=hyp.x_lm, a_t=a_t, l_t=l_t, bel_lm=bel_lm,
+                            bel_n=math.exp(hyp.log_bel_n), alarm=bel_lm >= p.gamma,
+                            ra=hyp.ra.copy() if self.keep_areas else None)
             if rec.alarm and self.alarm is None:
                 fired = self.alarm = self._make_alarm(record, hyp, bel_lm)
         self.records.append(rec)
@@ -730,7 +937,7 @@ class DbfPredictor:
         u = f_tot / norm
         # search X_lm up to the nearest obstacle along u, as the robot's own sensor sees it
         heading_u = math.atan2(u[1], u[0])
-        s_obstacle = float(cast_rays(ctx.grid, x_t0, np.array([heading_u]), lidar.range)[0])
+        s_obstacle = _cast_fast(ctx, x_t0, heading_u, lidar.range)  # cast_rays, one ray
         s_max = s_obstacle if math.isfinite(s_obstacle) else lidar.range
         s_lm = _project_local_minimum_fast(
             x_t0, u, ctx.goal, record.points, apf.xi, apf.eta, lidar.range, apf.step, s_max

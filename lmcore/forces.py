@@ -108,23 +108,23 @@ def total_force(
 
     Notes
     -----
-    Computed by the compiled :func:`_total_force_kernel`: the values of
-    ``attractive_force(position, goal, xi)``, ``repulsive_force(position, points, eta, rho0)``
-    and their sum, to the bit.
+    ``F_rep`` comes from the compiled :func:`_repulsive_force_kernel`, ``F_att`` from the same
+    float arithmetic in Python: the values of ``attractive_force(position, goal, xi)``,
+    ``repulsive_force(position, points, eta, rho0)`` and their sum, to the bit.
     """
     x, y = float(position[0]), float(position[1])
-    att_x, att_y, rep_x, rep_y = _total_force_kernel(
-        x, y, float(goal[0]), float(goal[1]), _as_points(points), float(xi), float(eta),
-        float(rho0))
+    xi = float(xi)
+    att_x, att_y = xi * (float(goal[0]) - x), xi * (float(goal[1]) - y)
+    rep_x, rep_y = _repulsive_force_kernel(x, y, _as_points(points), float(eta), float(rho0))
     return (np.array((att_x, att_y)), np.array((rep_x, rep_y)),
             np.array((att_x + rep_x, att_y + rep_y)))
 
 
 # --------------------------------------------------------------------------------------------
-# Fast path (numba) of eq. 1, used by total_force, so by the simulator at every step: NumPy
-# spends ~15 us on the small arrays of one scan, this loop ~1 us. Same arithmetic in the same
-# order (NumPy sums the (k, 2) rows one after another), so the result is bit for bit that of
-# attractive_force and repulsive_force; tests/test_fast_paths.py checks it.
+# Fast path (numba) of F_rep in eq. 1, used by total_force and by the simulator at every step:
+# NumPy spends ~15 us on the small arrays of one scan, this loop ~1 us. Same arithmetic in the
+# same order (NumPy sums the (k, 2) rows one after another), so the result is bit for bit that
+# of repulsive_force; tests/test_fast_paths.py checks it.
 # --------------------------------------------------------------------------------------------
 
 
@@ -142,13 +142,6 @@ def _repulsive_force_kernel(x, y, points, eta, rho0):
             fx += magnitude * dx / d
             fy += magnitude * dy / d
     return fx, fy
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def _total_force_kernel(x, y, goal_x, goal_y, points, xi, eta, rho0):
-    """``(F_att_x, F_att_y, F_rep_x, F_rep_y)`` of eq. 1; accelerates :func:`total_force`."""
-    rep_x, rep_y = _repulsive_force_kernel(x, y, points, eta, rho0)
-    return xi * (goal_x - x), xi * (goal_y - y), rep_x, rep_y
 
 
 def _as_points(points) -> np.ndarray:

@@ -38,6 +38,11 @@ tested reference: read it first). The kernel skips the cell-by-cell decisions in
 (see the comment above ``_cast_one``) but computes every range with the reference's
 arithmetic, so the two agree bit for bit in practice; the tests require 1e-9 m.
 
+An episode casts its rays through a :class:`_PreparedGrid` instead, built once per episode:
+with a free-space map of the grid, a ray jumps over free space and walks exactly only the
+rest (see the comment above ``_free_space_map``); the same ranges as the reference, to the
+bit, at ~13 us instead of ~45 us for a 181-ray scan of 8 m.
+
 The grid is duck-typed: anything with ``occupied`` (bool ndarray (rows, cols), row 0 at the
 bottom), ``resolution`` (m per cell) and ``origin`` ((x, y) of the lower-left corner) works.
 """
@@ -46,6 +51,7 @@ from __future__ import annotations
 
 from functools import lru_cache
 import math
+import weakref
 
 import numpy as np
 from numba import njit
@@ -326,6 +332,367 @@ def _cast_rays_kernel(occupied, resolution, map_x, map_y, x, y, angles, angle_of
     return out
 
 
+# --------------------------------------------------------------------------------------------
+# Fast kernel of an episode (numba), through a _PreparedGrid: free space is skipped exactly.
+#
+# The simulator and the predictors cast all their rays on one grid for a whole episode, so
+# it pays to look at the grid once: _PreparedGrid builds a free-space map (_free_space_map),
+# the chessboard distance in blocks of 8 x 8 cells to the nearest block holding an occupied
+# cell. From it, _free_reach finds how far a ray certainly runs in free space, hopping from
+# the free square around one point to the free square around the point where the ray leaves
+# it (~3/4 of the rays of a bundled episode are free up to their range: inf at once). Any
+# other ray runs the exact walk of the reference (_walk_from), restarted inside that free
+# stretch: the walk's state is its cell alone (its t values are recomputed from the cell's
+# faces), the cell that holds a point of the ray more than MARGIN from every face is certain,
+# and the cells before it are free. So the ranges are the reference's, to the bit.
+# --------------------------------------------------------------------------------------------
+
+#: Blocks of the free-space map are 2**FREE_BLOCK_SHIFT cells square.
+FREE_BLOCK_SHIFT = 3
+#: Largest chessboard distance (in blocks) the free-space map records: 24 blocks of 8 cells
+#: are 9.6 m at 0.05 m, more than a LiDAR range; a larger true distance is recorded as 24 (a
+#: smaller free square than there is, which is safe).
+FREE_DISTANCE_CAP = 24
+
+
+def _free_space_map(occupied: np.ndarray, shift: int,
+                    cap: int = FREE_DISTANCE_CAP) -> tuple[np.ndarray, int]:
+    """The free-space map of ``occupied``: per block of ``2**shift`` x ``2**shift`` cells, the
+    chessboard distance (in blocks, at most ``cap``) to the nearest block holding an occupied
+    cell.
+
+    0 for a block holding one; ``d >= 1`` means every cell of the ``(2d - 1)`` x ``(2d - 1)``
+    blocks centred on it is free (outside the map counts as free). Returns the map raveled
+    (C order, int32) and its number of block columns. Plain NumPy (~0.3 ms for 800 x 800
+    cells, nothing to compile): the distance is the number of one-block dilations of the
+    occupied blocks that a block stays outside of.
+    """
+    rows, cols = occupied.shape
+    size = 1 << shift
+    n_br, n_bc = -(-rows // size), -(-cols // size)
+    if rows % size or cols % size or not occupied.flags.c_contiguous:
+        padded = np.zeros((n_br * size, n_bc * size), dtype=np.bool_)  # outside: free
+        padded[:rows, :cols] = occupied
+    else:
+        padded = occupied
+    # a block row is `size` cell rows, each n_bc words of `size` bytes: a block holds an
+    # occupied cell when one of its words is non-zero
+    if size <= 8:
+        held = padded.view(np.dtype(f"u{size}")).reshape(n_br, size, n_bc).any(axis=1)
+    else:
+        held = padded.reshape(n_br, size, n_bc, size).any(axis=(1, 3))
+    dist = np.zeros((n_br, n_bc), dtype=np.int32)
+    if not held.any():
+        dist[...] = cap
+        return dist.reshape(-1), n_bc
+    reached = held  # blocks within the current distance of an occupied one
+    grown = np.empty_like(held)
+    for _ in range(cap):
+        unreached = ~reached
+        if not unreached.any():
+            break
+        dist += unreached
+        grown[...] = reached  # one dilation by the 3 x 3 blocks: rows, then columns
+        grown[1:] |= reached[:-1]
+        grown[:-1] |= reached[1:]
+        reached = grown.copy()
+        reached[:, 1:] |= grown[:, :-1]
+        reached[:, :-1] |= grown[:, 1:]
+    return dist.reshape(-1), n_bc
+
+
+#: Free-space maps of the grids seen lately, id(occupied) -> (weakref to the array, a copy of
+#: it as it was, the map): checked against the array at every use, so never stale.
+_FREE_SPACE_CACHE: dict = {}
+
+
+def _cached_free_space_map(occupied: np.ndarray) -> tuple[np.ndarray, int]:
+    """:func:`_free_space_map` of ``occupied``, reused while the array holds the same cells.
+
+    An episode's grid is usually the grid of the episode before (a scenario run again, a
+    batch): comparing it with a copy (~40 us for 800 x 800 cells) is cheaper than the map
+    (~0.3 ms). The array is compared cell by cell, so a grid changed in place gets a new map.
+    """
+    key = id(occupied)
+    entry = _FREE_SPACE_CACHE.get(key)
+    if entry is not None:
+        ref, snapshot, result = entry
+        if ref() is occupied and np.array_equal(snapshot, occupied):
+            return result
+    result = _free_space_map(occupied, FREE_BLOCK_SHIFT)
+    if len(_FREE_SPACE_CACHE) >= 8:
+        _FREE_SPACE_CACHE.pop(next(iter(_FREE_SPACE_CACHE)))
+    _FREE_SPACE_CACHE[key] = (weakref.ref(occupied), occupied.copy(), result)
+    return result
+
+
+#: Most free squares :func:`_free_reach` hops through (1 to 3 in practice).
+_MAX_HOPS = 6
+
+
+@njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+def _free_reach(blocks, shift, n_block_cols, rows, cols, gx, gy, dx, dy, t_limit):
+    """How far (cells) the ray from ``(gx, gy)`` along ``(dx, dy)`` certainly runs in free
+    space; ``inf`` when it does up to ``t_limit`` (its range is then ``inf``).
+
+    The free box of a point is the free square of its block in the free-space map, less
+    MARGIN (every cell whose closed square meets it is free). The ray runs in the origin's
+    box up to where it leaves it, then in the box of that point, and so on: each piece lies
+    in one box (boxes are convex), so meets no occupied cell. Stops at a point outside the
+    map, in a block holding an occupied cell or outside its own box (on its margin).
+    """
+    inv_dx = 1.0 / dx if dx != 0.0 else 0.0
+    inv_dy = 1.0 / dy if dy != 0.0 else 0.0
+    t = 0.0
+    px = gx
+    py = gy
+    for _ in range(_MAX_HOPS):
+        if not (0.0 <= px < cols and 0.0 <= py < rows):
+            return t
+        bc = int(px) >> shift
+        br = int(py) >> shift
+        d = np.int64(blocks[br * n_block_cols + bc])
+        if d == 0:
+            return t
+        # free cells: columns [(bc - d + 1) << shift, ((bc + d) << shift) - 1], rows likewise
+        x_lo = ((bc - d + 1) << shift) + MARGIN
+        x_hi = ((bc + d) << shift) - MARGIN
+        y_lo = ((br - d + 1) << shift) + MARGIN
+        y_hi = ((br + d) << shift) - MARGIN
+        if not (x_lo <= px <= x_hi and y_lo <= py <= y_hi):
+            return t
+        t_out = np.inf  # where the ray leaves the box
+        if dx > 0.0:
+            t_out = (x_hi - gx) * inv_dx
+        elif dx < 0.0:
+            t_out = (x_lo - gx) * inv_dx
+        t_y = np.inf
+        if dy > 0.0:
+            t_y = (y_hi - gy) * inv_dy
+        elif dy < 0.0:
+            t_y = (y_lo - gy) * inv_dy
+        if t_y < t_out:
+            t_out = t_y
+        if t_out >= t_limit:
+            return np.inf
+        if not t_out > t:
+            return t
+        t = t_out
+        px = gx + t * dx
+        py = gy + t * dy
+    return t
+
+
+@njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+def _walk_from(flat, rows, cols, gx, gy, dx, dy, t_limit, t_free):
+    """Entry parameter (cells) of the first occupied cell along one ray whose origin lies in
+    a free cell of the map; ``inf`` for none. The exact walk of :func:`_cells_entered`.
+
+    ``flat`` is the C-order ravel of ``occupied`` (rows, cols); ``(gx, gy)`` the origin and
+    ``(dx, dy)`` the unit direction (snapped), in cell units; ``t_limit`` the maximum range
+    in cells; up to ``t_free`` (cells, :func:`_free_reach`) the ray runs in free space.
+    """
+    inf = np.inf
+    step_x = 1 if dx > 0.0 else (-1 if dx < 0.0 else 0)
+    step_y = 1 if dy > 0.0 else (-1 if dy < 0.0 else 0)
+    inv_dx = 1.0 / dx if dx != 0.0 else 0.0
+    inv_dy = 1.0 / dy if dy != 0.0 else 0.0
+    col = int(gx)
+    row = int(gy)
+    # Start in a cell the ray certainly passes through, a little before t_free: one whose
+    # face is more than MARGIN from the ray's point on both axes (one of three points).
+    back = 0.5
+    while t_free - back > 0.0 and back < 2.0:
+        px = gx + (t_free - back) * dx
+        py = gy + (t_free - back) * dy
+        fx = math.floor(px)
+        fy = math.floor(py)
+        if MARGIN < px - fx < 1.0 - MARGIN and MARGIN < py - fy < 1.0 - MARGIN:
+            if not (0.0 <= fx < cols and 0.0 <= fy < rows):
+                return inf  # it has left the map: no return
+            col = int(fx)
+            row = int(fy)
+            break
+        back += 0.5
+    face_x = 1 if step_x > 0 else 0  # a cell is left through its face col + face_x
+    face_y = 1 if step_y > 0 else 0
+    # t of the next face crossing on each axis, recomputed from the face (as the reference)
+    t_x = (col + face_x - gx) * inv_dx if step_x != 0 else inf
+    t_y = (row + face_y - gy) * inv_dy if step_y != 0 else inf
+    while True:
+        if t_x < t_y - CORNER_TOL:  # crosses a vertical face first
+            t = t_x
+            col += step_x
+            t_x = (col + face_x - gx) * inv_dx
+        elif t_y < t_x - CORNER_TOL:  # crosses a horizontal face first
+            t = t_y
+            row += step_y
+            t_y = (row + face_y - gy) * inv_dy
+        else:  # through a corner: the two cells beside it are touched, then the diagonal one
+            t = min(t_x, t_y)
+            if t > t_limit:
+                return inf
+            if 0 <= col + step_x < cols and flat[row * cols + col + step_x]:
+                return t
+            if 0 <= row + step_y < rows and flat[(row + step_y) * cols + col]:
+                return t
+            col += step_x
+            row += step_y
+            t_x = (col + face_x - gx) * inv_dx
+            t_y = (row + face_y - gy) * inv_dy
+        if not (0 <= col < cols and 0 <= row < rows) or t > t_limit:
+            return inf  # off the map (free), or the next cell lies beyond the range
+        if flat[row * cols + col]:
+            return t
+
+
+# error_model='numpy': no ZeroDivisionError checks (every divisor is known non-zero).
+@njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+def _scan_free_kernel(occupied, blocks, shift, n_block_cols, resolution, map_x, map_y, x, y,
+                      heading, rel_angles, max_range, angles, ranges, points):
+    """:func:`cast_rays` of the rays at ``rel_angles + heading`` from ``(x, y)`` (m), with the
+    free-space map ``blocks``, ``shift``, ``n_block_cols``; accelerates the scans and extra
+    rays of an episode (:class:`_PreparedGrid`).
+
+    Fills ``angles`` with the world angles and ``ranges`` with their ranges (m) and returns
+    the number ``k`` of finite ones; with ``points`` of shape (n, 2), fills ``points[:k]``
+    with the hit points ``S(t)`` in ray order (:func:`hit_points` of them: one compiled call
+    per simulated step instead of two; a buffer of the caller's, as an allocation here costs
+    ~0.5 s more compilation). Returns -1, and fills nothing, when the origin lies outside the
+    map.
+    """
+    rows, cols = occupied.shape
+    flat = occupied.reshape(-1)
+    gx = _cell_coordinate_jit(x, map_x, resolution)  # origin in cell units
+    gy = _cell_coordinate_jit(y, map_y, resolution)
+    if not (0.0 <= gx < cols and 0.0 <= gy < rows):
+        return -1
+    t_limit = max_range / resolution  # max range in cell units (inf stays inf)
+    in_occupied = flat[int(gy) * cols + int(gx)]  # then 0 in every direction
+    n_hits = 0
+    for i in range(rel_angles.shape[0]):
+        angle = rel_angles[i] + heading  # Lidar.angles(heading)
+        angles[i] = angle
+        if not math.isfinite(angle):
+            ranges[i] = np.nan  # no direction, no answer
+            continue
+        if in_occupied:
+            ranges[i] = 0.0
+            n_hits += 1
+            continue
+        dx = math.cos(angle)
+        dy = math.sin(angle)
+        if abs(dx) < AXIS_SNAP:
+            dx = 0.0
+        if abs(dy) < AXIS_SNAP:
+            dy = 0.0
+        t_free = _free_reach(blocks, shift, n_block_cols, rows, cols, gx, gy, dx, dy,
+                             t_limit)
+        if t_free == np.inf:
+            ranges[i] = np.inf  # all in free space: nothing to walk
+            continue
+        # + 0.0 turns a -0.0 (a ray leaving a face it starts on, backwards) into 0.0; min():
+        # a hit accepted at t <= t_limit may round to one ulp above max_range in metres.
+        r = _walk_from(flat, rows, cols, gx, gy, dx, dy, t_limit, t_free) * resolution + 0.0
+        if r < np.inf:
+            ranges[i] = r if r <= max_range else max_range
+            n_hits += 1
+        else:
+            ranges[i] = np.inf
+    if points.shape[0] >= n_hits:
+        k = 0
+        for i in range(ranges.shape[0]):  # hit_points((x, y), angles, ranges)
+            r = ranges[i]
+            if math.isfinite(r):
+                points[k, 0] = x + r * math.cos(angles[i])
+                points[k, 1] = y + r * math.sin(angles[i])
+                k += 1
+    return n_hits
+
+
+#: The points buffer of a scan that wants no points.
+_NO_POINTS = np.empty((0, 2))
+
+
+class _PreparedGrid:
+    """A grid as the kernels take it, with its free-space map (:func:`_free_space_map`).
+
+    Built once per episode (:attr:`lmcore.simulator.WorldContext._prepared_grid`) and shared
+    by the simulator and the predictors: their scans and extra rays then skip free space
+    (:func:`_scan_free_kernel`; from an origin outside the map they fall back to
+    :func:`cast_rays`'s kernel). The map is of the grid's ``occupied`` array as it is when
+    built: grids are immutable by convention (``rasterize`` and the explorer make new ones;
+    an episode never changes its grid), and a prepared grid lives no longer than its
+    episode, so its map cannot go stale. Build a new one for a changed grid.
+
+    Parameters
+    ----------
+    grid : OccupancyGrid
+        Any object with ``occupied``, ``resolution`` and ``origin`` (see :func:`cast_rays`).
+    """
+
+    __slots__ = ("grid", "occupied", "resolution", "x0", "y0", "blocks", "shift",
+                 "n_block_cols", "_one_angle", "_one_range")
+
+    def __init__(self, grid):
+        self.grid = grid
+        self.occupied, self.resolution, self.x0, self.y0 = _kernel_grid(grid)
+        self.blocks, self.n_block_cols = _cached_free_space_map(self.occupied)
+        self.shift = FREE_BLOCK_SHIFT
+        self._one_angle = np.empty(1)  # scratch of cast(): one ray, no allocation per call
+        self._one_range = np.empty(1)
+
+    def _scan(self, x, y, heading, rel_angles, max_range, angles, ranges, points):
+        """Run :func:`_scan_free_kernel`; from outside the map, :func:`cast_rays`'s kernel
+        (and the points, if asked, by :func:`hit_points`). Returns the number of hits."""
+        n_hits = _scan_free_kernel(self.occupied, self.blocks, self.shift, self.n_block_cols,
+                                   self.resolution, self.x0, self.y0, x, y, heading,
+                                   rel_angles, max_range, angles, ranges, points)
+        if n_hits >= 0:
+            return n_hits
+        _cast_rays_kernel(self.occupied, self.resolution, self.x0, self.y0, x, y, rel_angles,
+                          heading, max_range, ranges)
+        angles[:] = rel_angles + heading
+        hits = hit_points((x, y), angles, ranges)
+        if points.shape[0] >= hits.shape[0]:
+            points[:hits.shape[0]] = hits
+        return hits.shape[0]
+
+    def cast_rays(self, origin_xy, angles, max_range, out=None):
+        """:func:`cast_rays` on this grid (the same arguments, checks and ranges)."""
+        x, y, max_range = _checked_scalars(origin_xy, max_range)
+        angles = _as_angles(angles)
+        out = _check_out(out, angles.shape[0])
+        self._scan(x, y, 0.0, angles, max_range, np.empty(angles.shape[0]), out, _NO_POINTS)
+        return out
+
+    def cast(self, x: float, y: float, angle: float, max_range: float) -> float:
+        """Range (m) of one ray from ``(x, y)`` at ``angle``: ``self.cast_rays((x, y),
+        [angle], max_range)[0]``, without the checks (``x``, ``y`` finite, ``max_range >= 0``,
+        all floats). Not for two threads at once (it reuses a scratch array)."""
+        self._one_angle[0] = angle
+        self._scan(x, y, 0.0, self._one_angle, max_range, self._one_angle, self._one_range,
+                   _NO_POINTS)
+        return float(self._one_range[0])
+
+    def scan_points(self, x: float, y: float, heading: float, rel_angles: np.ndarray,
+                    max_range: float):
+        """One scan from ``(x, y)`` with rays at ``heading + rel_angles``.
+
+        Returns ``(angles, ranges, points)``: ``lidar.angles(heading)``, ``scan(grid, (x, y),
+        heading, lidar)`` and ``hit_points((x, y), angles, ranges)`` for ``rel_angles =
+        lidar.relative_angles()``, ``max_range = lidar.range``, without the checks (floats,
+        ``rel_angles`` C-contiguous writable float64).
+        """
+        n = rel_angles.shape[0]
+        angles = np.empty(n)
+        ranges = np.empty(n)
+        points = np.empty((n, 2))
+        k = self._scan(x, y, heading, rel_angles, max_range, angles, ranges, points)
+        return angles, ranges, points[:k]  # a view of this step's own buffer
+
+
+
 def _kernel_grid(grid):
     """``(occupied, resolution, x0, y0)`` of a grid, with ``occupied`` C-contiguous bool."""
     occupied = grid.occupied
@@ -361,15 +728,22 @@ def _check_out(out, n):
     return out
 
 
-def _run_kernel(grid, origin_xy, angles, angle_offset, max_range, out):
-    """Validate the scalars and run the kernel (the shared body of cast_rays and scan)."""
-    occupied, resolution, x0, y0 = _kernel_grid(grid)
+def _checked_scalars(origin_xy, max_range):
+    """``(x, y, max_range)`` as floats, or ValueError for a non-finite origin or a negative or
+    NaN range."""
     x, y = float(origin_xy[0]), float(origin_xy[1])
     max_range = float(max_range)
     if not (math.isfinite(x) and math.isfinite(y)):
         raise ValueError(f"ray origin must be finite, got ({x}, {y})")
     if not max_range >= 0.0:
         raise ValueError(f"max_range must be >= 0 (inf allowed), got {max_range}")
+    return x, y, max_range
+
+
+def _run_kernel(grid, origin_xy, angles, angle_offset, max_range, out):
+    """Validate the scalars and run the kernel (the shared body of cast_rays and scan)."""
+    occupied, resolution, x0, y0 = _kernel_grid(grid)
+    x, y, max_range = _checked_scalars(origin_xy, max_range)
     out = _check_out(out, angles.shape[0])
     return _cast_rays_kernel(occupied, resolution, x0, y0, x, y, angles, float(angle_offset),
                              max_range, out)
@@ -478,36 +852,6 @@ def hit_points(position, angles, ranges):
     r = ranges[finite]
     a = angles[finite]
     return position + np.column_stack((r * np.cos(a), r * np.sin(a)))
-
-
-# Fast path of hit_points (numba), used by the simulator at every step: ~8 us of NumPy calls
-# on 181 rays, ~1 us here. The same arithmetic (np.cos / np.sin are libm's, as here), so the
-# same points to the bit; tests/test_fast_paths.py checks it.
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def _hit_points_kernel(x, y, angles, ranges):
-    """``S(t)``, shape (k, 2), of :func:`hit_points` for the finite ranges, in ray order."""
-    k = 0
-    for i in range(ranges.shape[0]):
-        if math.isfinite(ranges[i]):
-            k += 1
-    points = np.empty((k, 2))
-    k = 0
-    for i in range(ranges.shape[0]):
-        r = ranges[i]
-        if math.isfinite(r):
-            points[k, 0] = x + r * math.cos(angles[i])
-            points[k, 1] = y + r * math.sin(angles[i])
-            k += 1
-    return points
-
-
-def _hit_points_fast(position, angles, ranges):
-    """:func:`hit_points` through :func:`_hit_points_kernel` (the same points)."""
-    return _hit_points_kernel(float(position[0]), float(position[1]),
-                              np.ascontiguousarray(angles, dtype=np.float64),
-                              np.ascontiguousarray(ranges, dtype=np.float64))
 
 
 # --------------------------------------------------------------------------------------------

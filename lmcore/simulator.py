@@ -17,14 +17,15 @@ One time step ``t`` of :func:`simulate`:
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 import math
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
 from .config import ApfParams, Lidar, StuckParams
-from .forces import total_force
-from .sensor import _hit_points_fast, scan
+from .forces import _as_points, _repulsive_force_kernel, repulsive_force
+from .sensor import _PreparedGrid, _checked_scalars, _relative_angles, hit_points, scan
 
 if TYPE_CHECKING:  # pragma: no cover
     from .world import OccupancyGrid
@@ -41,6 +42,42 @@ __all__ = [
 
 #: Every outcome an episode can end with; ``halted`` only with ``halt_on``.
 OUTCOMES = ("goal", "stuck", "collision", "out_of_bounds", "max_steps", "halted")
+
+
+class _Warmup:
+    """How many more calls of one fast path take its NumPy version before its kernel.
+
+    A numba kernel costs 0.1-0.6 s to compile on a cold cache, the time of hundreds of
+    calls of its NumPy version: so the first ``calls`` calls in a process take the NumPy
+    version (the same values to the bit: tests/test_fast_paths.py), and only a process that
+    keeps calling compiles the kernel. The first episode after a fresh start then compiles
+    the scan alone. ``_Warmup.enabled = False`` sends every call to the kernels (tests);
+    ``_Warmup.restart()`` counts again from the start.
+    """
+
+    enabled = True
+    _all: list = []
+
+    def __init__(self, calls: int):
+        self.calls = calls
+        self.left = calls
+        _Warmup._all.append(self)
+
+    def __call__(self) -> bool:
+        """Whether this call takes the NumPy version."""
+        if self.left <= 0 or not _Warmup.enabled:
+            return False
+        self.left -= 1
+        return True
+
+    @classmethod
+    def restart(cls) -> None:
+        for warmup in cls._all:
+            warmup.left = warmup.calls
+
+
+#: The simulator's F_rep: ~15 us a step in NumPy, ~1 us compiled, ~0.15 s to compile.
+_FORCES_WARMUP = _Warmup(500)
 
 
 @dataclass
@@ -119,6 +156,12 @@ class WorldContext:
     goal: np.ndarray
     apf: ApfParams
     lidar: Lidar
+
+    @cached_property
+    def _prepared_grid(self) -> _PreparedGrid:
+        """The grid prepared for the ray-casting kernels, built on first use and shared by
+        the simulator and the predictors for the episode (see ``sensor._PreparedGrid``)."""
+        return _PreparedGrid(self.grid)
 
 
 @runtime_checkable
@@ -242,47 +285,60 @@ def simulate(
     predictors = dict(predictors or {})
     if halt_on is not None and halt_on not in predictors:
         raise ValueError(f"halt_on={halt_on!r} names no predictor (have {sorted(predictors)})")
-    x = np.asarray(start, dtype=float).copy()
+    start = np.asarray(start, dtype=float)
     goal = np.asarray(goal, dtype=float)
     context = WorldContext(grid=grid, goal=goal, apf=apf, lidar=lidar)
     for p in predictors.values():
         p.reset(context)
+    observers = list(predictors.values())
+    halting = predictors[halt_on] if halt_on is not None else None
 
-    delta = apf.step
-    heading = math.atan2(goal[1] - x[1], goal[0] - x[0])  # at t = 0 it faces the goal
+    # The loop keeps the position and the forces as Python floats: the same IEEE arithmetic
+    # as the NumPy expressions in the comments, without a small array per operation.
+    x, y = float(start[0]), float(start[1])  # X(t)
+    goal_x, goal_y = float(goal[0]), float(goal[1])
+    xi, eta, rho0, delta = float(apf.xi), float(apf.eta), float(lidar.range), apf.step
+    heading = math.atan2(goal_y - y, goal_x - x)  # at t = 0 it faces the goal
     cos_reverse = math.cos(math.radians(stuck.reverse_deg))
     min_progress = stuck.min_progress_fraction * stuck.window * delta
-    rel_angles = lidar.relative_angles()
+    rel_angles = _relative_angles(lidar)
+    blocked = _blocked_checker(grid)
 
     records: list[StepRecord] = []
+    trail: list[tuple[float, float]] = []  # X(t) of every step, for the stall test
     outcome, stuck_step, stuck_reason = "max_steps", None, None
-    prev_f_tot: np.ndarray | None = None
+    prev_tot: tuple[float, float] | None = None
     t = 0
     while True:
-        if math.hypot(goal[0] - x[0], goal[1] - x[1]) <= delta:
+        if math.hypot(goal_x - x, goal_y - y) <= delta:
             outcome = "goal"
             break
-        angles = heading + rel_angles
-        ranges = scan(grid, x, heading, lidar)
-        points = _hit_points_fast(x, angles, ranges)  # hit_points, compiled
-        f_att, f_rep, f_tot = total_force(x, goal, points, apf.xi, apf.eta, lidar.range)
-        record = StepRecord(t, x.copy(), heading, angles, ranges, points, f_att, f_rep, f_tot)
+        if t == 0:  # what scan() checks (later positions are finite: see _blocked_checker)
+            _checked_scalars((x, y), rho0)
+        # sense: angles = heading + rel_angles, ranges = scan(...), points = S(t)
+        angles, ranges, points = _sense_fast(context, x, y, heading, rel_angles, rho0)
+        att_x, att_y, rep_x, rep_y = _forces(x, y, goal_x, goal_y, points, xi, eta, rho0)
+        tot_x, tot_y = att_x + rep_x, att_y + rep_y  # F_tot = F_att + F_rep (eq. 1)
+        record = StepRecord(t, np.array((x, y)), heading, angles, ranges, points,
+                            np.array((att_x, att_y)), np.array((rep_x, rep_y)),
+                            np.array((tot_x, tot_y)))
         records.append(record)
-        for p in predictors.values():
+        trail.append((x, y))
+        for p in observers:
             p.observe(record)
-        if halt_on is not None and predictors[halt_on].alarm is not None:
+        if halting is not None and halting.alarm is not None:
             outcome = "halted"
             break
 
         # ground truth (method.md section 4)
-        norm = math.hypot(f_tot[0], f_tot[1])
+        norm = math.hypot(tot_x, tot_y)
         if norm == 0.0:
             stuck_reason = "zero_force"  # Definition 1 holds exactly
-        elif prev_f_tot is not None and _cos_angle(f_tot, prev_f_tot) < cos_reverse:
+        elif prev_tot is not None and _cos_angle(tot_x, tot_y, *prev_tot) < cos_reverse:
             stuck_reason = "reversal"
         elif t >= stuck.window:
-            back = records[t - stuck.window].position
-            if math.hypot(x[0] - back[0], x[1] - back[1]) < min_progress:
+            back_x, back_y = trail[t - stuck.window]
+            if math.hypot(x - back_x, y - back_y) < min_progress:
                 stuck_reason = "stall"
         if stuck_reason is not None:
             outcome, stuck_step = "stuck", t
@@ -291,15 +347,16 @@ def simulate(
             outcome = "max_steps"
             break
 
-        # eq. 2: a fixed step along F_tot
-        nxt = x + delta * f_tot / norm
-        blocked = _blocked(grid, nxt)
-        if blocked is not None:
-            outcome = blocked
+        # eq. 2: a fixed step along F_tot, X(t+1) = X(t) + Delta * F_tot / |F_tot|
+        next_x = x + delta * tot_x / norm
+        next_y = y + delta * tot_y / norm
+        ended = blocked(next_x, next_y)
+        if ended is not None:
+            outcome = ended
             break
-        heading = math.atan2(f_tot[1], f_tot[0])
-        x = nxt
-        prev_f_tot = f_tot
+        heading = math.atan2(tot_y, tot_x)
+        x, y = next_x, next_y
+        prev_tot = (tot_x, tot_y)
         t += 1
 
     return Episode(
@@ -309,8 +366,33 @@ def simulate(
         stuck_reason=stuck_reason,
         records=records,
         predictors=predictors,
-        final_position=x,
+        final_position=np.array((x, y)),
     )
+
+
+def _sense(context, x, y, heading, rel_angles, rho0):
+    """One scan and its hit points, the readable way: ``(angles, ranges, points)``."""
+    position = np.array((x, y))
+    angles = heading + rel_angles
+    ranges = scan(context.grid, position, heading, context.lidar)
+    return angles, ranges, hit_points(position, angles, ranges)
+
+
+def _sense_fast(context, x, y, heading, rel_angles, rho0):
+    """:func:`_sense` in one compiled call on the episode's prepared grid (the same values)."""
+    return context._prepared_grid.scan_points(x, y, heading, rel_angles, rho0)
+
+
+def _forces(x, y, goal_x, goal_y, points, xi, eta, rho0):
+    """``(F_att_x, F_att_y, F_rep_x, F_rep_y)`` of eq. 1 (floats): what
+    :func:`lmcore.forces.total_force` computes, without its arrays; F_rep by
+    :func:`lmcore.forces.repulsive_force` while warming up (see :class:`_Warmup`)."""
+    if _FORCES_WARMUP():
+        rep_x, rep_y = repulsive_force(np.array((x, y)), points, eta, rho0)
+        rep_x, rep_y = float(rep_x), float(rep_y)
+    else:
+        rep_x, rep_y = _repulsive_force_kernel(x, y, _as_points(points), eta, rho0)
+    return xi * (goal_x - x), xi * (goal_y - y), rep_x, rep_y
 
 
 def _blocked(grid, point) -> str | None:
@@ -326,8 +408,38 @@ def _blocked(grid, point) -> str | None:
     return None
 
 
-def _cos_angle(a: np.ndarray, b: np.ndarray) -> float:
-    """Cosine of the angle between two non-zero 2-D vectors."""
-    return float(
-        (a[0] * b[0] + a[1] * b[1]) / (math.hypot(a[0], a[1]) * math.hypot(b[0], b[1]))
-    )
+def _blocked_checker(grid):
+    """``blocked(x, y)``: :func:`_blocked` of the point ``(x, y)``, on Python floats.
+
+    For an :class:`~lmcore.world.OccupancyGrid` (whose ``cell_of`` floors
+    ``(p - origin) / res + EDGE_TOL``) the cell is computed here with the same float
+    arithmetic (``math.floor`` of the same value as ``np.floor``), ~0.3 us instead of ~6 us;
+    a non-finite point is out of bounds, as NumPy's cast of ``nan`` / ``inf`` to an index
+    makes it. Any other grid goes through :func:`_blocked`.
+    """
+    from .world import EDGE_TOL, OccupancyGrid
+
+    if type(grid).cell_of is not OccupancyGrid.cell_of:
+        return lambda x, y: _blocked(grid, np.array((x, y)))
+    ox, oy = float(grid.origin[0]), float(grid.origin[1])
+    res = float(grid.resolution)
+    occupied = grid.occupied
+    rows, cols = occupied.shape
+
+    def blocked(x: float, y: float) -> str | None:
+        if not (math.isfinite(x) and math.isfinite(y)):
+            return "out_of_bounds"
+        col = math.floor((x - ox) / res + EDGE_TOL)
+        row = math.floor((y - oy) / res + EDGE_TOL)
+        if not (0 <= row < rows and 0 <= col < cols):
+            return "out_of_bounds"
+        if occupied[row, col]:
+            return "collision"
+        return None
+
+    return blocked
+
+
+def _cos_angle(ax: float, ay: float, bx: float, by: float) -> float:
+    """Cosine of the angle between two non-zero 2-D vectors ``a`` and ``b``."""
+    return (ax * bx + ay * by) / (math.hypot(ax, ay) * math.hypot(bx, by))

@@ -3,7 +3,8 @@
 The fast paths do the same arithmetic in the same order, so they agree to the bit (not just
 to a tolerance): the episodes must stay the same step for step (the notebooks' committed
 outputs depend on them). The last tests run whole bundled episodes twice, once with every
-fast path swapped for its reference, and compare every record.
+fast path swapped for its reference, and compare every record. (The ray casting kernels
+have their own tests against the reference in tests/test_sensor.py.)
 """
 
 from __future__ import annotations
@@ -16,16 +17,28 @@ import numpy as np
 import pytest
 
 from lmcore import baselines, dbf, forces, simulator
-from lmcore.baselines import _method1_predicts_fast, method1_predicts
-from lmcore.config import Method1Params
-from lmcore.dbf import (AreaRaster, _aoi_mask_fast, _force_along_kernel,
+from lmcore.baselines import (_method1_predicts_fast, _method2_horizon_fast, method1_predicts,
+                              method2_horizon)
+from lmcore.config import Lidar, Method1Params
+from lmcore.dbf import (AreaRaster, _aoi_mask_fast, _brent_root, _cast_fast,
+                        _force_along_kernel, _force_along_lower_bound, _parallel_angle,
                         _project_local_minimum_fast, _recognize_fast, aoi_mask, force_along,
                         group_a_points, project_local_minimum, sector_mask)
 from lmcore.experiment import default_predictors
-from lmcore.forces import attractive_force, repulsive_force, total_force
-from lmcore.sensor import _hit_points_fast, hit_points
-from lmcore.simulator import _blocked, simulate
-from lmcore.world import Rectangle, empty_grid, rasterize
+from lmcore.forces import angle_between, attractive_force, repulsive_force, total_force
+from lmcore.sensor import _PreparedGrid, _relative_angles, cast_rays, hit_points, scan
+from lmcore.simulator import WorldContext, _blocked, _blocked_checker, _forces, _Warmup, simulate
+from lmcore.world import Circle, Rectangle, empty_grid, rasterize
+
+
+@pytest.fixture(autouse=True, scope="module")
+def kernels_only():
+    """Every fast path through its compiled kernel from the first call (no NumPy warm-up):
+    these tests compare the kernels with the readable versions."""
+    before = _Warmup.enabled
+    _Warmup.enabled = False
+    yield
+    _Warmup.enabled = before
 
 # coordinates on a 0.1 mm lattice: distances are 0 or >= 1e-4 m (the reference overflows
 # in 1/d**3 at subnormal distances, a case the simulator never meets)
@@ -46,17 +59,43 @@ def same(a, b) -> bool:
 
 
 # ------------------------------------------------------------------------- S(t)
-@settings(max_examples=200, deadline=None)
-@given(position=point, heading=st.floats(-20.0, 20.0), n=st.integers(1, 400),
-       seed=st.integers(0, 100_000), hit_fraction=st.floats(0.0, 1.0))
-def test_hit_points_kernel_is_the_reference(position, heading, n, seed, hit_fraction):
+def _random_world(seed):
     rng = np.random.default_rng(seed)
-    angles = heading + np.linspace(-math.pi / 2, math.pi / 2, n)
-    ranges = rng.uniform(0.0, 8.0, n)
-    ranges[rng.random(n) >= hit_fraction] = np.inf
-    got = _hit_points_fast(position, angles, ranges)
-    expected = hit_points(position, angles, ranges)
-    assert got.shape == expected.shape and same(got, expected)
+    obstacles = [Circle((float(cx), float(cy)), float(r))
+                 for cx, cy, r in zip(rng.uniform(0, 12, 6), rng.uniform(0, 12, 6),
+                                      rng.uniform(0.2, 1.5, 6))]
+    obstacles.append(Rectangle((2.0, 6.0), (10.0, 6.5)))
+    return rasterize(empty_grid(12.0, 12.0, 0.05), obstacles)
+
+
+@settings(max_examples=100, deadline=None)
+@given(seed=st.integers(0, 100_000), x=st.floats(-1.0, 13.0), y=st.floats(-1.0, 13.0),
+       heading=st.floats(-10.0, 10.0), n=st.integers(1, 400), rho0=st.floats(0.5, 10.0))
+def test_scan_points_is_scan_then_hit_points(seed, x, y, heading, n, rho0):
+    # the simulator's one call per step: angles, ranges and S(t) as the readable calls give
+    grid = _random_world(seed % 7)
+    lidar = Lidar(n_rays=n, range=rho0)
+    angles, ranges, points = _PreparedGrid(grid).scan_points(x, y, heading,
+                                                             _relative_angles(lidar), rho0)
+    assert same(angles, heading + lidar.relative_angles())
+    assert same(ranges, scan(grid, (x, y), heading, lidar))
+    expected = hit_points((x, y), heading + lidar.relative_angles(), ranges)
+    assert points.shape == expected.shape and same(points, expected)
+
+
+@settings(max_examples=200, deadline=None)
+@given(seed=st.integers(0, 6), x=st.floats(-1.0, 13.0), y=st.floats(-1.0, 13.0),
+       fx=st.floats(-5.0, 5.0), fy=st.floats(-5.0, 5.0), rho0=st.floats(0.5, 10.0))
+def test_single_rays_are_cast_rays(seed, x, y, fx, fy, rho0):
+    # Method II's horizon and Algorithm 1's search limit: one ray on the prepared grid
+    grid = _random_world(seed)
+    context = WorldContext(grid=grid, goal=np.zeros(2), apf=None, lidar=Lidar(range=rho0))
+    position, f_tot = np.array([x, y]), np.array([fx, fy])
+    assert same(_method2_horizon_fast(context, position, f_tot, rho0),
+                method2_horizon(grid, position, f_tot, rho0))
+    angle = math.atan2(fy, fx)
+    assert same(_cast_fast(context, position, angle, rho0),
+                cast_rays(grid, position, np.array([angle]), rho0)[0])
 
 
 # ------------------------------------------------------------------------- eq. 1
@@ -70,6 +109,18 @@ def test_repulsive_force_kernel_is_the_reference(position, points, eta, rho0):
 def _f_rep(position, points, eta, rho0):
     """F_rep through the kernel (total_force's second result)."""
     return total_force(position, [0.0, 0.0], points, 1.0, eta, rho0)[1]
+
+
+@settings(max_examples=200, deadline=None)
+@given(position=point, goal=point, points=points_strategy(), xi=st.floats(0.01, 10.0),
+       eta=st.floats(0.01, 100.0), rho0=st.floats(0.5, 10.0))
+def test_simulator_forces_are_total_force(position, goal, points, xi, eta, rho0):
+    # the simulator's floats are total_force's arrays
+    f_att, f_rep, f_tot = total_force(position, goal, points, xi, eta, rho0)
+    att_x, att_y, rep_x, rep_y = _forces(float(position[0]), float(position[1]),
+                                         float(goal[0]), float(goal[1]), points, xi, eta, rho0)
+    assert same(f_att, [att_x, att_y]) and same(f_rep, [rep_x, rep_y])
+    assert same(f_tot, [att_x + rep_x, att_y + rep_y])
 
 
 def test_repulsive_force_kernel_edge_cases():
@@ -130,6 +181,74 @@ def test_force_along_kernel_is_the_reference(s, angle, seed):
     got = _force_along_kernel(s, 1.0, 2.0, u[0], u[1], goal[0], goal[1], points, 1.0, 20.0,
                               5.0)
     assert got == expected
+
+
+@settings(max_examples=150, deadline=None)
+@given(angle=st.floats(-math.pi, math.pi), spread=st.floats(0.1, 6.0),
+       n=st.integers(0, 120), seed=st.integers(0, 10_000), eta=st.floats(0.0, 100.0),
+       s_a=st.floats(0.0, 6.0), length=st.floats(0.0, 4.0))
+def test_force_lower_bound_is_a_lower_bound(angle, spread, n, seed, eta, s_a, length):
+    # Where the bound is positive, every evaluation of the force on [s_a, s_b] is positive
+    # (so the search may step over them); and it never exceeds the force.
+    u, points, goal = _ray_case(angle, spread, n, seed)
+    x_t0 = np.array([0.3, -0.2])
+    s_b = s_a + length
+    args = (0.3, -0.2, u[0], u[1], goal[0], goal[1], points, 1.0, eta, 8.0)
+    bound = _force_along_lower_bound(*args, s_a, s_b)
+    samples = np.linspace(s_a, s_b, 97)
+    forces_ = np.array([_force_along_kernel(s, *args) for s in samples])
+    assert bound <= forces_.min() + 1e-9 * (1.0 + abs(forces_.min()))
+    if bound > 0.0:
+        assert (forces_ > 0.0).all()
+        assert all(force_along(s, x_t0, u, goal, points, 1.0, eta, 8.0) > 0.0
+                   for s in samples[::8])
+
+
+def test_force_lower_bound_is_minus_inf_on_an_obstacle():
+    # a point on the segment: no bound (the force is unbounded there)
+    points = np.array([[1.0, 0.0]])
+    args = (0.0, 0.0, 1.0, 0.0, 10.0, 0.0, points, 1.0, 1.0, 5.0)
+    assert _force_along_lower_bound(*args, 0.0, 2.0) == -math.inf
+    assert _force_along_lower_bound(*args, 0.0, 0.5) > -math.inf
+    assert _force_along_lower_bound(0.0, 0.0, 1.0, 0.0, 10.0, 0.0, points, 1.0, -1.0, 5.0,
+                                    0.0, 0.5) == -math.inf  # eta < 0: cannot tell
+
+
+@settings(max_examples=300, deadline=None)
+@given(angle=st.floats(-math.pi, math.pi), spread=st.floats(0.1, 6.0),
+       n=st.integers(1, 120), seed=st.integers(0, 10_000), eta=st.floats(0.1, 100.0),
+       xtol=st.sampled_from([1e-9, 1e-12, 1e-4]))
+def test_brent_root_is_scipy_brentq(angle, spread, n, seed, eta, xtol):
+    # the port takes scipy's steps: the same root, to the bit, on the bracketing of X_lm
+    brentq = pytest.importorskip("scipy.optimize").brentq
+    u, points, goal = _ray_case(angle, spread, n, seed)
+    args = (0.3, -0.2, u[0], u[1], goal[0], goal[1], points, 1.0, eta, 8.0)
+    s = np.linspace(0.0, 8.0, 161)
+    f = np.array([_force_along_kernel(v, *args) for v in s])
+    change = np.flatnonzero((f[:-1] > 0) & (f[1:] <= 0))
+    if change.size == 0:
+        return
+    lo, hi = float(s[change[0]]), float(s[change[0] + 1])
+    assert same(_brent_root(_force_along_kernel, lo, hi, args, xtol),
+                brentq(_force_along_kernel, lo, hi, args=args, xtol=xtol))
+
+
+@settings(max_examples=300, deadline=None)
+@given(a=st.floats(-5.0, 0.0), b=st.floats(0.01, 5.0), roots=st.lists(
+    st.floats(-6.0, 6.0), min_size=1, max_size=5), scale=st.floats(1e-30, 1e30))
+def test_brent_root_is_scipy_brentq_on_polynomials(a, b, roots, scale):
+    brentq = pytest.importorskip("scipy.optimize").brentq
+
+    def f(x, *coeffs):
+        return scale * math.prod(x - r for r in coeffs)
+
+    try:
+        expected = brentq(f, a, b, args=tuple(roots), xtol=1e-9)
+    except (ValueError, RuntimeError) as error:  # no sign change, or no convergence
+        with pytest.raises(type(error)):
+            _brent_root(f, a, b, tuple(roots), 1e-9)
+        return
+    assert same(_brent_root(f, a, b, tuple(roots), 1e-9), expected)
 
 
 def test_project_local_minimum_kernel_on_a_symmetric_wall():
@@ -242,6 +361,27 @@ def test_blocked_is_contains_and_is_occupied(x, y):
     expected = ("out_of_bounds" if not grid.contains(p)
                 else "collision" if grid.is_occupied(p) else None)
     assert _blocked(grid, p) == expected
+    assert _blocked_checker(grid)(x, y) == expected
+
+
+def test_blocked_checker_on_cell_edges_and_odd_points():
+    # cell boundaries (decimal multiples of 0.05: cell_of's EDGE_TOL), an offset origin, and
+    # non-finite points (out of bounds, as NumPy's cast of nan / inf to an index makes them)
+    grid = rasterize(empty_grid(2.0, 1.0, 0.05, origin=(-0.35, 0.15)),
+                     [Rectangle((0.5, 0.25), (1.0, 0.5))])
+    blocked = _blocked_checker(grid)
+    for x in np.arange(-0.45, 1.8, 0.05):
+        for y in np.arange(0.05, 1.3, 0.05):
+            assert blocked(float(x), float(y)) == _blocked(grid, np.array([x, y]))
+    for p in [(math.nan, 0.5), (0.5, math.inf), (-math.inf, 0.5)]:
+        assert blocked(*p) == "out_of_bounds"
+
+
+@settings(max_examples=300, deadline=None)
+@given(att=st.tuples(finite, finite), rep=st.tuples(finite, finite))
+def test_parallel_angle_is_angle_between(att, rep):
+    f_att, f_rep = np.array(att), np.array(rep)
+    assert same(_parallel_angle(f_att, f_rep), angle_between(f_att, -f_rep))
 
 
 def test_blocked_on_cell_edges():
@@ -269,13 +409,33 @@ def _reference_recognize(hyp, position, heading, rho0, fov, ranges=None, ray_ang
     hyp._n_unseen = int(np.count_nonzero(~hyp._ra_flat))
 
 
+def _reference_forces(x, y, goal_x, goal_y, points, xi, eta, rho0):
+    f_att, f_rep, _ = _reference_total_force(np.array([x, y]), np.array([goal_x, goal_y]),
+                                             points, xi, eta, rho0)
+    return float(f_att[0]), float(f_att[1]), float(f_rep[0]), float(f_rep[1])
+
+
+def _reference_cast(context, position, angle, max_range):
+    return float(cast_rays(context.grid, position, np.array([angle]), max_range)[0])
+
+
 def _with_readable_references(monkeypatch):
-    monkeypatch.setattr(simulator, "_hit_points_fast", hit_points)
-    monkeypatch.setattr(simulator, "total_force", _reference_total_force)
+    # the simulator: scan + hit_points, eq. 1 in NumPy, grid.cell_of for the move
+    monkeypatch.setattr(simulator, "_sense_fast", simulator._sense)
+    monkeypatch.setattr(simulator, "_forces", _reference_forces)
+    monkeypatch.setattr(simulator, "_blocked_checker",
+                        lambda grid: lambda x, y: _blocked(grid, np.array([x, y])))
+    # Algorithm 1
     monkeypatch.setattr(dbf, "_project_local_minimum_fast", project_local_minimum)
     monkeypatch.setattr(dbf, "_aoi_mask_fast", aoi_mask)
     monkeypatch.setattr(dbf, "_recognize_fast", _reference_recognize)
+    monkeypatch.setattr(dbf, "_cast_fast", _reference_cast)
+    monkeypatch.setattr(dbf, "_parallel_angle", lambda f_att, f_rep: angle_between(f_att, -f_rep))
+    # Methods I and II
     monkeypatch.setattr(baselines, "_method1_predicts_fast", method1_predicts)
+    monkeypatch.setattr(baselines, "_method2_horizon_fast",
+                        lambda context, position, f_tot, rho0: method2_horizon(
+                            context.grid, position, f_tot, rho0))
 
 
 def _run(scenario, occlusion=False):
@@ -292,6 +452,8 @@ def _assert_same_episode(a, b):
         b.outcome, b.steps, b.stuck_step, b.stuck_reason)
     assert same(a.positions(), b.positions())
     for ra, rb in zip(a.records, b.records, strict=True):
+        assert ra.t == rb.t and same(ra.position, rb.position) and same(ra.heading, rb.heading)
+        assert same(ra.angles, rb.angles) and same(ra.points, rb.points)
         assert same(ra.ranges, rb.ranges) and same(ra.f_tot, rb.f_tot)
         assert same(ra.f_att, rb.f_att) and same(ra.f_rep, rb.f_rep)
     for name in a.predictors:
@@ -314,6 +476,38 @@ def _assert_same_episode(a, b):
         assert ha.t0 == hb.t0 and ha.s_lm == hb.s_lm
         np.testing.assert_array_equal(ha.aoi, hb.aoi)
         np.testing.assert_array_equal(ha.ra, hb.ra)
+
+
+def test_warm_up_calls_are_the_numpy_versions(monkeypatch):
+    # a fresh process: the first calls of each fast path go to its NumPy version
+    monkeypatch.setattr(_Warmup, "enabled", True)
+    _Warmup.restart()
+    rng = np.random.default_rng(5)
+    angles = np.linspace(-1.5, 1.5, 181)
+    ranges = np.where(rng.random(181) < 0.5, rng.uniform(0.5, 6.0, 181), np.inf)
+    position, goal = np.array([1.0, 2.0]), np.array([4.0, 9.0])
+    assert _method1_predicts_fast(position, angles, ranges, goal) == method1_predicts(
+        position, angles, ranges, goal)
+    points = rng.uniform(-3.0, 3.0, (40, 2))
+    assert same(_forces(1.0, 2.0, 4.0, 9.0, points, 1.0, 5.0, 4.0)[2:],
+                repulsive_force(position, points, 5.0, 4.0))
+    u, pts, goal = _ray_case(0.3, 3.0, 60, 1)
+    args = (np.array([0.3, -0.2]), u, goal, pts, 1.0, 20.0, 8.0, 0.1, 6.0)
+    assert _project_local_minimum_fast(*args) == project_local_minimum(*args)
+    for warmup in (baselines._METHOD1_WARMUP, simulator._FORCES_WARMUP, dbf._SEARCH_WARMUP):
+        assert warmup.left == warmup.calls - 1  # each took the NumPy version once
+    _Warmup.restart()
+
+
+@pytest.mark.parametrize("name", ["wall", "u_trap", "office"])
+def test_bundled_episode_is_the_same_while_warming_up(name, bundled, monkeypatch):
+    # the same episode, every fast path first in NumPy (a fresh process) or compiled at once
+    scenario, _ = bundled(name)
+    compiled = _run(scenario)
+    monkeypatch.setattr(_Warmup, "enabled", True)
+    _Warmup.restart()
+    _assert_same_episode(compiled, _run(scenario))
+    _Warmup.restart()
 
 
 @pytest.mark.parametrize("name", ["wall", "hallway", "u_trap", "office", "side_opening",

@@ -2,7 +2,9 @@
 
 Expected ranges are computed by hand in the comments. Grids are built with a small stand-in
 class (the sensor only reads ``occupied``, ``resolution`` and ``origin``), so these tests do
-not depend on lmcore.world.
+not depend on lmcore.world. Three implementations answer: the kernel of ``cast_rays``, the
+episode kernel of a ``_PreparedGrid`` (free-space map) and the plain-Python reference; the two
+kernels must agree to the bit, with each other and (on random worlds) with the reference.
 """
 
 from __future__ import annotations
@@ -16,7 +18,9 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from lmcore.config import Lidar
-from lmcore.sensor import cast_rays, cast_rays_reference, hit_points, scan
+from lmcore.sensor import (FREE_BLOCK_SHIFT, _PreparedGrid, _free_space_map,
+                           _relative_angles, cast_rays, cast_rays_reference, hit_points,
+                           scan)
 
 RES = 0.05  # m per cell, the project default
 SQRT2 = math.sqrt(2.0)
@@ -35,11 +39,24 @@ def empty(width_m, height_m, res=RES, origin=(0.0, 0.0)):
     return Grid(np.zeros((round(height_m / res), round(width_m / res)), bool), res, origin)
 
 
+def same(a, b) -> bool:
+    """Equal to the bit (nan equal to nan, 0.0 not -0.0)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    return a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+def prepared(grid, origin, angles, max_range):
+    """The ranges of the episode kernel (a _PreparedGrid of ``grid``, built now)."""
+    return _PreparedGrid(grid).cast_rays(origin, angles, max_range)
+
+
 def both(grid, origin, angles_deg, max_range):
-    """(fast, reference) ranges for angles in degrees."""
+    """(fast, reference) ranges for angles in degrees; the episode kernel must give the fast
+    ranges to the bit."""
     angles = np.radians(np.asarray(angles_deg, dtype=float))
-    return (cast_rays(grid, origin, angles, max_range),
-            cast_rays_reference(grid, origin, angles, max_range))
+    fast = cast_rays(grid, origin, angles, max_range)
+    assert same(prepared(grid, origin, angles, max_range), fast)
+    return fast, cast_rays_reference(grid, origin, angles, max_range)
 
 
 def assert_ranges(got, expected, tol=1e-9):
@@ -265,11 +282,11 @@ def test_ray_along_a_vertical_cell_boundary_runs_in_the_column_right():
     g.occupied[18, 9] = True  # left of the line, up
     g.occupied[2, 9] = True  # left of the line, down
     angles = np.array([math.pi / 2, -math.pi / 2, 3 * math.pi / 2])
-    for f in (cast_rays, cast_rays_reference):
+    for f in (cast_rays, prepared, cast_rays_reference):
         assert np.all(np.isinf(f(g, (2.5, 2.0), angles, 10.0)))
     g.occupied[18, 10] = True  # up: face y = 18 * 0.25 = 4.5 -> 4.5 - 2.0 = 2.5 m
     g.occupied[2, 10] = True  # down: face y = 3 * 0.25 = 0.75 -> 2.0 - 0.75 = 1.25 m
-    for f in (cast_rays, cast_rays_reference):
+    for f in (cast_rays, prepared, cast_rays_reference):
         assert_ranges(f(g, (2.5, 2.0), angles, 10.0), [2.5, 1.25, 1.25])
 
 
@@ -400,7 +417,7 @@ def test_origin_outside_entering_an_occupied_edge_cell():
     g = empty(5.0, 5.0)
     g.occupied[50, 0] = True
     g.occupied[99, 50] = True
-    for f in (cast_rays, cast_rays_reference):
+    for f in (cast_rays, prepared, cast_rays_reference):
         assert_ranges(f(g, (-2.0, 2.52), [0.0], 10.0), [2.0])
         assert_ranges(f(g, (2.52, 7.0), [-math.pi / 2], 10.0), [2.0])
 
@@ -487,7 +504,7 @@ def test_invalid_inputs():
         cast_rays(Grid(g.occupied, 0.0), (1.0, 1.0), [0.0], 1.0)
     # a non-finite angle has no direction: nan, and the other rays are unaffected
     g.occupied[:, 30] = True  # x = 1.5: 0.5 m from (1, 1)
-    for f in (cast_rays, cast_rays_reference):
+    for f in (cast_rays, prepared, cast_rays_reference):
         r = f(g, (1.0, 1.0), [math.nan, 0.0, math.inf], 2.0)
         assert math.isnan(r[0]) and r[1] == pytest.approx(0.5, abs=1e-9) and math.isnan(r[2])
 
@@ -609,3 +626,131 @@ def test_fast_equals_reference_on_a_large_world():
             ref = cast_rays_reference(g, origin, angles, max_range)
             assert np.array_equal(np.isinf(fast), np.isinf(ref))
             np.testing.assert_allclose(fast[np.isfinite(fast)], ref[np.isfinite(ref)], atol=1e-9)
+
+
+# ----------------------------------------------------------------------------- episode kernel
+# A _PreparedGrid (one per episode) skips free space with a free-space map and walks the rest
+# exactly: its ranges must be those of cast_rays and of the reference, to the bit.
+
+
+@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data())
+def test_prepared_equals_reference_on_random_worlds(data):
+    grid = data.draw(worlds())
+    origin, angles, max_range = data.draw(rays(grid))
+    got = prepared(grid, origin, angles, max_range)
+    assert same(got, cast_rays(grid, origin, angles, max_range))
+    assert same(got, cast_rays_reference(grid, origin, angles, max_range))
+
+
+@st.composite
+def sparse_worlds(draw):
+    """Up to 240 x 240 cells of mostly free space (where the free-space map jumps): a few
+    rectangles and discs, sometimes a speckle of single cells."""
+    rows = draw(st.integers(8, 240))
+    cols = draw(st.integers(8, 240))
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    g = Grid(np.zeros((rows, cols), bool), draw(st.sampled_from([0.05, 0.1, 0.25])),
+             (draw(st.floats(-3, 3)), draw(st.floats(-3, 3))))
+    for _ in range(draw(st.integers(0, 6))):
+        r0, c0 = rng.integers(0, rows), rng.integers(0, cols)
+        h, w = rng.integers(1, 12, 2)
+        g.occupied[r0:r0 + h, c0:c0 + w] = True
+    for _ in range(draw(st.integers(0, 3))):
+        centre = (g.origin[0] + rng.uniform(0, cols) * g.resolution,
+                  g.origin[1] + rng.uniform(0, rows) * g.resolution)
+        rasterise_circle(g, centre, rng.uniform(0.5, 8.0) * g.resolution)
+    if draw(st.booleans()):
+        g.occupied |= rng.random((rows, cols)) < 0.0005
+    return g
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data())
+def test_prepared_equals_reference_on_large_sparse_worlds(data):
+    grid = data.draw(sparse_worlds())
+    rows, cols = grid.occupied.shape
+    res = grid.resolution
+    origin, angles, _ = data.draw(rays(grid))
+    max_range = data.draw(st.one_of(st.just(math.inf),
+                                    st.floats(0.0, 1.5 * max(rows, cols) * res)))
+    got = prepared(grid, origin, angles, max_range)
+    assert same(got, cast_rays(grid, origin, angles, max_range))
+    assert same(got, cast_rays_reference(grid, origin, angles, max_range))
+
+
+def test_prepared_grid_scan_points_is_scan_and_hit_points():
+    # scan_points = (lidar.angles(heading), scan(...), hit_points(...)), to the bit, from poses
+    # inside the map (the episode kernel) and outside it (the fallback to cast_rays' kernel)
+    rng = np.random.default_rng(11)
+    g = empty(20.0, 20.0)
+    for _ in range(15):
+        rasterise_circle(g, rng.uniform(0, 20, 2), rng.uniform(0.2, 1.5))
+    g.occupied[100:110, 20:380] = True
+    pg = _PreparedGrid(g)
+    for lidar in (Lidar(), Lidar(fov_deg=360.0, n_rays=90, range=8.0), Lidar(range=math.inf)):
+        rel = _relative_angles(lidar)
+        for _ in range(40):
+            x, y = rng.uniform(-1.0, 21.0, 2)
+            heading = float(rng.uniform(-4.0, 4.0))
+            angles, ranges, points = pg.scan_points(float(x), float(y), heading, rel,
+                                                    float(lidar.range))
+            assert same(angles, lidar.angles(heading))
+            assert same(ranges, scan(g, (x, y), heading, lidar))
+            assert same(points, hit_points((x, y), lidar.angles(heading), ranges))
+            assert points.flags.c_contiguous
+            for k in range(0, lidar.n_rays, 17):  # single rays, as Method II casts them
+                assert same(pg.cast(float(x), float(y), float(angles[k]), float(lidar.range)),
+                            ranges[k])
+
+
+def test_prepared_grid_from_an_occupied_cell_and_with_nan_angles():
+    g = empty(2.0, 2.0)
+    g.occupied[20, 20] = True  # (1.0..1.05, 1.0..1.05)
+    got = prepared(g, (1.02, 1.02), [0.0, math.nan, 2.0], 1.0)
+    assert same(got, [0.0, math.nan, 0.0])
+    assert same(got, cast_rays(g, (1.02, 1.02), [0.0, math.nan, 2.0], 1.0))
+
+
+def chessboard_distance(held, cap):
+    """Brute force: per block, min over the held blocks of max(|dr|, |dc|), capped."""
+    rows, cols = held.shape
+    r, c = np.nonzero(held)
+    out = np.full(held.shape, cap, dtype=np.int64)
+    for i in range(rows):
+        for j in range(cols):
+            if r.size:
+                out[i, j] = min(cap, int(np.max([np.abs(r - i), np.abs(c - j)], axis=0).min()))
+    return out
+
+
+@settings(max_examples=120, deadline=None)
+@given(rows=st.integers(1, 70), cols=st.integers(1, 70), shift=st.integers(0, 4),
+       density=st.sampled_from([0.0, 0.001, 0.01, 0.1, 0.5]), seed=st.integers(0, 10_000),
+       cap=st.integers(1, 30))
+def test_free_space_map_is_the_capped_chessboard_distance(rows, cols, shift, density, seed,
+                                                         cap):
+    occupied = np.random.default_rng(seed).random((rows, cols)) < density
+    size = 1 << shift
+    n_br, n_bc = -(-rows // size), -(-cols // size)
+    padded = np.zeros((n_br * size, n_bc * size), bool)
+    padded[:rows, :cols] = occupied
+    held = padded.reshape(n_br, size, n_bc, size).any(axis=(1, 3))
+    blocks, n_block_cols = _free_space_map(occupied, shift, cap)
+    assert n_block_cols == n_bc and blocks.dtype == np.int32
+    np.testing.assert_array_equal(blocks.reshape(n_br, n_bc), chessboard_distance(held, cap))
+
+
+def test_prepared_grid_is_never_stale():
+    # A grid changed in place gets a new free-space map: the cache compares the cells.
+    g = empty(10.0, 10.0)
+    angles = np.radians([0.0, 10.0, -10.0])
+    assert np.all(np.isinf(prepared(g, (1.0, 5.0), angles, 8.0)))  # empty: all free
+    g.occupied[:, 120] = True  # a wall at x = 6.0
+    got = prepared(g, (1.0, 5.0), angles, 8.0)
+    assert same(got, cast_rays(g, (1.0, 5.0), angles, 8.0))
+    assert got[0] == pytest.approx(5.0, abs=1e-9)
+    g.occupied[:, 120] = False
+    assert np.all(np.isinf(prepared(g, (1.0, 5.0), angles, 8.0)))
+    assert FREE_BLOCK_SHIFT >= 1
