@@ -39,9 +39,13 @@ tested reference: read it first). The kernel skips the cell-by-cell decisions in
 arithmetic, so the two agree bit for bit in practice; the tests require 1e-9 m.
 
 An episode casts its rays through a :class:`_PreparedGrid` instead, built once per episode:
-with a free-space map of the grid, a ray jumps over free space and walks exactly only the
-rest (see the comment above ``_free_space_map``); the same ranges as the reference, to the
-bit, at ~13 us instead of ~45 us for a 181-ray scan of 8 m.
+with a free-space map of the grid, a ray jumps over free space and walks the rest with the
+kernel's filter and exact walk (see the comment above ``_free_space_map``); the same ranges
+as the reference, to the bit, at ~8 us instead of ~33 us for a 181-ray scan of 5 m on the
+bundled maps. :func:`cast_rays` and :func:`scan` take that path too from their second call on
+one ``occupied`` array: they keep the array's map with a copy of the array, and check before
+every use that the cells within the rays' reach are still the copy's (~2 us), so a grid
+changed in place is never scanned with a stale map.
 
 The grid is duck-typed: anything with ``occupied`` (bool ndarray (rows, cols), row 0 at the
 bottom), ``resolution`` (m per cell) and ``origin`` ((x, y) of the lower-left corner) works.
@@ -210,6 +214,22 @@ def _cast_one(flat, rows, cols, gx, gy, dx, dy, t_limit):
         if flat[row * cols + col]:
             return t_enter
 
+    # 4.-7. From that cell on, the column filter and the exact walk.
+    return _march(flat, rows, cols, gx, gy, dx, dy, inv_dx, inv_dy, t_limit, t_exit, col,
+                  row)
+
+
+@njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+def _march(flat, rows, cols, gx, gy, dx, dy, inv_dx, inv_dy, t_limit, t_exit, col, row):
+    """Entry parameter (cells) of the first occupied cell along one ray from the free cell
+    ``(col, row)`` on; ``inf`` for none. Steps 4-7 of :func:`_cast_one`.
+
+    ``(col, row)`` must be a cell the ray certainly passes through (its origin's, or one
+    whose face is more than MARGIN from the ray's point inside it), free, and every cell the
+    ray touches before it free too; ``inv_dx``, ``inv_dy`` are ``1 / dx``, ``1 / dy`` (0 for
+    a zero component) and ``t_exit`` the parameter where the ray leaves the map rectangle.
+    """
+    inf = np.inf
     # 4. Name the axes: a = major (|d_a| >= |d_b|), b = minor; strides index `flat`.
     if abs(dx) >= abs(dy):
         a, g_a, d_a, inv_a, n_a, stride_a = col, gx, dx, inv_dx, cols, 1
@@ -341,10 +361,11 @@ def _cast_rays_kernel(occupied, resolution, map_x, map_y, x, y, angles, angle_of
 # cell. From it, _free_reach finds how far a ray certainly runs in free space, hopping from
 # the free square around one point to the free square around the point where the ray leaves
 # it (~3/4 of the rays of a bundled episode are free up to their range: inf at once). Any
-# other ray runs the exact walk of the reference (_walk_from), restarted inside that free
-# stretch: the walk's state is its cell alone (its t values are recomputed from the cell's
-# faces), the cell that holds a point of the ray more than MARGIN from every face is certain,
-# and the cells before it are free. So the ranges are the reference's, to the bit.
+# other ray runs on from inside that free stretch (_walk_from) with the cast_rays kernel's
+# column filter and exact walk (_march): the walk's state is its cell alone (its t values
+# are recomputed from the cell's faces), the cell that holds a point of the ray more than
+# MARGIN from every face is certain, and the cells before it are free. So the ranges are
+# the reference's, to the bit.
 # --------------------------------------------------------------------------------------------
 
 #: Blocks of the free-space map are 2**FREE_BLOCK_SHIFT cells square.
@@ -404,26 +425,109 @@ def _free_space_map(occupied: np.ndarray, shift: int,
 #: Free-space maps of the grids seen lately, id(occupied) -> (weakref to the array, a copy of
 #: it as it was, the map): checked against the array at every use, so never stale.
 _FREE_SPACE_CACHE: dict = {}
+#: Arrays :func:`scan` and :func:`cast_rays` met once, id(occupied) -> weakref: a second call
+#: on one of them builds its free-space map (a one-off scan does not pay ~0.4 ms for it).
+_MET_ONCE: dict = {}
 
 
-def _cached_free_space_map(occupied: np.ndarray) -> tuple[np.ndarray, int]:
+@njit(cache=True, nogil=True, boundscheck=False)
+def _same_words(a, b, r0, r1, c0, c1):
+    """Whether ``a[r0:r1, c0:c1]`` equals ``b[r0:r1, c0:c1]``, for two C-contiguous 2-D
+    integer arrays of one shape and a non-empty window: a row at a time, with unsigned
+    indices and no early exit inside a row (a loop the compiler vectorises)."""
+    cols = a.shape[1]
+    fa = a.reshape(-1)
+    fb = b.reshape(-1)
+    n = np.uint64(c1 - c0)
+    for r in range(r0, r1):
+        start = np.uint64(r * cols + c0)
+        acc = fa[start] ^ fa[start]  # 0, of the arrays' type
+        for k in range(n):
+            i = start + k
+            acc |= fa[i] ^ fb[i]
+        if acc != 0:
+            return False
+    return True
+
+
+def _same_cells(a, b, window) -> bool:
+    """Whether the bool arrays ``a`` and ``b`` (C-contiguous, one shape) hold the same cells in
+    ``window = (r0, r1, c0, c1)``: compared eight cells to a word when the rows allow it
+    (~1.5 us for the 200 x 200 cells around a 5 m scan), else a cell to a byte."""
+    r0, r1, c0, c1 = window
+    if a.shape[1] % 8 == 0:
+        a64, b64 = a.view(np.uint64), b.view(np.uint64)
+        if a64.flags.aligned and b64.flags.aligned:
+            return _same_words(a64, b64, r0, r1, c0 >> 3, (c1 + 7) >> 3)
+    return _same_words(a.view(np.uint8), b.view(np.uint8), r0, r1, c0, c1)
+
+
+def _cached_free_space_map(occupied: np.ndarray,
+                           window: tuple[int, int, int, int] | None = None
+                           ) -> tuple[np.ndarray, int]:
     """:func:`_free_space_map` of ``occupied``, reused while the array holds the same cells.
 
     An episode's grid is usually the grid of the episode before (a scenario run again, a
     batch): comparing it with a copy (~40 us for 800 x 800 cells) is cheaper than the map
     (~0.3 ms). The array is compared cell by cell, so a grid changed in place gets a new map.
+
+    With ``window = (r0, r1, c0, c1)`` only the cells ``occupied[r0:r1, c0:c1]`` are compared
+    (~2 us for the 200 x 200 cells around a 5 m scan): enough for rays that touch no cell
+    outside the window, as the map is only ever trusted on the cells a ray touches (a free
+    square found in the map is free where the ray crosses it). A change there builds a new map.
     """
     key = id(occupied)
     entry = _FREE_SPACE_CACHE.get(key)
     if entry is not None:
         ref, snapshot, result = entry
-        if ref() is occupied and np.array_equal(snapshot, occupied):
-            return result
+        if ref() is occupied:
+            if window is None:
+                same = np.array_equal(snapshot, occupied)
+            else:
+                same = _same_cells(occupied, snapshot, window)
+            if same:
+                return result
     result = _free_space_map(occupied, FREE_BLOCK_SHIFT)
     if len(_FREE_SPACE_CACHE) >= 8:
-        _FREE_SPACE_CACHE.pop(next(iter(_FREE_SPACE_CACHE)))
+        _FREE_SPACE_CACHE.pop(next(iter(_FREE_SPACE_CACHE)), None)
     _FREE_SPACE_CACHE[key] = (weakref.ref(occupied), occupied.copy(), result)
     return result
+
+
+def _ray_window(occupied, resolution, x0, y0, x, y, max_range):
+    """``(r0, r1, c0, c1)``: the cells of ``occupied`` that a ray from ``(x, y)`` (m, inside the
+    map) touches up to ``max_range`` (m) lie in ``[r0, r1) x [c0, c1)`` (two cells of slack);
+    the whole map for an infinite range."""
+    rows, cols = occupied.shape
+    reach = max_range / resolution  # cells
+    if not math.isfinite(reach):
+        return 0, rows, 0, cols
+    gx = (x - x0) / resolution
+    gy = (y - y0) / resolution
+    return (max(0, math.floor(gy - reach) - 2), min(rows, math.floor(gy + reach) + 3),
+            max(0, math.floor(gx - reach) - 2), min(cols, math.floor(gx + reach) + 3))
+
+
+def _free_space_map_for_rays(grid, occupied, resolution, x0, y0, x, y, max_range):
+    """The free-space map ``(blocks, n_block_cols)`` for :func:`scan` and :func:`cast_rays`
+    from ``(x, y)``, or None for the plain kernel: at the first call on an array, for an
+    origin outside the map and for a grid whose ``occupied`` had to be converted (a new array
+    at every call)."""
+    if occupied is not grid.occupied:
+        return None
+    rows, cols = occupied.shape
+    if not (x0 <= x < x0 + cols * resolution and y0 <= y < y0 + rows * resolution):
+        return None  # the kernel's clipping path
+    key = id(occupied)
+    if key not in _FREE_SPACE_CACHE or _FREE_SPACE_CACHE[key][0]() is not occupied:
+        ref = _MET_ONCE.get(key)
+        if ref is None or ref() is not occupied:
+            if len(_MET_ONCE) >= 64:
+                _MET_ONCE.pop(next(iter(_MET_ONCE)), None)
+            _MET_ONCE[key] = weakref.ref(occupied)
+            return None
+    return _cached_free_space_map(
+        occupied, _ray_window(occupied, resolution, x0, y0, x, y, max_range))
 
 
 #: Most free squares :func:`_free_reach` hops through (1 to 3 in practice).
@@ -486,15 +590,15 @@ def _free_reach(blocks, shift, n_block_cols, rows, cols, gx, gy, dx, dy, t_limit
 @njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
 def _walk_from(flat, rows, cols, gx, gy, dx, dy, t_limit, t_free):
     """Entry parameter (cells) of the first occupied cell along one ray whose origin lies in
-    a free cell of the map; ``inf`` for none. The exact walk of :func:`_cells_entered`.
+    a free cell of the map; ``inf`` for none: the ranges of :func:`_cells_entered`'s exact
+    walk, by :func:`_march` (its column filter, then the exact walk only where it flags a
+    column), started in a cell shortly before ``t_free``.
 
     ``flat`` is the C-order ravel of ``occupied`` (rows, cols); ``(gx, gy)`` the origin and
     ``(dx, dy)`` the unit direction (snapped), in cell units; ``t_limit`` the maximum range
     in cells; up to ``t_free`` (cells, :func:`_free_reach`) the ray runs in free space.
     """
     inf = np.inf
-    step_x = 1 if dx > 0.0 else (-1 if dx < 0.0 else 0)
-    step_y = 1 if dy > 0.0 else (-1 if dy < 0.0 else 0)
     inv_dx = 1.0 / dx if dx != 0.0 else 0.0
     inv_dy = 1.0 / dy if dy != 0.0 else 0.0
     col = int(gx)
@@ -514,36 +618,14 @@ def _walk_from(flat, rows, cols, gx, gy, dx, dy, t_limit, t_free):
             row = int(fy)
             break
         back += 0.5
-    face_x = 1 if step_x > 0 else 0  # a cell is left through its face col + face_x
-    face_y = 1 if step_y > 0 else 0
-    # t of the next face crossing on each axis, recomputed from the face (as the reference)
-    t_x = (col + face_x - gx) * inv_dx if step_x != 0 else inf
-    t_y = (row + face_y - gy) * inv_dy if step_y != 0 else inf
-    while True:
-        if t_x < t_y - CORNER_TOL:  # crosses a vertical face first
-            t = t_x
-            col += step_x
-            t_x = (col + face_x - gx) * inv_dx
-        elif t_y < t_x - CORNER_TOL:  # crosses a horizontal face first
-            t = t_y
-            row += step_y
-            t_y = (row + face_y - gy) * inv_dy
-        else:  # through a corner: the two cells beside it are touched, then the diagonal one
-            t = min(t_x, t_y)
-            if t > t_limit:
-                return inf
-            if 0 <= col + step_x < cols and flat[row * cols + col + step_x]:
-                return t
-            if 0 <= row + step_y < rows and flat[(row + step_y) * cols + col]:
-                return t
-            col += step_x
-            row += step_y
-            t_x = (col + face_x - gx) * inv_dx
-            t_y = (row + face_y - gy) * inv_dy
-        if not (0 <= col < cols and 0 <= row < rows) or t > t_limit:
-            return inf  # off the map (free), or the next cell lies beyond the range
-        if flat[row * cols + col]:
-            return t
+    # Where the ray leaves the map rectangle [0, cols] x [0, rows] (the origin is inside).
+    t_exit = inf
+    if dx != 0.0:
+        t_exit = max((0.0 - gx) * inv_dx, (cols - gx) * inv_dx)
+    if dy != 0.0:
+        t_exit = min(t_exit, max((0.0 - gy) * inv_dy, (rows - gy) * inv_dy))
+    # From that cell on, the column filter and the exact walk of _cast_one.
+    return _march(flat, rows, cols, gx, gy, dx, dy, inv_dx, inv_dy, t_limit, t_exit, col, row)
 
 
 # error_model='numpy': no ZeroDivisionError checks (every divisor is known non-zero).
@@ -745,6 +827,12 @@ def _run_kernel(grid, origin_xy, angles, angle_offset, max_range, out):
     occupied, resolution, x0, y0 = _kernel_grid(grid)
     x, y, max_range = _checked_scalars(origin_xy, max_range)
     out = _check_out(out, angles.shape[0])
+    free = _free_space_map_for_rays(grid, occupied, resolution, x0, y0, x, y, max_range)
+    if free is not None and _scan_free_kernel(
+            occupied, free[0], FREE_BLOCK_SHIFT, free[1], resolution, x0, y0, x, y,
+            float(angle_offset), angles, max_range, np.empty(angles.shape[0]), out,
+            _NO_POINTS) >= 0:
+        return out  # the episode kernel: the same ranges, free space skipped
     return _cast_rays_kernel(occupied, resolution, x0, y0, x, y, angles, float(angle_offset),
                              max_range, out)
 

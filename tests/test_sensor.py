@@ -2,9 +2,11 @@
 
 Expected ranges are computed by hand in the comments. Grids are built with a small stand-in
 class (the sensor only reads ``occupied``, ``resolution`` and ``origin``), so these tests do
-not depend on lmcore.world. Three implementations answer: the kernel of ``cast_rays``, the
-episode kernel of a ``_PreparedGrid`` (free-space map) and the plain-Python reference; the two
-kernels must agree to the bit, with each other and (on random worlds) with the reference.
+not depend on lmcore.world. Three implementations answer: the kernel of ``cast_rays`` (what it
+runs at its first call on an array), the episode kernel of a ``_PreparedGrid`` (free-space map;
+``cast_rays`` and ``scan`` take it from their second call on an array) and the plain-Python
+reference; the two kernels must agree to the bit, with each other and (on random worlds) with
+the reference.
 """
 
 from __future__ import annotations
@@ -18,9 +20,9 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from lmcore.config import Lidar
-from lmcore.sensor import (FREE_BLOCK_SHIFT, _PreparedGrid, _free_space_map,
-                           _relative_angles, cast_rays, cast_rays_reference, hit_points,
-                           scan)
+from lmcore.sensor import (_FREE_SPACE_CACHE, FREE_BLOCK_SHIFT, _PreparedGrid,
+                           _free_space_map, _ray_window, _relative_angles, _same_cells,
+                           cast_rays, cast_rays_reference, hit_points, scan)
 
 RES = 0.05  # m per cell, the project default
 SQRT2 = math.sqrt(2.0)
@@ -754,3 +756,114 @@ def test_prepared_grid_is_never_stale():
     g.occupied[:, 120] = False
     assert np.all(np.isinf(prepared(g, (1.0, 5.0), angles, 8.0)))
     assert FREE_BLOCK_SHIFT >= 1
+
+
+# ------------------------------------------------------------- scan() and cast_rays() reuse
+# From their second call on one `occupied` array, cast_rays and scan keep its free-space map
+# (and a copy of the array) and take the episode kernel, after checking that the cells within
+# the rays' reach are still the copy's: the ranges stay those of the reference, to the bit,
+# however the array is changed in place between calls.
+
+
+def has_map(occupied) -> bool:
+    """Whether the free-space cache holds a map of this very array."""
+    entry = _FREE_SPACE_CACHE.get(id(occupied))
+    return entry is not None and entry[0]() is occupied
+
+
+def test_ray_window_by_hand():
+    occupied = np.zeros((100, 120), bool)
+    # origin (2.0, 1.0) m at 0.05 m: cell coordinates (40, 20); reach 0.5 m = 10 cells; the
+    # window is [20 - 10 - 2, 20 + 10 + 3) rows and [40 - 10 - 2, 40 + 10 + 3) columns
+    assert _ray_window(occupied, 0.05, 0.0, 0.0, 2.0, 1.0, 0.5) == (8, 33, 28, 53)
+    # clipped at the map's edges: (0.1, 4.9) m is cell (2, 98), reach 20 cells, so rows
+    # [98 - 22, min(100, 98 + 23)) and columns [max(0, 2 - 22), 2 + 23); an infinite range is
+    # the whole map
+    assert _ray_window(occupied, 0.05, 0.0, 0.0, 0.1, 4.9, 1.0) == (76, 100, 0, 25)
+    assert _ray_window(occupied, 0.05, 0.0, 0.0, 2.0, 1.0, math.inf) == (0, 100, 0, 120)
+    # a map origin offset moves the cells: (x - x0) / res = (1.0 + 1.0) / 0.05 = 40
+    assert _ray_window(occupied, 0.05, -1.0, -2.0, 1.0, -1.0, 0.5) == (8, 33, 28, 53)
+
+
+@pytest.mark.parametrize("cols", [64, 61])  # words of 8 cells, and the byte-wise fallback
+def test_same_cells_sees_a_change_inside_the_window_only(cols):
+    a = np.zeros((30, cols), bool)
+    b = a.copy()
+    window = (5, 20, 9, 40)
+    assert _same_cells(a, b, window)
+    b[19, 39] = True  # the window's last cell
+    assert not _same_cells(a, b, window)
+    b[19, 39] = False
+    b[5, 9] = True  # its first cell
+    assert not _same_cells(a, b, window)
+    b[5, 9] = False
+    b[20, 20] = True  # the row after the window
+    b[10, 45] = True  # well right of it (a word away from column 40)
+    assert _same_cells(a, b, window)
+
+
+def test_same_cells_on_an_unaligned_array():
+    # a C-contiguous bool array one byte into a buffer: its uint64 view is not aligned, so the
+    # cells are compared a byte at a time
+    buf = np.zeros(30 * 64 + 1, np.uint8)
+    a = buf[1:].view(bool).reshape(30, 64)
+    assert a.flags.c_contiguous and not a.view(np.uint64).flags.aligned
+    b = a.copy()
+    assert _same_cells(a, b, (0, 30, 0, 64))
+    b[29, 63] = True
+    assert not _same_cells(a, b, (0, 30, 0, 64))
+
+
+def test_second_scan_takes_the_free_space_map_with_the_same_ranges():
+    rng = np.random.default_rng(5)
+    g = empty(20.0, 20.0)
+    for _ in range(12):
+        rasterise_circle(g, rng.uniform(0, 20, 2), rng.uniform(0.2, 1.5))
+    lidar = Lidar()
+    poses = [(rng.uniform(0.5, 19.5, 2), float(rng.uniform(-4, 4))) for _ in range(30)]
+    first = scan(g, *poses[0], lidar)
+    assert not has_map(g.occupied)  # one call: no map built
+    for position, heading in poses:
+        got = scan(g, position, heading, lidar)
+        assert same(got, cast_rays_reference(g, position, lidar.angles(heading), lidar.range))
+    assert has_map(g.occupied)
+    assert same(scan(g, *poses[0], lidar), first)
+
+
+def test_scan_is_never_stale_after_in_place_changes():
+    g = empty(20.0, 10.0)
+    lidar = Lidar()  # 5 m
+    position = np.array([2.0, 5.0])
+    for _ in range(2):
+        assert np.all(np.isinf(scan(g, position, 0.0, lidar)))
+    assert has_map(g.occupied)  # built at the second call
+    g.occupied[:, 100] = True  # a wall at x = 5.0, 3 m ahead, inside the window
+    got = scan(g, position, 0.0, lidar)
+    assert got[90] == pytest.approx(3.0, abs=1e-9)  # the ray along the heading
+    assert same(got, cast_rays_reference(g, position, lidar.angles(0.0), lidar.range))
+    g.occupied[:, 100] = False
+    g.occupied[:, 300] = True  # a wall at x = 15.0: outside the window of this scan ...
+    assert np.all(np.isinf(scan(g, position, 0.0, lidar)))
+    position = np.array([12.0, 5.0])  # ... and inside the window of this one
+    got = scan(g, position, 0.0, lidar)
+    assert got[90] == pytest.approx(3.0, abs=1e-9)
+    assert same(got, cast_rays_reference(g, position, lidar.angles(0.0), lidar.range))
+    g.occupied = np.zeros_like(g.occupied)  # a new array: met once, then mapped again
+    for _ in range(2):
+        assert np.all(np.isinf(scan(g, position, 0.0, lidar)))
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data())
+def test_repeated_cast_rays_equal_the_reference_through_changes(data):
+    grid = data.draw(sparse_worlds())
+    rows, cols = grid.occupied.shape
+    for _ in range(4):
+        origin, angles, _ = data.draw(rays(grid))
+        max_range = data.draw(st.one_of(st.just(math.inf),
+                                        st.floats(0.0, 1.5 * max(rows, cols) * grid.resolution)))
+        assert same(cast_rays(grid, origin, angles, max_range),
+                    cast_rays_reference(grid, origin, angles, max_range))
+        if data.draw(st.booleans()):  # change a block of cells in place
+            r, c = data.draw(st.integers(0, rows - 1)), data.draw(st.integers(0, cols - 1))
+            grid.occupied[r:r + 4, c:c + 4] ^= True
