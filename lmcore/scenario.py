@@ -35,10 +35,10 @@ import math
 import os
 from pathlib import Path
 import re
+import sys
 from typing import Any, Callable, Mapping
 
 import numpy as np
-from jsonschema import Draft202012Validator
 
 import lmcore
 from lmcore.config import (
@@ -59,6 +59,31 @@ from lmcore.world import (
     obstacle_to_dict,
     rasterize,
 )
+
+
+def _import_validator_class():
+    """jsonschema's ``Draft202012Validator``, imported without ``rfc3987_syntax``.
+
+    jsonschema imports ``rfc3987_syntax``, when it is installed (Jupyter's jupyter-events
+    installs it), only to check the ``iri`` and ``iri-reference`` formats, and building its
+    grammar takes ~1 s: a fifth of a fresh process's first episode. The scenario schema uses
+    no ``format`` (tests/test_scenario.py checks that), so while jsonschema is imported here the
+    module is marked as missing, and unmarked afterwards: ``import rfc3987_syntax`` works as
+    usual later. Only when lmcore is the first to import jsonschema in a process does that
+    process's jsonschema lack the two (opt-in, ``format_checker``) iri checks.
+    """
+    marked = "rfc3987_syntax" not in sys.modules and "jsonschema" not in sys.modules
+    if marked:
+        sys.modules["rfc3987_syntax"] = None  # an import of it raises ImportError
+    try:
+        from jsonschema import Draft202012Validator
+    finally:
+        if marked and sys.modules.get("rfc3987_syntax", False) is None:
+            del sys.modules["rfc3987_syntax"]
+    return Draft202012Validator
+
+
+Draft202012Validator = _import_validator_class()
 
 __all__ = [
     "SCENARIO_VERSION",

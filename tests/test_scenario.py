@@ -10,6 +10,8 @@ from dataclasses import replace
 import json
 import math
 from pathlib import Path
+import subprocess
+import sys
 
 from hypothesis import given, settings, strategies as st
 from jsonschema import Draft202012Validator
@@ -108,6 +110,27 @@ def test_schema_is_a_valid_draft_2020_12_schema_shipped_in_the_package():
     assert schema["$schema"] == "https://json-schema.org/draft/2020-12/schema"
     shipped = Path(lmcore.__file__).parent / "schema" / "scenario.schema.json"
     assert json.loads(shipped.read_text(encoding="utf-8")) == schema
+
+
+def test_schema_uses_no_format_and_rfc3987_syntax_is_left_importable():
+    # lmcore.scenario imports jsonschema without rfc3987_syntax (its only use in jsonschema is
+    # the iri formats, ~1 s of grammar building): sound only while the schema checks no format
+    def keys(node):
+        if isinstance(node, dict):
+            for k, v in node.items():
+                yield k
+                yield from keys(v)
+        elif isinstance(node, list):
+            for v in node:
+                yield from keys(v)
+
+    assert "format" not in set(keys(scenario_schema()))
+    code = ("import sys, lmcore.scenario; print('rfc3987_syntax' in sys.modules); "
+            "import rfc3987_syntax; print(rfc3987_syntax.is_valid_syntax('iri', 'http://a/b'))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["False", "True"]
 
 
 def test_contract_example_passes_the_bare_schema():
