@@ -14,8 +14,13 @@ figure                 what is timed                                            
                        canvas holds the new picture (the explorer's blit, or a full
                        ``fig.canvas.draw()`` when it asks for one; see time_drags)
 ``steps_per_s_1core``  simulated steps per second over the bundled scenarios, each       >= 20 000
-                       run to its end with all predictors observing, one process
-``steps_per_s_2cores`` the same over two processes (``multiprocessing``, spawn)          >= 1.7 x
+                       run to its end with all predictors observing
+                       (``run_scenario(scenario, keep_areas=False)``: no per-step copy of
+                       the DBF's raster, which only drawing needs), the set repeated to
+                       ~50 000 steps (~1.7 s), one process; median of 5 runs
+``steps_per_s_2cores`` the same split between two processes (``multiprocessing``,        >= 1.7 x
+                       spawn); median of 5 runs, each paired with a one-process one;
+                       the target is on the ratio of the two medians
 ``first_call_s``       a fresh ``python -c "import lmcore ...; run one episode"`` with   <= 5 s
                        numba's on-disk cache empty (compilation included)
 =====================  ===============================================================  ==========
@@ -24,6 +29,15 @@ The reference is kept here, in plain NumPy: a fixed-step sampling ray caster
 (:func:`reference_cast_rays`) and an episode written as a per-step Python loop over the
 readable versions of every equation (:func:`reference_episode`). It runs in the same process,
 so every speed-up is a ratio measured now (``reference_scan_us``, ``reference_episode_ms``).
+
+The batch figures come from one harness (:class:`BatchWorkers`): two spawned workers, warmed
+before any clock runs, each handed its whole share of the episodes in one message (split
+longest first by step count, :func:`partition`), then released together by a barrier; the
+parent's clock runs from that start signal until the last worker reports, and nothing else
+passes between the processes meanwhile. One-process and two-process runs alternate (5 pairs).
+The same harness and pairs also time a control, a pure-Python loop (no NumPy), on one and two
+processes: its scaling (``machine_scaling`` in the table's footer) is what this machine gives
+any CPU-bound work, the ceiling beside ours. It is context only, no target.
 
 The benchmark is not a test: CI runs ``lmcore bench --quick`` once to prove that it works
 (few repetitions, rough figures).
@@ -41,6 +55,7 @@ from pathlib import Path
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 
 import numpy as np
@@ -54,8 +69,8 @@ from .forces import angle_between, attractive_force, repulsive_force
 from .scenario import bundled_scenarios, load_scenario
 from .sensor import scan
 
-__all__ = ["TARGETS", "Figures", "reference_cast_rays", "reference_episode", "measure",
-           "format_table", "main"]
+__all__ = ["TARGETS", "Figures", "reference_cast_rays", "reference_episode", "partition",
+           "BatchRun", "BatchWorkers", "time_batch", "measure", "format_table", "main"]
 
 #: The issue's targets: (comparison, value, unit) per figure.
 TARGETS = {
@@ -398,6 +413,36 @@ def _blit_matches_draw(canvas) -> None:
 
 
 # -- batch over processes -----------------------------------------------------------------
+#
+# The harness: ``BatchWorkers`` spawns the worker processes once and warms them (numba's
+# cache loaded, every bundled episode run once, the heap frozen). A timed run hands each
+# worker its whole share of the tasks in one message, split beforehand by ``partition``;
+# each worker then waits at a barrier, which the parent joins too: its opening is the start
+# signal, and the clock starts there. The parent then blocks on its pipes (a read, not a
+# poll) until every worker has sent back, once, when its share is done, its count, its own
+# start and end and its CPU seconds. So while the clock runs nothing passes between the
+# processes and the parent sleeps, leaving both cores to the workers.
+
+#: Simulated steps in one timed batch run, about: the bundled set is repeated
+#: ``copies = 2 * round(BATCH_STEPS / (2 * steps of the set))`` times (at least 2), a run of
+#: 2.5 s at the 20 000 steps/s target. An even number of copies lets the two workers' shares
+#: be the same episodes exactly. ``--quick`` (CI) uses ``BATCH_STEPS_QUICK``.
+BATCH_STEPS = 50_000
+BATCH_STEPS_QUICK = 4_000
+
+#: 1-process / 2-process pairs of timed runs (alternated), in full mode and with ``--quick``.
+BATCH_PAIRS = 5
+BATCH_PAIRS_QUICK = 1
+
+#: The control's work is cut into this many equal chunks (so the partition is exact).
+CONTROL_CHUNKS = 8
+
+#: A timed run in which a worker got less of its time on a CPU than this was disturbed by
+#: another process of the machine (the table says so; the run still counts).
+CPU_SHARE_DISTURBED = 0.9
+
+#: Seconds any party waits at the start barrier before giving up (a worker died).
+BATCH_TIMEOUT_S = 600.0
 
 _WORKER_SCENARIOS: dict = {}
 
@@ -412,36 +457,357 @@ def _worker_init() -> None:
     """
     _WORKER_SCENARIOS.update(_scenarios())
     for sc in _WORKER_SCENARIOS.values():
-        run_scenario(sc)
+        run_scenario(sc, keep_areas=False)
     gc.collect()
     gc.freeze()
 
 
 def _worker_episode(name: str) -> int:
-    """One episode with all predictors observing; returns its simulated steps."""
-    return len(run_scenario(_WORKER_SCENARIOS[name]).records)
+    """One episode with all predictors observing; returns its simulated steps.
 
-
-def _worker_ready(_: int) -> int:
-    return os.getpid()
-
-
-def steps_per_second(processes: int, names: list[str]) -> float:
-    """Simulated steps per second over the episodes ``names``, on ``processes`` processes.
-
-    The workers are started (spawn) and warmed before the clock starts; episodes are
-    handed out one at a time, longest first, so the processes finish together.
+    ``keep_areas=False``: the DBF predictor would otherwise store a copy of its ``RA``
+    raster at every step, for drawing only; a batch study draws nothing.
     """
-    ctx = multiprocessing.get_context("spawn")
-    with ctx.Pool(processes, initializer=_worker_init) as pool:
-        # wait until every worker has finished its initializer
-        pids = set()
-        while len(pids) < processes:
-            pids.update(pool.map(_worker_ready, range(4 * processes), chunksize=1))
+    return len(run_scenario(_WORKER_SCENARIOS[name], keep_areas=False).records)
+
+
+def _spin(iterations: int) -> int:
+    """The control: a pure-Python CPU-bound loop (integers only, no NumPy); returns its
+    iteration count."""
+    x = 0
+    for i in range(iterations):
+        x = (x * 31 + i) & 0xFFFF
+    return iterations
+
+
+_TASKS = {"episodes": _worker_episode, "control": _spin}
+
+
+def _worker_main(conn, barriers: dict) -> None:
+    """A batch worker: warm up, then run one share per message until told to stop (None).
+
+    A message is ``(kind, tasks, processes)``; the worker waits at ``barriers[processes]``
+    (the start signal), runs its share, then sends ``(work, start, end, cpu)`` (its
+    ``time.perf_counter()`` readings and the CPU seconds it got meanwhile) or
+    ``("error", traceback)``.
+    """
+    import traceback
+
+    try:
+        _worker_init()
+        conn.send(("ready", os.getpid()))
+    except BaseException:
+        conn.send(("error", traceback.format_exc()))
+        return
+    clock = time.perf_counter
+    while (message := conn.recv()) is not None:
+        kind, tasks, processes = message
+        barrier = barriers[processes]
+        try:
+            task = _TASKS[kind]
+            gc.collect()  # the last run's garbage, collected outside the clock
+            barrier.wait(BATCH_TIMEOUT_S)
+            t0, cpu0 = clock(), time.process_time()
+            work = 0
+            for item in tasks:
+                work += task(item)
+            t1, cpu1 = clock(), time.process_time()
+        except BaseException:
+            barrier.abort()  # the parent stops waiting for the start
+            conn.send(("error", traceback.format_exc()))
+            return
+        conn.send((work, t0, t1, cpu1 - cpu0))
+
+
+def partition(costs, workers: int) -> list[list[int]]:
+    """Split tasks between workers, longest first, each to the least loaded worker (LPT).
+
+    The greedy longest-processing-time-first rule: the largest share is at most 4/3 of the
+    best possible one, and the shares' totals differ by at most the largest task's cost
+    (so they are nearly even when the tasks are many and small, as a batch's episodes
+    are). Ties go to the lower worker index.
+
+    Parameters
+    ----------
+    costs : sequence of float
+        Each task's cost in any one unit (here simulated steps, or loop iterations), >= 0.
+    workers : int
+        Number of workers, >= 1.
+
+    Returns
+    -------
+    list of list of int
+        ``workers`` lists of indices into ``costs``, each in the order the tasks are handed
+        out (longest first); every index appears exactly once.
+    """
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    shares: list[list[int]] = [[] for _ in range(workers)]
+    loads = [0.0] * workers
+    for index in sorted(range(len(costs)), key=lambda i: costs[i], reverse=True):
+        w = min(range(workers), key=loads.__getitem__)
+        shares[w].append(index)
+        loads[w] += costs[index]
+    return shares
+
+
+@dataclass
+class BatchRun:
+    """One timed batch run.
+
+    Attributes
+    ----------
+    work : int
+        Work done by all workers: simulated steps (``"episodes"``) or loop iterations
+        (``"control"``).
+    elapsed_s : float
+        Seconds on the parent's clock, from the start signal to the last worker's report.
+    worker_s : list of float
+        Each worker's own seconds, from its start to the end of its share.
+    worker_cpu_s : list of float
+        The CPU seconds each worker got meanwhile (``time.process_time``): below its
+        ``worker_s`` when another process of this machine took its core for a while.
+    """
+
+    work: int
+    elapsed_s: float
+    worker_s: list
+    worker_cpu_s: list
+
+    @property
+    def rate(self) -> float:
+        """Work per second of the parent's clock (steps/s or iterations/s)."""
+        return self.work / self.elapsed_s
+
+    @property
+    def imbalance(self) -> float:
+        """The workers' spread: ``1 - shortest / longest`` of their own seconds (0: even)."""
+        return 1.0 - min(self.worker_s) / max(self.worker_s)
+
+    @property
+    def cpu_share(self) -> float:
+        """The lowest share of a worker's own seconds that it spent on a CPU (1: all)."""
+        return min(c / w for c, w in zip(self.worker_cpu_s, self.worker_s))
+
+
+class BatchWorkers:
+    """Spawned, warmed batch worker processes and the timed runs over them.
+
+    Parameters
+    ----------
+    processes : int
+        Worker processes to start (``multiprocessing``, spawn), >= 1. A run may use fewer:
+        the others stay blocked on their pipes, idle.
+
+    Notes
+    -----
+    Use as a context manager; the workers stop on exit. Starting them takes a few seconds
+    (importing lmcore, loading numba's cache, one warm-up episode per bundled scenario).
+    """
+
+    def __init__(self, processes: int = 2):
+        if processes < 1:
+            raise ValueError(f"processes must be >= 1, got {processes}")
+        ctx = multiprocessing.get_context("spawn")
+        # one barrier per run size: the parent and the workers of the run
+        self._barriers = {k: ctx.Barrier(k + 1) for k in range(1, processes + 1)}
+        self._conns, self._procs = [], []
+        try:
+            for _ in range(processes):
+                parent_end, child_end = ctx.Pipe()
+                proc = ctx.Process(target=_worker_main, args=(child_end, self._barriers),
+                                   daemon=True)
+                proc.start()
+                child_end.close()  # the worker's death then shows as EOF here
+                self._conns.append(parent_end)
+                self._procs.append(proc)
+            for conn in self._conns:
+                self._reply(conn)  # "ready": warmed, blocked on its pipe
+        except BaseException:
+            self.close()
+            raise
+
+    @staticmethod
+    def _reply(conn):
+        try:
+            reply = conn.recv()
+        except EOFError:
+            raise RuntimeError("a batch worker died") from None
+        if reply[0] == "error":
+            raise RuntimeError(f"a batch worker failed:\n{reply[1]}")
+        return reply
+
+    def run(self, kind: str, tasks: list, costs: list, processes: int) -> BatchRun:
+        """Time one run of ``tasks`` split over ``processes`` workers.
+
+        Parameters
+        ----------
+        kind : {"episodes", "control"}
+            ``"episodes"``: each task is a bundled scenario's name, simulated to its end with
+            all predictors observing (``run_scenario(scenario, keep_areas=False)``).
+            ``"control"``: each task is an iteration count of a pure-Python loop.
+        tasks : list
+            The tasks, names or iteration counts.
+        costs : list of float
+            Each task's expected cost (steps or iterations), for :func:`partition`.
+        processes : int
+            Workers to use, 1 up to the number started.
+
+        Returns
+        -------
+        BatchRun
+        """
+        if kind not in _TASKS:
+            raise ValueError(f"unknown kind {kind!r}")
+        if processes not in self._barriers:
+            raise ValueError(f"processes must be 1 to {len(self._conns)}, got {processes}")
+        shares = partition(costs, processes)
+        conns = self._conns[:processes]
+        for conn, share in zip(conns, shares):
+            conn.send((kind, [tasks[i] for i in share], processes))  # its whole share
+        clock = time.perf_counter
+        try:
+            self._barriers[processes].wait(BATCH_TIMEOUT_S)  # the start signal
+        except threading.BrokenBarrierError:
+            for conn in conns:
+                self._reply(conn)  # raises with the worker's error
+            raise RuntimeError("a batch worker did not reach the start") from None
+        t0 = clock()
+        replies = [self._reply(conn) for conn in conns]  # blocks until each one's report
+        t1 = clock()
+        # The parent may get its core back after the workers started (they may hold both
+        # cores by then): the clock starts at the first start any process saw. perf_counter
+        # is one system-wide monotonic clock (CLOCK_MONOTONIC on Linux), so the workers'
+        # readings compare with the parent's.
+        start = min([t0] + [r[1] for r in replies])
+        return BatchRun(work=sum(r[0] for r in replies), elapsed_s=t1 - start,
+                        worker_s=[float(r[2] - r[1]) for r in replies],
+                        worker_cpu_s=[float(r[3]) for r in replies])
+
+    def close(self) -> None:
+        """Stop the workers (each finishes its current message first)."""
+        for conn in self._conns:
+            try:
+                conn.send(None)
+            except OSError:
+                pass
+        for proc in self._procs:
+            proc.join(timeout=10)
+            if proc.is_alive():
+                proc.terminate()
+                proc.join()
+        for conn in self._conns:
+            conn.close()
+        self._conns, self._procs = [], []
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def _spin_rate() -> float:
+    """The control loop's iterations per second in this process (best of a few tries)."""
+    n, best = 200_000, math.inf
+    for _ in range(5):
         t0 = time.perf_counter()
-        steps = sum(pool.imap_unordered(_worker_episode, names, chunksize=1))
-        elapsed = time.perf_counter() - t0
-    return steps / elapsed
+        _spin(n)
+        best = min(best, time.perf_counter() - t0)
+    return n / best
+
+
+def time_batch(scenarios: dict, pairs: int, batch_steps: int) -> tuple[float, float, dict]:
+    """Batch throughput on one and two processes, and the same harness's control.
+
+    The bundled set is repeated ``2 * round(batch_steps / (2 * its steps))`` times (at
+    least twice: an even count splits into two equal shares, see ``BATCH_STEPS``).
+    Each round times, in this order, the batch on one process, on two, then the control
+    (:func:`_spin`, about as long on one process as the batch, in ``CONTROL_CHUNKS`` equal
+    chunks) on one and on two, all over the same warmed workers. A first round warms up
+    and is not counted (the first runs after the workers' start were up to 2 x slower
+    here); ``pairs`` rounds follow.
+
+    Parameters
+    ----------
+    scenarios : dict of str to Scenario
+        The bundled scenarios, by name (each worker loads its own copy by the same names).
+    pairs : int
+        Rounds of runs, >= 1.
+    batch_steps : int
+        About how many simulated steps one run should hold (see ``BATCH_STEPS``).
+
+    Returns
+    -------
+    steps_per_s_1core : float
+        Median simulated steps per second of the one-process runs (steps/s).
+    steps_per_s_2cores : float
+        Median simulated steps per second of the two-process runs (steps/s).
+    detail : dict
+        ``batch_steps`` (steps per run), ``batch_copies``, ``batch_pairs``;
+        ``batch_1core_s``, ``batch_2cores_s`` (median seconds of a run);
+        ``steps_per_s_1core_min``, ``steps_per_s_1core_max`` (steps/s); ``scaling``
+        (``steps_per_s_2cores / steps_per_s_1core``, the figure the target is on),
+        ``scaling_min``, ``scaling_max`` (min and max over the pairs of two-process rate /
+        one-process rate); ``batch_imbalance`` (median over the two-process runs of
+        ``1 - shortest / longest`` of the workers' own seconds); ``batch_overhead_s`` (median
+        seconds of the parent's clock beyond the slowest worker's own);
+        ``batch_cpu_share_min`` (over every timed run, batch or control, the lowest
+        :attr:`BatchRun.cpu_share`: well below 1, another process of this machine took a
+        worker's core for a while, e.g. a compilation); ``batch_disturbed_runs`` of
+        ``batch_timed_runs`` (those runs whose ``cpu_share`` is below
+        ``CPU_SHARE_DISTURBED``); ``control_iterations``
+        (loop iterations per control run); ``machine_scaling``, ``machine_scaling_min``,
+        ``machine_scaling_max`` (the control's ratios, as ``scaling``).
+    """
+    lengths = {name: len(run_scenario(sc, keep_areas=False).records)
+               for name, sc in scenarios.items()}
+    set_steps = sum(lengths.values())
+    copies = max(2, 2 * round(batch_steps / (2 * set_steps)))
+    names = list(lengths) * copies
+    costs = [lengths[n] for n in names]
+    total = sum(costs)
+    spin_rate = _spin_rate()
+    runs = {key: [] for key in ("one", "two", "control_one", "control_two")}
+    with BatchWorkers(2) as workers:
+        chunks = None
+        for round_ in range(pairs + 1):  # alternated, so a busy spell hits both alike
+            one = workers.run("episodes", names, costs, 1)
+            two = workers.run("episodes", names, costs, 2)
+            if chunks is None:  # the control: about as long as the simulation on one core
+                size = max(1, int(spin_rate * one.elapsed_s / CONTROL_CHUNKS))
+                chunks = [size] * CONTROL_CHUNKS
+            control_one = workers.run("control", chunks, chunks, 1)
+            control_two = workers.run("control", chunks, chunks, 2)
+            if round_ == 0:
+                continue  # the warm-up round: the first runs after the start are slower
+            for key, run in zip(runs, (one, two, control_one, control_two)):
+                runs[key].append(run)
+    for run in runs["one"] + runs["two"]:
+        if run.work != total:
+            raise RuntimeError(f"a batch run simulated {run.work} steps, not {total}")
+    ratios = [t.rate / o.rate for o, t in zip(runs["one"], runs["two"])]
+    control = [t.rate / o.rate for o, t in zip(runs["control_one"], runs["control_two"])]
+    ones = [r.rate for r in runs["one"]]
+    one, two = float(np.median(ones)), float(np.median([r.rate for r in runs["two"]]))
+    detail = dict(
+        batch_steps=total, batch_copies=copies, batch_pairs=pairs,
+        batch_1core_s=float(np.median([r.elapsed_s for r in runs["one"]])),
+        batch_2cores_s=float(np.median([r.elapsed_s for r in runs["two"]])),
+        steps_per_s_1core_min=min(ones), steps_per_s_1core_max=max(ones),
+        scaling=two / one, scaling_min=min(ratios), scaling_max=max(ratios),
+        batch_imbalance=float(np.median([r.imbalance for r in runs["two"]])),
+        # the parent's clock beyond the slowest worker's own: start, wake-up, reports
+        batch_overhead_s=float(np.median([r.elapsed_s - max(r.worker_s)
+                                          for r in runs["one"] + runs["two"]])),
+        batch_cpu_share_min=min(r.cpu_share for rs in runs.values() for r in rs),
+        batch_disturbed_runs=sum(r.cpu_share < CPU_SHARE_DISTURBED
+                                 for rs in runs.values() for r in rs),
+        batch_timed_runs=sum(len(rs) for rs in runs.values()),
+        control_iterations=sum(chunks),
+        machine_scaling=float(np.median(control)), machine_scaling_min=min(control),
+        machine_scaling_max=max(control))
+    return one, two, detail
 
 
 # -- first call in a fresh interpreter ----------------------------------------------------
@@ -481,7 +847,9 @@ def measure(quick: bool = False) -> Figures:
     """Run every figure (``quick``: few repetitions, rough figures)."""
     reps = dict(scan=2_000 if quick else 20_000, ref_scan=20 if quick else 200,
                 episode=3 if quick else 30, ref_episode=1 if quick else 3,
-                drags=3 if quick else 40, batch=1 if quick else 8, batch_runs=1 if quick else 3,
+                drags=3 if quick else 40,
+                batch_steps=BATCH_STEPS_QUICK if quick else BATCH_STEPS,
+                batch_pairs=BATCH_PAIRS_QUICK if quick else BATCH_PAIRS,
                 first=1 if quick else 3)
     detail: dict = {}
     _progress("[1/6] loading the bundled scenarios ...")
@@ -500,16 +868,9 @@ def measure(quick: bool = False) -> Figures:
     drag_median, drag_p95, drag_detail = time_drags(reps["drags"])
     detail.update(drag_detail)
 
-    _progress("[5/6] timing the batch on 1 and 2 processes ...")
-    lengths = {name: len(run_scenario(sc, keep_areas=False).records)
-               for name, sc in scenarios.items()}
-    names = sorted(lengths, key=lengths.get, reverse=True) * reps["batch"]
-    ones, twos = [], []
-    for _ in range(reps["batch_runs"]):  # alternated, so a busy spell hits both alike
-        ones.append(steps_per_second(1, names))
-        twos.append(steps_per_second(2, names))
-    one, two = float(np.median(ones)), float(np.median(twos))
-    detail.update(batch_steps=sum(lengths[n] for n in names), scaling=two / one)
+    _progress("[5/6] timing the batch on 1 and 2 processes, and the control ...")
+    one, two, batch_detail = time_batch(scenarios, reps["batch_pairs"], reps["batch_steps"])
+    detail.update(batch_detail)
 
     _progress("[6/6] timing first calls in fresh interpreters ...")
     cold, warm = [], []
@@ -574,7 +935,26 @@ def format_table(f: Figures) -> str:
     lines.insert(1, "  ".join("-" * w for w in widths))
     lines.append("")
     lines.append(f"episode: {d['episode_steps']} steps (reference: {d['reference_episode_steps']}"
-                 f" steps); batch: {d['batch_steps']} steps per run")
+                 f" steps)")
+    lines.append(f"batch: {d['batch_steps']:,} steps per run ({d['batch_copies']} copies of the "
+                 f"bundled set), {d['batch_pairs']} pairs of 1- and 2-process runs alternated; "
+                 f"a run takes {d['batch_1core_s']:.2f} s on 1 process, "
+                 f"{d['batch_2cores_s']:.2f} s on 2 (medians)")
+    lines.append(f"batch spread: 1 core {d['steps_per_s_1core_min']:,.0f} to "
+                 f"{d['steps_per_s_1core_max']:,.0f} steps/s; 2 cores / 1 core per pair "
+                 f"{d['scaling_min']:.2f} to {d['scaling_max']:.2f}; "
+                 f"workers' imbalance {100 * d['batch_imbalance']:.1f} %, parent's clock "
+                 f"beyond the slowest worker {1e3 * d['batch_overhead_s']:.2f} ms (medians); "
+                 f"lowest CPU share of a worker {100 * d['batch_cpu_share_min']:.0f} %")
+    if d["batch_disturbed_runs"]:
+        lines.append(f"batch: in {d['batch_disturbed_runs']} of the {d['batch_timed_runs']} "
+                     f"timed runs (batch and control) a worker had its core less than "
+                     f"{100 * CPU_SHARE_DISTURBED:.0f} % of the time: another process was "
+                     f"busy, the batch figures are low; run again")
+    lines.append(f"machine control (a pure-Python loop, same harness and pairs; context, not a "
+                 f"target): 2 processes / 1 process {d['machine_scaling']:.2f} "
+                 f"(median of the pairs; "
+                 f"min {d['machine_scaling_min']:.2f}, max {d['machine_scaling_max']:.2f})")
     lines.append(f"drag split (median ms): press + motion {d['press_ms']:.1f}, release "
                  f"(re-rasterise, re-simulate, update artists, blit) {d['release_ms']:.1f}, "
                  f"full draw when asked for {d['draw_ms']:.1f} "

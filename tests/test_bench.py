@@ -9,7 +9,7 @@ import sys
 
 import numpy as np
 
-from lmcore.bench import reference_cast_rays, reference_episode
+from lmcore.bench import BatchWorkers, partition, reference_cast_rays, reference_episode
 from lmcore.config import Lidar
 from lmcore.sensor import scan
 from lmcore.world import Rectangle, empty_grid, rasterize
@@ -49,3 +49,26 @@ def test_reference_episode_runs_the_wall_case(bundled):
     steps = reference_episode(scenario)
     # the sampled ranges move the robot a little differently: the stall comes near ours
     assert abs(steps - len(episode.records)) <= 10
+
+
+def test_partition_splits_longest_first_to_the_least_loaded_worker():
+    costs = [10, 9, 3, 2, 1]
+    # 10 -> A, 9 -> B, 3 -> B (12), 2 -> A (12), 1 -> A (tie: the lower index): 13 and 12
+    shares = partition(costs, 2)
+    assert sorted(sum(costs[i] for i in share) for share in shares) == [12, 13]
+    assert sorted(i for share in shares for i in share) == [0, 1, 2, 3, 4]
+    assert shares == [[0, 3, 4], [1, 2]]
+    assert partition(costs, 1) == [[0, 1, 2, 3, 4]]
+    assert partition([], 2) == [[], []]
+
+
+def test_batch_harness_gives_a_positive_finite_rate_on_one_process(bundled):
+    scenario, episode = bundled("wall")
+    steps = len(episode.records)
+    with BatchWorkers(1) as workers:
+        run = workers.run("episodes", ["wall", "wall"], [steps, steps], 1)
+        control = workers.run("control", [1000, 1000], [1000, 1000], 1)
+    assert run.work == 2 * steps
+    assert math.isfinite(run.rate) and run.rate > 0
+    assert len(run.worker_s) == 1 and run.worker_s[0] > 0
+    assert control.work == 2000 and math.isfinite(control.rate) and control.rate > 0
