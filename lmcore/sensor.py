@@ -637,10 +637,10 @@ def _scan_free_kernel(occupied, blocks, shift, n_block_cols, resolution, map_x, 
     rays of an episode (:class:`_PreparedGrid`).
 
     Fills ``angles`` with the world angles and ``ranges`` with their ranges (m) and returns
-    the number ``k`` of finite ones; with ``points`` of shape (n, 2), fills ``points[:k]``
-    with the hit points ``S(t)`` in ray order (:func:`hit_points` of them: one compiled call
-    per simulated step instead of two; a buffer of the caller's, as an allocation here costs
-    ~0.5 s more compilation). Returns -1, and fills nothing, when the origin lies outside the
+    the number ``k`` of finite ones; with ``points`` of shape (n, 2) (n rays), fills
+    ``points[:k]`` with the hit points ``S(t)`` in ray order (:func:`hit_points` of them: one
+    compiled call per simulated step instead of two; a buffer of the caller's, as an
+    allocation here costs ~0.5 s more compilation); with fewer rows (``_NO_POINTS``), none. Returns -1, and fills nothing, when the origin lies outside the
     map.
     """
     rows, cols = occupied.shape
@@ -651,6 +651,7 @@ def _scan_free_kernel(occupied, blocks, shift, n_block_cols, resolution, map_x, 
         return -1
     t_limit = max_range / resolution  # max range in cell units (inf stays inf)
     in_occupied = flat[int(gy) * cols + int(gx)]  # then 0 in every direction
+    with_points = points.shape[0] >= rel_angles.shape[0]
     n_hits = 0
     for i in range(rel_angles.shape[0]):
         angle = rel_angles[i] + heading  # Lidar.angles(heading)
@@ -658,37 +659,31 @@ def _scan_free_kernel(occupied, blocks, shift, n_block_cols, resolution, map_x, 
         if not math.isfinite(angle):
             ranges[i] = np.nan  # no direction, no answer
             continue
+        cos_a = math.cos(angle)
+        sin_a = math.sin(angle)
         if in_occupied:
-            ranges[i] = 0.0
-            n_hits += 1
-            continue
-        dx = math.cos(angle)
-        dy = math.sin(angle)
-        if abs(dx) < AXIS_SNAP:
-            dx = 0.0
-        if abs(dy) < AXIS_SNAP:
-            dy = 0.0
-        t_free = _free_reach(blocks, shift, n_block_cols, rows, cols, gx, gy, dx, dy,
-                             t_limit)
-        if t_free == np.inf:
-            ranges[i] = np.inf  # all in free space: nothing to walk
-            continue
-        # + 0.0 turns a -0.0 (a ray leaving a face it starts on, backwards) into 0.0; min():
-        # a hit accepted at t <= t_limit may round to one ulp above max_range in metres.
-        r = _walk_from(flat, rows, cols, gx, gy, dx, dy, t_limit, t_free) * resolution + 0.0
-        if r < np.inf:
-            ranges[i] = r if r <= max_range else max_range
-            n_hits += 1
+            r = 0.0
         else:
-            ranges[i] = np.inf
-    if points.shape[0] >= n_hits:
-        k = 0
-        for i in range(ranges.shape[0]):  # hit_points((x, y), angles, ranges)
-            r = ranges[i]
-            if math.isfinite(r):
-                points[k, 0] = x + r * math.cos(angles[i])
-                points[k, 1] = y + r * math.sin(angles[i])
-                k += 1
+            dx = cos_a if abs(cos_a) >= AXIS_SNAP else 0.0
+            dy = sin_a if abs(sin_a) >= AXIS_SNAP else 0.0
+            t_free = _free_reach(blocks, shift, n_block_cols, rows, cols, gx, gy, dx, dy,
+                                 t_limit)
+            if t_free == np.inf:
+                ranges[i] = np.inf  # all in free space: nothing to walk
+                continue
+            # + 0.0 turns a -0.0 (a ray leaving a face it starts on, backwards) into 0.0;
+            # min(): a hit accepted at t <= t_limit may round to one ulp above max_range.
+            r = _walk_from(flat, rows, cols, gx, gy, dx, dy, t_limit, t_free) * resolution + 0.0
+            if not r < np.inf:
+                ranges[i] = np.inf
+                continue
+            if r > max_range:
+                r = max_range
+        ranges[i] = r
+        if with_points:  # hit_points((x, y), angles, ranges): the same cos and sin
+            points[n_hits, 0] = x + r * cos_a
+            points[n_hits, 1] = y + r * sin_a
+        n_hits += 1
     return n_hits
 
 
