@@ -727,6 +727,29 @@ class _Lab:
         body = "<br>".join(html.escape(line) for line in text.splitlines())
         self.status.value = f'<span style="color:{colour}">{body}</span>'
 
+    # -- drops (ForceFieldLab, Explorer: a DragController's on_drop and on_error) -------------
+    def _apply_drop(self, key, dx: float, dy: float) -> None:
+        """Move the dropped artist ``key`` (``("obstacle", i)``, ``"start"`` or ``"goal"``) by
+        ``(dx, dy)`` metres with the lab's own ``move_*`` methods (``_move_named`` for the
+        two points); a click (no motion) or a refused move only redraws, which shows the
+        artist back at its place."""
+        if (dx, dy) == (0.0, 0.0):  # a click, not a drag: nothing to recompute
+            self._redraw()
+            return
+        if isinstance(key, tuple):
+            moved = self.move_obstacle(key[1], dx, dy)
+        else:  # start or goal
+            base = getattr(self.scenario, key)
+            moved = self._move_named(key, base[0] + dx, base[1] + dy)
+        if not moved:
+            self._redraw()  # refused: show the artist back at its place
+
+    def _on_drag_error(self, exc) -> None:
+        """A drag the controller cancelled on an exception: keep it, say it, redraw."""
+        self.last_error = exc
+        self._say(f"{type(exc).__name__}: {exc} (drag cancelled)", "error")
+        self._redraw()
+
     @staticmethod
     def _new_figure(width: float, height: float):
         """A pyplot figure (an ipympl canvas widget in a notebook) that is not shown yet."""
@@ -1388,21 +1411,10 @@ class ForceFieldLab(_Lab):
 
     @_guarded()
     def _on_drop(self, key, dx, dy) -> None:
-        if (dx, dy) == (0.0, 0.0):
-            self._redraw()
-            return
-        if isinstance(key, tuple):
-            moved = self.move_obstacle(key[1], dx, dy)
-        else:  # start or goal
-            base = getattr(self.scenario, key)
-            moved = self.move_point(key, base[0] + dx, base[1] + dy)
-        if not moved:
-            self._redraw()  # refused: show the artist back at its place
+        self._apply_drop(key, dx, dy)
 
-    def _on_drag_error(self, exc) -> None:
-        self.last_error = exc
-        self._say(f"{type(exc).__name__}: {exc} (drag cancelled)", "error")
-        self._redraw()
+    def _move_named(self, which: str, x: float, y: float) -> bool:
+        return self.move_point(which, x, y)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1855,19 +1867,7 @@ class Explorer(_Lab):
     @_guarded()
     def _on_drop(self, key, dx, dy) -> None:
         with self._dropping():  # answered by a blit (FigureBlitter)
-            if (dx, dy) == (0.0, 0.0):  # a click, not a drag: nothing to recompute
-                self._redraw()
-                return
-            if isinstance(key, tuple):
-                moved = self.move_obstacle(key[1], dx, dy)
-            else:
-                base = getattr(self.scenario, key)
-                moved = (self.move_start if key == "start" else self.move_goal)(
-                    base[0] + dx, base[1] + dy)
-            if not moved:
-                self._redraw()  # refused: show the artist back at its place
+            self._apply_drop(key, dx, dy)
 
-    def _on_drag_error(self, exc) -> None:
-        self.last_error = exc
-        self._say(f"{type(exc).__name__}: {exc} (drag cancelled)", "error")
-        self._redraw()
+    def _move_named(self, which: str, x: float, y: float) -> bool:
+        return (self.move_start if which == "start" else self.move_goal)(x, y)
