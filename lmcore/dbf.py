@@ -451,12 +451,18 @@ class AreaRaster:
         """Area of one cell in square metres."""
         return self.resolution**2
 
-    def centers(self) -> tuple[np.ndarray, np.ndarray]:
-        """Cell centres ``(X, Y)``, each of shape ``(rows, cols)``, in metres."""
+    def axes(self) -> tuple[np.ndarray, np.ndarray]:
+        """The cell centres along each axis, in metres: ``x`` of every column, shape
+        ``(cols,)``, and ``y`` of every row, shape ``(rows,)``."""
         rows, cols = self.shape
         xs = self.origin[0] + (np.arange(cols) + 0.5) * self.resolution
         ys = self.origin[1] + (np.arange(rows) + 0.5) * self.resolution
-        return np.meshgrid(xs, ys)
+        return xs, ys
+
+    def centers(self) -> tuple[np.ndarray, np.ndarray]:
+        """Cell centres ``(X, Y)``, each of shape ``(rows, cols)``, in metres:
+        ``X[r, c] = axes()[0][c]``, ``Y[r, c] = axes()[1][r]``."""
+        return np.meshgrid(*self.axes())
 
     @property
     def extent(self) -> tuple[float, float, float, float]:
@@ -564,44 +570,106 @@ def _in_sector(dx, dy, r2, cos_h, sin_h, check_fov, cos_half):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _union_of_sectors_kernel(xs, ys, centres, cos_h, sin_h, r2, check_fov, cos_half, out):
-    """``out |= sector_mask(xs, ys, c, ...)`` for every row ``c`` of ``centres`` (flat arrays);
-    accelerates the AOI loop of :meth:`DbfPredictor._initialise`.
+def _union_of_sectors_kernel(col_x, row_y, centres, cos_h, sin_h, r2, check_fov, cos_half,
+                             out, cell_idx, cell_x, cell_y):
+    """``out |= sector_mask(X, Y, c, ...)`` for every row ``c`` of ``centres``, over the cells
+    ``X[r, c] = col_x[c]``, ``Y[r, c] = row_y[r]`` of a raster (``out`` its raveled mask, C
+    order); accelerates the AOI of :meth:`DbfPredictor._initialise`. Also writes the cells of
+    ``out`` in raster order, their flat indices to ``cell_idx`` and their centres to
+    ``cell_x``, ``cell_y`` (each as long as ``out``), and returns how many there are.
 
-    Two cheap tests skip the cells no sector can reach before the loop over the centres:
-    farther than ``rho0`` from the centres' bounding box, or (fov <= 180 deg) behind every
-    centre along the heading. Their 1e-6 m margin is far above rounding (~1e-13 m), so no
-    cell that the loop would accept is skipped.
+    A cell farther than ``rho0`` from the centres' bounding box is skipped. The others are
+    tested against the centres that can hold them only, by their projections
+    ``t_k = c_k . heading`` when those are sorted (Group A's are, along ``u``): for a cell at
+    projection ``a``, a centre with ``t_k < a - rho0`` is farther than ``rho0``, and with a
+    field of view of at most 180 deg one with ``t_k > a`` has the cell behind it. The centres
+    are tried from the one just behind the cell backwards, which for a cell inside the AOI is
+    usually the first. All cuts keep a 1e-6 m margin, far above rounding (~1e-13 m), so no
+    centre whose test would accept the cell is left out: the same cells as the loop over
+    every centre (tests/test_fast_paths.py).
     """
     margin = 1e-6
-    reach2 = (math.sqrt(r2) + margin) ** 2
-    behind_fails = check_fov and cos_half >= 0.0  # the sector then lies ahead of its centre
-    x_lo = y_lo = rearmost = np.inf  # bounding box, and min over the centres of c . heading
+    rho0 = math.sqrt(r2)
+    reach2 = (rho0 + margin) ** 2
+    n = centres.shape[0]
+    ahead_only = check_fov and cos_half >= 0.0  # every sector lies ahead of its centre
+    x_lo = y_lo = np.inf  # the centres' bounding box
     x_hi = y_hi = -np.inf
-    for k in range(centres.shape[0]):
+    sorted_t = True
+    previous = -np.inf
+    for k in range(n):
         cx, cy = centres[k, 0], centres[k, 1]
         x_lo = cx if cx < x_lo else x_lo
         x_hi = cx if cx > x_hi else x_hi
         y_lo = cy if cy < y_lo else y_lo
         y_hi = cy if cy > y_hi else y_hi
-        along = cx * cos_h + cy * sin_h
-        rearmost = along if along < rearmost else rearmost
-    for i in range(xs.shape[0]):
-        if out[i]:
-            continue
-        # distance from the cell to the bounding box, per axis (0 inside it)
-        gap_x = x_lo - xs[i] if xs[i] < x_lo else (xs[i] - x_hi if xs[i] > x_hi else 0.0)
-        gap_y = y_lo - ys[i] if ys[i] < y_lo else (ys[i] - y_hi if ys[i] > y_hi else 0.0)
-        if gap_x * gap_x + gap_y * gap_y > reach2:
-            continue
-        if behind_fails and xs[i] * cos_h + ys[i] * sin_h - rearmost < -margin:
-            continue
-        for k in range(centres.shape[0]):
-            if _in_sector(xs[i] - centres[k, 0], ys[i] - centres[k, 1], r2, cos_h, sin_h,
-                          check_fov, cos_half):
-                out[i] = True
-                break
-    return out
+        t_k = cx * cos_h + cy * sin_h
+        sorted_t = sorted_t and t_k >= previous
+        previous = t_k
+    cols = col_x.shape[0]
+    top = n - 1  # the last candidate centre (sorted_t): t_top <= a + margin when ahead_only
+    count = 0
+    for r in range(row_y.shape[0]):
+        y = row_y[r]
+        gap_y = y_lo - y if y < y_lo else (y - y_hi if y > y_hi else 0.0)
+        for c in range(cols):
+            i = r * cols + c
+            x = col_x[c]
+            if not out[i]:
+                out[i] = _in_some_sector(x, y, gap_y, x_lo, x_hi, reach2, centres, sorted_t,
+                                         ahead_only, top, cos_h, sin_h, r2, rho0, check_fov,
+                                         cos_half, margin)
+                if ahead_only and sorted_t:  # keep `top` near the cells' projections
+                    top = _last_centre_behind(centres, top, x * cos_h + y * sin_h + margin,
+                                              cos_h, sin_h)
+            if out[i]:
+                cell_idx[count] = i
+                cell_x[count] = x
+                cell_y[count] = y
+                count += 1
+    return count
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _last_centre_behind(centres, top, limit, cos_h, sin_h):
+    """The last index ``k`` with ``centres[k] . heading <= limit`` (-1 for none), for
+    projections sorted in ascending order, found by moving from ``top``."""
+    n = centres.shape[0]
+    while top + 1 < n and centres[top + 1, 0] * cos_h + centres[top + 1, 1] * sin_h <= limit:
+        top += 1
+    while top >= 0 and centres[top, 0] * cos_h + centres[top, 1] * sin_h > limit:
+        top -= 1
+    return top
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _in_some_sector(x, y, gap_y, x_lo, x_hi, reach2, centres, sorted_t, ahead_only, top,
+                    cos_h, sin_h, r2, rho0, check_fov, cos_half, margin):
+    """Whether the cell centre ``(x, y)`` lies in one of the sectors (see
+    :func:`_union_of_sectors_kernel` for the cuts)."""
+    # distance from the cell to the centres' bounding box, per axis (0 inside it)
+    gap_x = x_lo - x if x < x_lo else (x - x_hi if x > x_hi else 0.0)
+    if gap_x * gap_x + gap_y * gap_y > reach2:
+        return False
+    n = centres.shape[0]
+    if not sorted_t:
+        for k in range(n):
+            if _in_sector(x - centres[k, 0], y - centres[k, 1], r2, cos_h, sin_h, check_fov,
+                          cos_half):
+                return True
+        return False
+    a = x * cos_h + y * sin_h
+    if ahead_only:  # the candidates end at the last centre with t_k <= a + margin
+        top = _last_centre_behind(centres, top, a + margin, cos_h, sin_h)
+    else:
+        top = n - 1
+    for k in range(top, -1, -1):
+        cx, cy = centres[k, 0], centres[k, 1]
+        if cx * cos_h + cy * sin_h < a - rho0 - margin:
+            return False  # this centre and all before it are farther than rho0
+        if _in_sector(x - cx, y - cy, r2, cos_h, sin_h, check_fov, cos_half):
+            return True
+    return False
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -639,17 +707,31 @@ _AOI_WARMUP = _Warmup(4)
 _RECOGNIZE_WARMUP = _Warmup(64)
 
 
-def _aoi_mask_fast(xs, ys, group_a, heading, rho0, fov):
-    """:func:`aoi_mask` through :func:`_union_of_sectors_kernel` (the same cells); itself
-    while warming up (see :class:`lmcore.simulator._Warmup`)."""
+def _aoi_cells(raster, aoi):
+    """``(idx, x, y)``: the flat indices of the cells of ``aoi`` (a mask on ``raster``) and
+    their centres in metres, ``raster.centers()`` at ``idx``; each of shape ``(n,)``."""
+    idx = np.flatnonzero(aoi)
+    xs, ys = raster.centers()
+    return idx, xs.ravel()[idx], ys.ravel()[idx]
+
+
+def _aoi_fast(raster, group_a, heading, rho0, fov):
+    """``(aoi, idx, x, y)``: ``aoi = aoi_mask(*raster.centers(), group_a, heading, rho0,
+    fov)`` and :func:`_aoi_cells` of it, from one pass of :func:`_union_of_sectors_kernel`
+    (the same values, without the centres' full arrays); the two functions themselves while
+    warming up (see :class:`lmcore.simulator._Warmup`)."""
     if _AOI_WARMUP():
-        return aoi_mask(xs, ys, group_a, heading, rho0, fov)
-    aoi = np.zeros(np.shape(xs), dtype=bool)
-    _union_of_sectors_kernel(np.ascontiguousarray(xs, dtype=float).reshape(-1),
-                             np.ascontiguousarray(ys, dtype=float).reshape(-1),
-                             np.ascontiguousarray(group_a, dtype=float).reshape(-1, 2),
-                             *_sector_constants(heading, rho0, fov), aoi.reshape(-1))
-    return aoi
+        aoi = aoi_mask(*raster.centers(), group_a, heading, rho0, fov)
+        return (aoi, *_aoi_cells(raster, aoi))
+    col_x, row_y = raster.axes()
+    aoi = np.zeros(raster.shape, dtype=bool)
+    size = aoi.size
+    idx, xs, ys = np.empty(size, dtype=np.int64), np.empty(size), np.empty(size)
+    n = _union_of_sectors_kernel(col_x, row_y,
+                                 np.ascontiguousarray(group_a, dtype=float).reshape(-1, 2),
+                                 *_sector_constants(heading, rho0, fov), aoi.reshape(-1),
+                                 idx, xs, ys)
+    return aoi, idx[:n].copy(), xs[:n].copy(), ys[:n].copy()
 
 
 def _recognize_fast(hyp, position, heading, rho0, fov, ranges=None, ray_angles=None):
@@ -953,14 +1035,13 @@ class DbfPredictor:
         lo = np.minimum(x_t0, x_lm) - rho0
         hi = np.maximum(x_t0, x_lm) + rho0
         raster = AreaRaster.covering(lo[0], lo[1], hi[0], hi[1], res)
-        xs, ys = raster.centers()
-        aoi = _aoi_mask_fast(xs, ys, group_a, heading_u, rho0, lidar.fov)  # aoi_mask, compiled
-        idx = np.flatnonzero(aoi)
+        # aoi_mask over the raster's cell centres, and its cells (compiled)
+        aoi, idx, aoi_x, aoi_y = _aoi_fast(raster, group_a, heading_u, rho0, lidar.fov)
         hyp = Hypothesis(
             t0=record.t, x_t0=x_t0.copy(), u=u, s_lm=float(s_lm), x_lm=x_lm, group_a=group_a,
             bel_t0=1.0 / len(group_a), raster=raster, aoi=aoi,
             ra=np.zeros(raster.shape, dtype=bool), points_t0=record.points,
-            _aoi_x=xs.ravel()[idx], _aoi_y=ys.ravel()[idx], _aoi_idx=idx,
+            _aoi_x=aoi_x, _aoi_y=aoi_y, _aoi_idx=idx,
             _ra_flat=np.zeros(idx.size, dtype=bool),
             _unseen=np.arange(idx.size), _n_unseen=idx.size,
         )

@@ -20,7 +20,7 @@ from lmcore import baselines, dbf, forces, simulator
 from lmcore.baselines import (_method1_predicts_fast, _method2_horizon_fast, method1_predicts,
                               method2_horizon)
 from lmcore.config import Lidar, Method1Params
-from lmcore.dbf import (AreaRaster, _aoi_mask_fast, _brent_root, _cast_fast,
+from lmcore.dbf import (AreaRaster, _aoi_cells, _aoi_fast, _brent_root, _cast_fast,
                         _force_along_kernel, _force_along_lower_bound, _parallel_angle,
                         _project_local_minimum_fast, _recognize_fast, aoi_mask, force_along,
                         group_a_points, project_local_minimum, sector_mask)
@@ -266,6 +266,14 @@ fov_strategy = st.sampled_from([math.pi, 2.0 * math.pi, math.radians(270.0),
                                 math.radians(60.0)])
 
 
+def assert_aoi_fast_is(raster, centres, heading, rho0, fov, expected):
+    """_aoi_fast gives the mask ``expected`` and its cells, to the bit."""
+    aoi, idx, xs, ys = _aoi_fast(raster, centres, heading, rho0, fov)
+    np.testing.assert_array_equal(aoi, expected)
+    for got, want in zip((idx, xs, ys), _aoi_cells(raster, expected)):
+        assert got.dtype == want.dtype and got.tobytes() == want.tobytes()
+
+
 @settings(max_examples=60, deadline=None)
 @given(x0=finite, y0=finite, angle=st.floats(-math.pi, math.pi), s_lm=st.floats(0.0, 6.0),
        rho0=st.floats(0.5, 5.0), fov=fov_strategy, step=st.sampled_from([0.1, 0.25, 0.5]))
@@ -279,9 +287,23 @@ def test_aoi_kernel_is_the_union_of_sector_masks(x0, y0, angle, s_lm, rho0, fov,
     xs, ys = raster.centers()
     heading = math.atan2(u[1], u[0])
     expected = aoi_mask(xs, ys, group_a, heading, rho0, fov)
-    np.testing.assert_array_equal(_aoi_mask_fast(xs, ys, group_a, heading, rho0, fov),
-                                  expected)
+    assert_aoi_fast_is(raster, group_a, heading, rho0, fov, expected)
     assert expected.any()
+
+
+@settings(max_examples=80, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 40), heading=st.floats(-math.pi, math.pi),
+       rho0=st.floats(0.3, 4.0), fov=fov_strategy, order=st.sampled_from(["as drawn", "sorted"]))
+def test_aoi_kernel_on_scattered_centres(seed, n, heading, rho0, fov, order):
+    # centres anywhere (not on a line), as drawn or sorted by their projection on the
+    # heading: the kernel's candidate cuts must still keep every centre that can hold a cell
+    rng = np.random.default_rng(seed)
+    centres = rng.uniform(-3.0, 3.0, (n, 2))
+    if order == "sorted":
+        centres = centres[np.argsort(centres @ [math.cos(heading), math.sin(heading)])]
+    raster = AreaRaster.covering(-3.0 - rho0, -3.0 - rho0, 3.0 + rho0, 3.0 + rho0, 0.1)
+    assert_aoi_fast_is(raster, centres, heading, rho0, fov,
+                       aoi_mask(*raster.centers(), centres, heading, rho0, fov))
 
 
 def test_aoi_mask_is_the_loop_of_algorithm_1():
@@ -427,7 +449,8 @@ def _with_readable_references(monkeypatch):
                         lambda grid: lambda x, y: _blocked(grid, np.array([x, y])))
     # Algorithm 1
     monkeypatch.setattr(dbf, "_project_local_minimum_fast", project_local_minimum)
-    monkeypatch.setattr(dbf, "_aoi_mask_fast", aoi_mask)
+    monkeypatch.setattr(dbf, "_aoi_fast", lambda raster, *args: (
+        lambda aoi: (aoi, *_aoi_cells(raster, aoi)))(aoi_mask(*raster.centers(), *args)))
     monkeypatch.setattr(dbf, "_recognize_fast", _reference_recognize)
     monkeypatch.setattr(dbf, "_cast_fast", _reference_cast)
     monkeypatch.setattr(dbf, "_parallel_angle", lambda f_att, f_rep: angle_between(f_att, -f_rep))
