@@ -143,3 +143,10 @@ def test_raster_geometry():
     xs, ys = r.centers()
     assert xs[0, 0] == pytest.approx(0.05) and ys[-1, -1] == pytest.approx(0.45)
     assert r.extent == pytest.approx((0.0, 1.0, 0.0, 0.5))
+    # the axes: x of the 10 columns 0.05 .. 0.95, y of the 5 rows 0.05 .. 0.45; the centres
+    # are their grid, value for value
+    col_x, row_y = r.axes()
+    np.testing.assert_allclose(col_x, 0.05 + 0.1 * np.arange(10))
+    np.testing.assert_allclose(row_y, 0.05 + 0.1 * np.arange(5))
+    assert np.array_equal(xs, np.broadcast_to(col_x, (5, 10)))
+    assert np.array_equal(ys, np.broadcast_to(row_y[:, None], (5, 10)))
