@@ -5,8 +5,10 @@ The figures and their targets (2-core machine, medians unless said):
 =====================  ===============================================================  ==========
 figure                 what is timed                                                    target
 =====================  ===============================================================  ==========
-``scan_us``            one LiDAR scan (181 rays, 180 deg, 5 m) on the 0.05 m maps of     <= 40 us
-                       the bundled scenarios, from the poses of their episodes
+``scan_us``            one ``scan()`` (181 rays, 180 deg, 5 m) on the 0.05 m maps of     <= 40 us
+                       the bundled scenarios, from the poses of their episodes, as a
+                       caller scanning a map again and again makes it (from its second
+                       call on an array, ``scan`` reuses the array's free-space map)
 ``episode_ms``         the wall case (Table 1, case 1) simulated to its end with all     <= 20 ms
                        three predictors observing
 ``drag_ms_median``     the explorer (``lmcore.widgets.Explorer("wall")``, Agg backend):  <= 50 ms
@@ -756,9 +758,11 @@ def time_batch(scenarios: dict, pairs: int, batch_steps: int) -> tuple[float, fl
         :attr:`BatchRun.cpu_share`: well below 1, another process of this machine took a
         worker's core for a while, e.g. a compilation); ``batch_disturbed_runs`` of
         ``batch_timed_runs`` (those runs whose ``cpu_share`` is below
-        ``CPU_SHARE_DISTURBED``); ``control_iterations``
-        (loop iterations per control run); ``machine_scaling``, ``machine_scaling_min``,
-        ``machine_scaling_max`` (the control's ratios, as ``scaling``).
+        ``CPU_SHARE_DISTURBED``); ``control_iterations`` (loop iterations per control
+        run); ``control_rate_1core`` (median iterations per second of the control on one
+        process: the machine's own speed in this run, to compare runs by); ``machine_scaling``,
+        ``machine_scaling_min``, ``machine_scaling_max`` (the control's ratios, as
+        ``scaling``).
     """
     lengths = {name: len(run_scenario(sc, keep_areas=False).records)
                for name, sc in scenarios.items()}
@@ -805,6 +809,9 @@ def time_batch(scenarios: dict, pairs: int, batch_steps: int) -> tuple[float, fl
                                  for rs in runs.values() for r in rs),
         batch_timed_runs=sum(len(rs) for rs in runs.values()),
         control_iterations=sum(chunks),
+        # the machine's own speed in this run, to compare runs: this host's speed drifts by
+        # a third over minutes, and the batch figures with it
+        control_rate_1core=float(np.median([r.rate for r in runs["control_one"]])),
         machine_scaling=float(np.median(control)), machine_scaling_min=min(control),
         machine_scaling_max=max(control))
     return one, two, detail
@@ -952,8 +959,8 @@ def format_table(f: Figures) -> str:
                      f"{100 * CPU_SHARE_DISTURBED:.0f} % of the time: another process was "
                      f"busy, the batch figures are low; run again")
     lines.append(f"machine control (a pure-Python loop, same harness and pairs; context, not a "
-                 f"target): 2 processes / 1 process {d['machine_scaling']:.2f} "
-                 f"(median of the pairs; "
+                 f"target): {d['control_rate_1core'] / 1e6:.1f} M iterations/s on 1 process; "
+                 f"2 processes / 1 process {d['machine_scaling']:.2f} (median of the pairs; "
                  f"min {d['machine_scaling_min']:.2f}, max {d['machine_scaling_max']:.2f})")
     lines.append(f"drag split (median ms): press + motion {d['press_ms']:.1f}, release "
                  f"(re-rasterise, re-simulate, update artists, blit) {d['release_ms']:.1f}, "
