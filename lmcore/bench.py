@@ -33,10 +33,11 @@ readable versions of every equation (:func:`reference_episode`). It runs in the 
 so every speed-up is a ratio measured now (``reference_scan_us``, ``reference_episode_ms``).
 
 The batch figures come from one harness (:class:`BatchWorkers`): two spawned workers, warmed
-before any clock runs, each handed its whole share of the episodes in one message (split
-longest first by step count, :func:`partition`), then released together by a barrier; the
-parent's clock runs from that start signal until the last worker reports, and nothing else
-passes between the processes meanwhile. One-process and two-process runs alternate (5 pairs).
+before any clock runs, each sent the whole list of episodes in one message, released together
+by a barrier, then taking the episodes one by one, longest first, from a counter in shared
+memory (a work queue the parent takes no part in); the parent's clock runs from that start
+signal until the last worker reports, and the parent sleeps meanwhile. One-process and
+two-process runs alternate (5 pairs).
 The same harness and pairs also time a control, a pure-Python loop (no NumPy), on one and two
 processes: its scaling (``machine_scaling`` in the table's footer) is what this machine gives
 any CPU-bound work, the ceiling beside ours. It is context only, no target.
@@ -71,7 +72,7 @@ from .forces import angle_between, attractive_force, repulsive_force
 from .scenario import bundled_scenarios, load_scenario
 from .sensor import scan
 
-__all__ = ["TARGETS", "Figures", "reference_cast_rays", "reference_episode", "partition",
+__all__ = ["TARGETS", "Figures", "reference_cast_rays", "reference_episode",
            "BatchRun", "BatchWorkers", "time_batch", "measure", "format_table", "main"]
 
 #: The issue's targets: (comparison, value, unit) per figure.
@@ -417,18 +418,19 @@ def _blit_matches_draw(canvas) -> None:
 # -- batch over processes -----------------------------------------------------------------
 #
 # The harness: ``BatchWorkers`` spawns the worker processes once and warms them (numba's
-# cache loaded, every bundled episode run once, the heap frozen). A timed run hands each
-# worker its whole share of the tasks in one message, split beforehand by ``partition``;
-# each worker then waits at a barrier, which the parent joins too: its opening is the start
-# signal, and the clock starts there. The parent then blocks on its pipes (a read, not a
-# poll) until every worker has sent back, once, when its share is done, its count, its own
-# start and end and its CPU seconds. So while the clock runs nothing passes between the
-# processes and the parent sleeps, leaving both cores to the workers.
+# cache loaded, every bundled episode run once, the heap frozen). A timed run sends each
+# worker the whole task list, longest first, in one message; each worker then waits at a
+# barrier, which the parent joins too: its opening is the start signal, and the clock starts
+# there. The workers take the tasks one by one through a shared counter (a work queue in
+# shared memory, under its lock: the parent takes no part), so a worker whose core runs
+# slower for a while simply takes fewer tasks, and the two finish within one short task of
+# each other. The parent blocks on its pipes (a read, not a poll) until every worker has
+# sent back, once, when the list is done, its count, its own start and end and its CPU
+# seconds. So while the clock runs the parent sleeps, leaving both cores to the workers.
 
 #: Simulated steps in one timed batch run, about: the bundled set is repeated
 #: ``copies = 2 * round(BATCH_STEPS / (2 * steps of the set))`` times (at least 2), a run of
-#: 2.5 s at the 20 000 steps/s target. An even number of copies lets the two workers' shares
-#: be the same episodes exactly. ``--quick`` (CI) uses ``BATCH_STEPS_QUICK``.
+#: 2.5 s at the 20 000 steps/s target. ``--quick`` (CI) uses ``BATCH_STEPS_QUICK``.
 BATCH_STEPS = 50_000
 BATCH_STEPS_QUICK = 4_000
 
@@ -436,8 +438,8 @@ BATCH_STEPS_QUICK = 4_000
 BATCH_PAIRS = 5
 BATCH_PAIRS_QUICK = 1
 
-#: The control's work is cut into this many equal chunks (so the partition is exact).
-CONTROL_CHUNKS = 8
+#: The control's work is cut into this many equal tasks (handed out as the episodes are).
+CONTROL_CHUNKS = 64
 
 #: A timed run in which a worker got less of its time on a CPU than this was disturbed by
 #: another process of the machine (the table says so; the run still counts).
@@ -485,13 +487,14 @@ def _spin(iterations: int) -> int:
 _TASKS = {"episodes": _worker_episode, "control": _spin}
 
 
-def _worker_main(conn, barriers: dict) -> None:
-    """A batch worker: warm up, then run one share per message until told to stop (None).
+def _worker_main(conn, barriers: dict, next_task) -> None:
+    """A batch worker: warm up, then run one task list per message until told to stop (None).
 
     A message is ``(kind, tasks, processes)``; the worker waits at ``barriers[processes]``
-    (the start signal), runs its share, then sends ``(work, start, end, cpu)`` (its
-    ``time.perf_counter()`` readings and the CPU seconds it got meanwhile) or
-    ``("error", traceback)``.
+    (the start signal), then takes task after task by their index from the shared counter
+    ``next_task`` (a ``multiprocessing.Value``, reset by the parent before the message) until
+    the list is done, and sends ``(work, start, end, cpu)`` (its ``time.perf_counter()``
+    readings and the CPU seconds it got meanwhile) or ``("error", traceback)``.
     """
     import traceback
 
@@ -511,46 +514,19 @@ def _worker_main(conn, barriers: dict) -> None:
             barrier.wait(BATCH_TIMEOUT_S)
             t0, cpu0 = clock(), time.process_time()
             work = 0
-            for item in tasks:
-                work += task(item)
+            while True:
+                with next_task.get_lock():  # the work queue: take the next index
+                    k = next_task.value
+                    next_task.value = k + 1
+                if k >= len(tasks):
+                    break
+                work += task(tasks[k])
             t1, cpu1 = clock(), time.process_time()
         except BaseException:
             barrier.abort()  # the parent stops waiting for the start
             conn.send(("error", traceback.format_exc()))
             return
         conn.send((work, t0, t1, cpu1 - cpu0))
-
-
-def partition(costs, workers: int) -> list[list[int]]:
-    """Split tasks between workers, longest first, each to the least loaded worker (LPT).
-
-    The greedy longest-processing-time-first rule: the largest share is at most 4/3 of the
-    best possible one, and the shares' totals differ by at most the largest task's cost
-    (so they are nearly even when the tasks are many and small, as a batch's episodes
-    are). Ties go to the lower worker index.
-
-    Parameters
-    ----------
-    costs : sequence of float
-        Each task's cost in any one unit (here simulated steps, or loop iterations), >= 0.
-    workers : int
-        Number of workers, >= 1.
-
-    Returns
-    -------
-    list of list of int
-        ``workers`` lists of indices into ``costs``, each in the order the tasks are handed
-        out (longest first); every index appears exactly once.
-    """
-    if workers < 1:
-        raise ValueError(f"workers must be >= 1, got {workers}")
-    shares: list[list[int]] = [[] for _ in range(workers)]
-    loads = [0.0] * workers
-    for index in sorted(range(len(costs)), key=lambda i: costs[i], reverse=True):
-        w = min(range(workers), key=loads.__getitem__)
-        shares[w].append(index)
-        loads[w] += costs[index]
-    return shares
 
 
 @dataclass
@@ -565,7 +541,7 @@ class BatchRun:
     elapsed_s : float
         Seconds on the parent's clock, from the start signal to the last worker's report.
     worker_s : list of float
-        Each worker's own seconds, from its start to the end of its share.
+        Each worker's own seconds, from its start until the list was done.
     worker_cpu_s : list of float
         The CPU seconds each worker got meanwhile (``time.process_time``): below its
         ``worker_s`` when another process of this machine took its core for a while.
@@ -613,11 +589,13 @@ class BatchWorkers:
         ctx = multiprocessing.get_context("spawn")
         # one barrier per run size: the parent and the workers of the run
         self._barriers = {k: ctx.Barrier(k + 1) for k in range(1, processes + 1)}
+        self._next_task = ctx.Value("q", 0)  # the work queue's next index (under its lock)
         self._conns, self._procs = [], []
         try:
             for _ in range(processes):
                 parent_end, child_end = ctx.Pipe()
-                proc = ctx.Process(target=_worker_main, args=(child_end, self._barriers),
+                proc = ctx.Process(target=_worker_main,
+                                   args=(child_end, self._barriers, self._next_task),
                                    daemon=True)
                 proc.start()
                 child_end.close()  # the worker's death then shows as EOF here
@@ -640,7 +618,7 @@ class BatchWorkers:
         return reply
 
     def run(self, kind: str, tasks: list, costs: list, processes: int) -> BatchRun:
-        """Time one run of ``tasks`` split over ``processes`` workers.
+        """Time one run of ``tasks`` on ``processes`` workers, longest task first.
 
         Parameters
         ----------
@@ -651,7 +629,8 @@ class BatchWorkers:
         tasks : list
             The tasks, names or iteration counts.
         costs : list of float
-            Each task's expected cost (steps or iterations), for :func:`partition`.
+            Each task's expected cost (steps or iterations): the tasks are handed out in
+            decreasing cost, so the workers finish within one short task of each other.
         processes : int
             Workers to use, 1 up to the number started.
 
@@ -663,10 +642,12 @@ class BatchWorkers:
             raise ValueError(f"unknown kind {kind!r}")
         if processes not in self._barriers:
             raise ValueError(f"processes must be 1 to {len(self._conns)}, got {processes}")
-        shares = partition(costs, processes)
+        order = sorted(range(len(tasks)), key=lambda i: costs[i], reverse=True)
+        queue = [tasks[i] for i in order]
         conns = self._conns[:processes]
-        for conn, share in zip(conns, shares):
-            conn.send((kind, [tasks[i] for i in share], processes))  # its whole share
+        self._next_task.value = 0
+        for conn in conns:
+            conn.send((kind, queue, processes))  # the whole list, in one message
         clock = time.perf_counter
         try:
             self._barriers[processes].wait(BATCH_TIMEOUT_S)  # the start signal
@@ -723,10 +704,10 @@ def time_batch(scenarios: dict, pairs: int, batch_steps: int) -> tuple[float, fl
     """Batch throughput on one and two processes, and the same harness's control.
 
     The bundled set is repeated ``2 * round(batch_steps / (2 * its steps))`` times (at
-    least twice: an even count splits into two equal shares, see ``BATCH_STEPS``).
-    Each round times, in this order, the batch on one process, on two, then the control
-    (:func:`_spin`, about as long on one process as the batch, in ``CONTROL_CHUNKS`` equal
-    chunks) on one and on two, all over the same warmed workers. A first round warms up
+    least twice, see ``BATCH_STEPS``). Each round times, in this order, the batch on one
+    process, on two, then the control (:func:`_spin`, about as long on one process as the
+    batch, in ``CONTROL_CHUNKS`` equal tasks) on one and on two, all over the same warmed
+    workers. A first round warms up
     and is not counted (the first runs after the workers' start were up to 2 x slower
     here); ``pairs`` rounds follow.
 

@@ -9,7 +9,7 @@ import sys
 
 import numpy as np
 
-from lmcore.bench import BatchWorkers, partition, reference_cast_rays, reference_episode
+from lmcore.bench import BatchWorkers, reference_cast_rays, reference_episode
 from lmcore.config import Lidar
 from lmcore.sensor import scan
 from lmcore.world import Rectangle, empty_grid, rasterize
@@ -51,15 +51,17 @@ def test_reference_episode_runs_the_wall_case(bundled):
     assert abs(steps - len(episode.records)) <= 10
 
 
-def test_partition_splits_longest_first_to_the_least_loaded_worker():
-    costs = [10, 9, 3, 2, 1]
-    # 10 -> A, 9 -> B, 3 -> B (12), 2 -> A (12), 1 -> A (tie: the lower index): 13 and 12
-    shares = partition(costs, 2)
-    assert sorted(sum(costs[i] for i in share) for share in shares) == [12, 13]
-    assert sorted(i for share in shares for i in share) == [0, 1, 2, 3, 4]
-    assert shares == [[0, 3, 4], [1, 2]]
-    assert partition(costs, 1) == [[0, 1, 2, 3, 4]]
-    assert partition([], 2) == [[], []]
+def test_two_workers_share_the_queue_and_run_every_task_once():
+    # the control's tasks return their iteration counts: distinct counts, summed, show every
+    # task ran exactly once between the two workers (a task run twice or skipped changes it)
+    tasks = [1000 + k for k in range(20)]
+    with BatchWorkers(2) as workers:
+        run = workers.run("control", tasks, tasks, 2)
+        again = workers.run("control", tasks, tasks, 2)  # the counter starts again at 0
+        one = workers.run("control", tasks, tasks, 1)
+    for r in (run, again, one):
+        assert r.work == sum(tasks)
+    assert len(run.worker_s) == 2 and len(one.worker_s) == 1
 
 
 def test_batch_harness_gives_a_positive_finite_rate_on_one_process(bundled):
