@@ -19,9 +19,9 @@ figure                 what is timed                                            
                        run to its end with all predictors observing
                        (``run_scenario(scenario, keep_areas=False)``: no per-step copy of
                        the DBF's raster, which only drawing needs), the set repeated to
-                       ~50 000 steps (~1.7 s), one process; median of 5 runs
-``steps_per_s_2cores`` the same split between two processes (``multiprocessing``,        >= 1.7 x
-                       spawn); median of 5 runs, each paired with a one-process one;
+                       ~17 000 steps (~0.65 s), one process; median of 15 runs
+``steps_per_s_2cores`` the same shared by two processes (``multiprocessing``,          >= 1.7 x
+                       spawn); median of 15 runs, each paired with a one-process one;
                        the target is on the ratio of the two medians
 ``first_call_s``       a fresh ``python -c "import lmcore ...; run one episode"`` with   <= 5 s
                        numba's on-disk cache empty (compilation included)
@@ -37,7 +37,8 @@ before any clock runs, each sent the whole list of episodes in one message, rele
 by a barrier, then taking the episodes one by one, longest first, from a counter in shared
 memory (a work queue the parent takes no part in); the parent's clock runs from that start
 signal until the last worker reports, and the parent sleeps meanwhile. One-process and
-two-process runs alternate (5 pairs).
+two-process runs alternate (15 pairs: the host's speed moves within seconds, so many short
+pairs estimate the ratio better than a few long ones).
 The same harness and pairs also time a control, a pure-Python loop (no NumPy), on one and two
 processes: its scaling (``machine_scaling`` in the table's footer) is what this machine gives
 any CPU-bound work, the ceiling beside ours. It is context only, no target.
@@ -430,12 +431,12 @@ def _blit_matches_draw(canvas) -> None:
 
 #: Simulated steps in one timed batch run, about: the bundled set is repeated
 #: ``copies = 2 * round(BATCH_STEPS / (2 * steps of the set))`` times (at least 2), a run of
-#: 2.5 s at the 20 000 steps/s target. ``--quick`` (CI) uses ``BATCH_STEPS_QUICK``.
-BATCH_STEPS = 50_000
+#: 0.85 s at the 20 000 steps/s target. ``--quick`` (CI) uses ``BATCH_STEPS_QUICK``.
+BATCH_STEPS = 17_000
 BATCH_STEPS_QUICK = 4_000
 
 #: 1-process / 2-process pairs of timed runs (alternated), in full mode and with ``--quick``.
-BATCH_PAIRS = 5
+BATCH_PAIRS = 15
 BATCH_PAIRS_QUICK = 1
 
 #: The control's work is cut into this many equal tasks (handed out as the episodes are).
