@@ -862,6 +862,13 @@ def cast_rays(grid, origin_xy, angles, max_range, out=None):
     ValueError
         For a non-finite origin, a negative or NaN ``max_range``, a grid resolution
         ``<= 0`` or an unsuitable ``out``.
+
+    Notes
+    -----
+    From the second call on one ``occupied`` array (and an origin inside the map) the rays
+    jump over free space with the array's free-space map, kept with a copy of the array and
+    rebuilt when the cells within the rays' reach differ from the copy: the same ranges, at
+    about a third of the time for a 5 m scan.
     """
     return _run_kernel(grid, origin_xy, _as_angles(angles), 0.0, max_range, out)
 
@@ -903,7 +910,8 @@ def scan(grid, position, heading, lidar: Lidar, out=None):
     numpy.ndarray, shape (n_rays,), float64
         Ranges in metres, ``inf`` for no return within ``lidar.range``; ray ``k`` points along
         ``lidar.angles(heading)[k]``. Identical to
-        ``cast_rays(grid, position, lidar.angles(heading), lidar.range)``.
+        ``cast_rays(grid, position, lidar.angles(heading), lidar.range)`` (see its Notes on
+        repeated calls).
     """
     # heading is added inside the kernel: the same float sum as Lidar.angles(heading), without
     # the temporary array.
