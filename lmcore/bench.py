@@ -705,10 +705,10 @@ def time_batch(scenarios: dict, pairs: int, batch_steps: int) -> tuple[float, fl
     """Batch throughput on one and two processes, and the same harness's control.
 
     The bundled set is repeated ``2 * round(batch_steps / (2 * its steps))`` times (at
-    least twice, see ``BATCH_STEPS``). Each round times, in this order, the batch on one
-    process, on two, then the control (:func:`_spin`, about as long on one process as the
-    batch, in ``CONTROL_CHUNKS`` equal tasks) on one and on two, all over the same warmed
-    workers. A first round warms up
+    least twice, see ``BATCH_STEPS``). Each round times the batch on one process and on two,
+    then the control (:func:`_spin`, about as long on one process as the batch, in
+    ``CONTROL_CHUNKS`` equal tasks) on one and on two, all over the same warmed workers; one
+    process goes first in even rounds, two in odd ones. A first round warms up
     and is not counted (the first runs after the workers' start were up to 2 x slower
     here); ``pairs`` rounds follow.
 
@@ -758,13 +758,16 @@ def time_batch(scenarios: dict, pairs: int, batch_steps: int) -> tuple[float, fl
     with BatchWorkers(2) as workers:
         chunks = None
         for round_ in range(pairs + 1):  # alternated, so a busy spell hits both alike
-            one = workers.run("episodes", names, costs, 1)
-            two = workers.run("episodes", names, costs, 2)
+            # one process first in even rounds, two first in odd ones: a steady drift of the
+            # host's speed then favours neither
+            sizes = (1, 2) if round_ % 2 == 0 else (2, 1)
+            timed = {p: workers.run("episodes", names, costs, p) for p in sizes}
+            one, two = timed[1], timed[2]
             if chunks is None:  # the control: about as long as the simulation on one core
                 size = max(1, int(spin_rate * one.elapsed_s / CONTROL_CHUNKS))
                 chunks = [size] * CONTROL_CHUNKS
-            control_one = workers.run("control", chunks, chunks, 1)
-            control_two = workers.run("control", chunks, chunks, 2)
+            timed = {p: workers.run("control", chunks, chunks, p) for p in sizes}
+            control_one, control_two = timed[1], timed[2]
             if round_ == 0:
                 continue  # the warm-up round: the first runs after the start are slower
             for key, run in zip(runs, (one, two, control_one, control_two)):
