@@ -160,6 +160,23 @@ def _walk_exact(flat, a, b, t_a, t_b, step_a, step_b, face_a, face_b, g_a, g_b, 
     return _WALKING, t, a, b, t_a, t_b
 
 
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _axis_slab(g, d, n):
+    """One axis of the slab method: ``(meets, inv_d, t_lo, t_hi)`` for the ray ``g + t d``
+    (cells) and the slab ``[0, n]``.
+
+    ``inv_d`` is ``1 / d`` (0 for ``d == 0``) and ``[t_lo, t_hi]`` the parameters in the
+    slab. A ray parallel to the axis meets it (for every ``t``) only from inside; the slab's
+    far edge is outside (half-open cells), so a ray running along it never meets it.
+    """
+    if d == 0.0:
+        return 0.0 <= g < n, 0.0, -np.inf, np.inf
+    inv_d = 1.0 / d
+    t0 = (0.0 - g) * inv_d
+    t1 = (n - g) * inv_d
+    return True, inv_d, min(t0, t1), max(t0, t1)
+
+
 @njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
 def _cast_one(flat, rows, cols, gx, gy, dx, dy, t_limit):
     """Entry parameter (cells) of the first occupied cell along one ray; ``inf`` for none.
@@ -175,31 +192,13 @@ def _cast_one(flat, rows, cols, gx, gy, dx, dy, t_limit):
     if inside and flat[int(gy) * cols + int(gx)]:
         return 0.0
 
-    # 2. Clip the ray to the map rectangle [0, cols] x [0, rows] (slab method). A ray parallel
-    #    to an axis and outside that slab never enters; the slab's far edge is outside
-    #    (half-open cells), so a ray running along it never enters either.
-    t_enter = 0.0
-    t_exit = inf
-    inv_dx = 0.0
-    inv_dy = 0.0
-    if dx == 0.0:
-        if gx < 0.0 or gx >= cols:
-            return inf
-    else:
-        inv_dx = 1.0 / dx
-        t0 = (0.0 - gx) * inv_dx
-        t1 = (cols - gx) * inv_dx
-        t_enter = max(t_enter, min(t0, t1))
-        t_exit = min(t_exit, max(t0, t1))
-    if dy == 0.0:
-        if gy < 0.0 or gy >= rows:
-            return inf
-    else:
-        inv_dy = 1.0 / dy
-        t0 = (0.0 - gy) * inv_dy
-        t1 = (rows - gy) * inv_dy
-        t_enter = max(t_enter, min(t0, t1))
-        t_exit = min(t_exit, max(t0, t1))
+    # 2. Clip the ray to the map rectangle [0, cols] x [0, rows] (slab method).
+    in_x, inv_dx, tx_lo, tx_hi = _axis_slab(gx, dx, cols)
+    in_y, inv_dy, ty_lo, ty_hi = _axis_slab(gy, dy, rows)
+    if not (in_x and in_y):
+        return inf
+    t_enter = max(0.0, tx_lo, ty_lo)
+    t_exit = min(tx_hi, ty_hi)
 
     # 3. First cell: the origin's (t_enter = 0), or the one where the ray enters the map
     #    (clamped, as the entry point lies on the map's edge and may round to just outside).
@@ -599,8 +598,10 @@ def _walk_from(flat, rows, cols, gx, gy, dx, dy, t_limit, t_free):
     in cells; up to ``t_free`` (cells, :func:`_free_reach`) the ray runs in free space.
     """
     inf = np.inf
-    inv_dx = 1.0 / dx if dx != 0.0 else 0.0
-    inv_dy = 1.0 / dy if dy != 0.0 else 0.0
+    # where the ray leaves the map rectangle [0, cols] x [0, rows] (the origin is inside)
+    _, inv_dx, _, tx_hi = _axis_slab(gx, dx, cols)
+    _, inv_dy, _, ty_hi = _axis_slab(gy, dy, rows)
+    t_exit = min(tx_hi, ty_hi)
     col = int(gx)
     row = int(gy)
     # Start in a cell the ray certainly passes through, a little before t_free: one whose
@@ -618,12 +619,6 @@ def _walk_from(flat, rows, cols, gx, gy, dx, dy, t_limit, t_free):
             row = int(fy)
             break
         back += 0.5
-    # Where the ray leaves the map rectangle [0, cols] x [0, rows] (the origin is inside).
-    t_exit = inf
-    if dx != 0.0:
-        t_exit = max((0.0 - gx) * inv_dx, (cols - gx) * inv_dx)
-    if dy != 0.0:
-        t_exit = min(t_exit, max((0.0 - gy) * inv_dy, (rows - gy) * inv_dy))
     # From that cell on, the column filter and the exact walk of _cast_one.
     return _march(flat, rows, cols, gx, gy, dx, dy, inv_dx, inv_dy, t_limit, t_exit, col, row)
 
@@ -640,8 +635,8 @@ def _scan_free_kernel(occupied, blocks, shift, n_block_cols, resolution, map_x, 
     the number ``k`` of finite ones; with ``points`` of shape (n, 2) (n rays), fills
     ``points[:k]`` with the hit points ``S(t)`` in ray order (:func:`hit_points` of them: one
     compiled call per simulated step instead of two; a buffer of the caller's, as an
-    allocation here costs ~0.5 s more compilation); with fewer rows (``_NO_POINTS``), none. Returns -1, and fills nothing, when the origin lies outside the
-    map.
+    allocation here costs ~0.5 s more compilation); with fewer rows (``_NO_POINTS``), none.
+    Returns -1, and fills nothing, when the origin lies outside the map.
     """
     rows, cols = occupied.shape
     flat = occupied.reshape(-1)
@@ -691,6 +686,26 @@ def _scan_free_kernel(occupied, blocks, shift, n_block_cols, resolution, map_x, 
 _NO_POINTS = np.empty((0, 2))
 
 
+def _scan_on_map(occupied, blocks, n_block_cols, resolution, x0, y0, x, y, heading,
+                 rel_angles, max_range, angles, ranges, points):
+    """Run :func:`_scan_free_kernel` with the free-space map ``(blocks, n_block_cols)``; from
+    outside the map, :func:`cast_rays`'s kernel (and the points, if asked, by
+    :func:`hit_points`). Fills ``angles``, ``ranges`` (and ``points``) as that kernel does;
+    returns the number of hits."""
+    n_hits = _scan_free_kernel(occupied, blocks, FREE_BLOCK_SHIFT, n_block_cols, resolution,
+                               x0, y0, x, y, heading, rel_angles, max_range, angles, ranges,
+                               points)
+    if n_hits >= 0:
+        return n_hits
+    _cast_rays_kernel(occupied, resolution, x0, y0, x, y, rel_angles, heading, max_range,
+                      ranges)
+    angles[:] = rel_angles + heading
+    hits = hit_points((x, y), angles, ranges)
+    if points.shape[0] >= hits.shape[0]:
+        points[:hits.shape[0]] = hits
+    return hits.shape[0]
+
+
 class _PreparedGrid:
     """A grid as the kernels take it, with its free-space map (:func:`_free_space_map`).
 
@@ -708,32 +723,21 @@ class _PreparedGrid:
         Any object with ``occupied``, ``resolution`` and ``origin`` (see :func:`cast_rays`).
     """
 
-    __slots__ = ("grid", "occupied", "resolution", "x0", "y0", "blocks", "shift",
-                 "n_block_cols", "_one_angle", "_one_range")
+    __slots__ = ("grid", "occupied", "resolution", "x0", "y0", "blocks", "n_block_cols",
+                 "_one_angle", "_one_range")
 
     def __init__(self, grid):
         self.grid = grid
         self.occupied, self.resolution, self.x0, self.y0 = _kernel_grid(grid)
         self.blocks, self.n_block_cols = _cached_free_space_map(self.occupied)
-        self.shift = FREE_BLOCK_SHIFT
         self._one_angle = np.empty(1)  # scratch of cast(): one ray, no allocation per call
         self._one_range = np.empty(1)
 
     def _scan(self, x, y, heading, rel_angles, max_range, angles, ranges, points):
-        """Run :func:`_scan_free_kernel`; from outside the map, :func:`cast_rays`'s kernel
-        (and the points, if asked, by :func:`hit_points`). Returns the number of hits."""
-        n_hits = _scan_free_kernel(self.occupied, self.blocks, self.shift, self.n_block_cols,
-                                   self.resolution, self.x0, self.y0, x, y, heading,
-                                   rel_angles, max_range, angles, ranges, points)
-        if n_hits >= 0:
-            return n_hits
-        _cast_rays_kernel(self.occupied, self.resolution, self.x0, self.y0, x, y, rel_angles,
-                          heading, max_range, ranges)
-        angles[:] = rel_angles + heading
-        hits = hit_points((x, y), angles, ranges)
-        if points.shape[0] >= hits.shape[0]:
-            points[:hits.shape[0]] = hits
-        return hits.shape[0]
+        """:func:`_scan_on_map` on this grid and its map. Returns the number of hits."""
+        return _scan_on_map(self.occupied, self.blocks, self.n_block_cols, self.resolution,
+                            self.x0, self.y0, x, y, heading, rel_angles, max_range, angles,
+                            ranges, points)
 
     def cast_rays(self, origin_xy, angles, max_range, out=None):
         """:func:`cast_rays` on this grid (the same arguments, checks and ranges)."""
@@ -823,11 +827,10 @@ def _run_kernel(grid, origin_xy, angles, angle_offset, max_range, out):
     x, y, max_range = _checked_scalars(origin_xy, max_range)
     out = _check_out(out, angles.shape[0])
     free = _free_space_map_for_rays(grid, occupied, resolution, x0, y0, x, y, max_range)
-    if free is not None and _scan_free_kernel(
-            occupied, free[0], FREE_BLOCK_SHIFT, free[1], resolution, x0, y0, x, y,
-            float(angle_offset), angles, max_range, np.empty(angles.shape[0]), out,
-            _NO_POINTS) >= 0:
-        return out  # the episode kernel: the same ranges, free space skipped
+    if free is not None:  # the episode kernel: the same ranges, free space skipped
+        _scan_on_map(occupied, *free, resolution, x0, y0, x, y, float(angle_offset), angles,
+                     max_range, np.empty(angles.shape[0]), out, _NO_POINTS)
+        return out
     return _cast_rays_kernel(occupied, resolution, x0, y0, x, y, angles, float(angle_offset),
                              max_range, out)
 
