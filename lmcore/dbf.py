@@ -607,7 +607,7 @@ def _union_of_sectors_kernel(col_x, row_y, centres, cos_h, sin_h, r2, check_fov,
         sorted_t = sorted_t and t_k >= previous
         previous = t_k
     cols = col_x.shape[0]
-    top = n - 1  # the last candidate centre (sorted_t): t_top <= a + margin when ahead_only
+    top = n - 1  # the last candidate centre: with ahead_only, t_top <= a + margin
     count = 0
     for r in range(row_y.shape[0]):
         y = row_y[r]
@@ -616,12 +616,12 @@ def _union_of_sectors_kernel(col_x, row_y, centres, cos_h, sin_h, r2, check_fov,
             i = r * cols + c
             x = col_x[c]
             if not out[i]:
-                out[i] = _in_some_sector(x, y, gap_y, x_lo, x_hi, reach2, centres, sorted_t,
-                                         ahead_only, top, cos_h, sin_h, r2, rho0, check_fov,
-                                         cos_half, margin)
-                if ahead_only and sorted_t:  # keep `top` near the cells' projections
+                if ahead_only and sorted_t:  # the candidates end at t_k <= a + margin
                     top = _last_centre_behind(centres, top, x * cos_h + y * sin_h + margin,
                                               cos_h, sin_h)
+                out[i] = _in_some_sector(x, y, gap_y, x_lo, x_hi, reach2, centres, sorted_t,
+                                         top, cos_h, sin_h, r2, rho0, check_fov, cos_half,
+                                         margin)
             if out[i]:
                 cell_idx[count] = i
                 cell_x[count] = x
@@ -643,10 +643,11 @@ def _last_centre_behind(centres, top, limit, cos_h, sin_h):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _in_some_sector(x, y, gap_y, x_lo, x_hi, reach2, centres, sorted_t, ahead_only, top,
-                    cos_h, sin_h, r2, rho0, check_fov, cos_half, margin):
-    """Whether the cell centre ``(x, y)`` lies in one of the sectors (see
-    :func:`_union_of_sectors_kernel` for the cuts)."""
+def _in_some_sector(x, y, gap_y, x_lo, x_hi, reach2, centres, sorted_t, top, cos_h, sin_h,
+                    r2, rho0, check_fov, cos_half, margin):
+    """Whether the cell centre ``(x, y)`` lies in one of the sectors, trying (with sorted
+    projections) the centres ``top, top - 1, ...`` (see :func:`_union_of_sectors_kernel` for
+    the cuts)."""
     # distance from the cell to the centres' bounding box, per axis (0 inside it)
     gap_x = x_lo - x if x < x_lo else (x - x_hi if x > x_hi else 0.0)
     if gap_x * gap_x + gap_y * gap_y > reach2:
@@ -659,10 +660,6 @@ def _in_some_sector(x, y, gap_y, x_lo, x_hi, reach2, centres, sorted_t, ahead_on
                 return True
         return False
     a = x * cos_h + y * sin_h
-    if ahead_only:  # the candidates end at the last centre with t_k <= a + margin
-        top = _last_centre_behind(centres, top, a + margin, cos_h, sin_h)
-    else:
-        top = n - 1
     for k in range(top, -1, -1):
         cx, cy = centres[k, 0], centres[k, 1]
         if cx * cos_h + cy * sin_h < a - rho0 - margin:
