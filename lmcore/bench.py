@@ -430,7 +430,7 @@ def _blit_matches_draw(canvas) -> None:
 # seconds. So while the clock runs the parent sleeps, leaving both cores to the workers.
 
 #: Simulated steps in one timed batch run, about: the bundled set is repeated
-#: ``copies = 2 * round(BATCH_STEPS / (2 * steps of the set))`` times (at least 2), a run of
+#: ``copies = round(BATCH_STEPS / steps of the set)`` times (at least once), a run of
 #: 0.85 s at the 20 000 steps/s target. ``--quick`` (CI) uses ``BATCH_STEPS_QUICK``.
 BATCH_STEPS = 17_000
 BATCH_STEPS_QUICK = 4_000
@@ -704,8 +704,8 @@ def _spin_rate() -> float:
 def time_batch(scenarios: dict, pairs: int, batch_steps: int) -> tuple[float, float, dict]:
     """Batch throughput on one and two processes, and the same harness's control.
 
-    The bundled set is repeated ``2 * round(batch_steps / (2 * its steps))`` times (at
-    least twice, see ``BATCH_STEPS``). Each round times the batch on one process and on two,
+    The bundled set is repeated ``round(batch_steps / its steps)`` times (at least once,
+    see ``BATCH_STEPS``). Each round times the batch on one process and on two,
     then the control (:func:`_spin`, about as long on one process as the batch, in
     ``CONTROL_CHUNKS`` equal tasks) on one and on two, all over the same warmed workers; one
     process goes first in even rounds, two in odd ones. A first round warms up
@@ -749,7 +749,7 @@ def time_batch(scenarios: dict, pairs: int, batch_steps: int) -> tuple[float, fl
     lengths = {name: len(run_scenario(sc, keep_areas=False).records)
                for name, sc in scenarios.items()}
     set_steps = sum(lengths.values())
-    copies = max(2, 2 * round(batch_steps / (2 * set_steps)))
+    copies = max(1, round(batch_steps / set_steps))
     names = list(lengths) * copies
     costs = [lengths[n] for n in names]
     total = sum(costs)
