@@ -5,7 +5,17 @@ with their parameters exposed as options:
 
 * **Method I** (Szczepanski et al. 2021, *Energies* 14:6642, "APF supported by augmented
   reality"): look for a passage in the scan near the goal direction; predict a local minimum
-  when the sector holds a hit and no gap is wide enough for the robot.
+  when the sector holds a hit and no gap is wide enough for the robot. The rays of the
+  sector are taken in the order of their angle to the goal direction, so a sector that
+  straddles the scan's seam (a 360-degree LiDAR, whose first and last rays are neighbours)
+  joins neighbours, never rays half a turn apart.
+
+  **A departure from Szczepanski et al.** (option ``edge_runs``, on by default): besides the
+  gaps between neighbouring hits, the no-return runs at the two edges of the sector count as
+  gaps, measured as the chord ``2 r sin(dphi / 2)`` at the outermost hit. Their passages lie
+  between two obstacles; ours also open on a side where the scan sees nothing, which is why
+  Method I stays silent in front of the paper's wall (its ends fall out of the sector).
+  ``edge_runs: false`` is the stricter reading: only gaps between neighbouring hits.
 * **Method II** (Szczepanski et al. 2022, *IEEE Access*, "predictive artificial potential
   field"): cast a ray along ``F_tot``; predict a local minimum when its horizon
   ``lambda_horizon`` is shorter than ``lambda_stagnation / 2``.
@@ -45,8 +55,13 @@ def passage_gaps(
     ranges: np.ndarray,
     goal_direction: float,
     beta: float,
+    edge_runs: bool = True,
 ) -> tuple[np.ndarray, int]:
     """Gaps between obstacles seen within ``+-beta`` of the goal direction (Method I).
+
+    The rays in the sector are ordered by their angle relative to the goal direction,
+    wrapped into ``[-pi, pi)``: angular neighbours, also across the seam of a full-circle
+    scan.
 
     Parameters
     ----------
@@ -60,19 +75,26 @@ def passage_gaps(
         Direction from the robot to the goal in radians.
     beta : float
         Half-width of the searched sector in radians.
+    edge_runs : bool
+        Append the two edge chords (our reading; see the module docstring).
 
     Returns
     -------
     gaps : numpy.ndarray, shape (g,)
-        In metres: the distances between angularly adjacent hit points, then the two edge
-        chords ``2 r sin(dphi/2)`` of the open angular runs between the outermost hits and
-        the sector's edges (``r`` the outermost hit's range). Empty when there is no hit.
+        In metres: the distances between angularly adjacent hit points, then (with
+        ``edge_runs``) the two edge chords ``2 r sin(dphi/2)`` of the open angular runs
+        between the outermost hits and the sector's edges (``r`` the outermost hit's
+        range). Empty when there is no hit.
     n_hits : int
         Number of hits in the sector.
     """
-    in_sector = np.abs(_wrap(np.asarray(angles) - goal_direction)) <= beta + 1e-12
-    sector_angles = np.asarray(angles)[in_sector]
-    sector_ranges = np.asarray(ranges)[in_sector]
+    angles = np.asarray(angles)
+    rel_all = _wrap(angles - goal_direction)
+    in_sector = np.abs(rel_all) <= beta + 1e-12
+    order = np.argsort(rel_all[in_sector], kind="stable")  # angular neighbours, seam or not
+    sector_angles = angles[in_sector][order]
+    sector_rel = rel_all[in_sector][order]
+    sector_ranges = np.asarray(ranges)[in_sector][order]
     hit = np.isfinite(sector_ranges)
     n_hits = int(np.count_nonzero(hit))
     if n_hits == 0:
@@ -82,9 +104,12 @@ def passage_gaps(
     px = position[0] + r * np.cos(phi)
     py = position[1] + r * np.sin(phi)
     between = np.hypot(np.diff(px), np.diff(py))
+    if not edge_runs:
+        return between, n_hits
     # the open runs at the two edges of the sector, measured as chords at the outermost hits
-    dphi_first = phi[0] - sector_angles[0]
-    dphi_last = sector_angles[-1] - phi[-1]
+    rel = sector_rel[hit]
+    dphi_first = rel[0] - sector_rel[0]
+    dphi_last = sector_rel[-1] - rel[-1]
     edges = np.array([2.0 * r[0] * math.sin(dphi_first / 2.0),
                       2.0 * r[-1] * math.sin(dphi_last / 2.0)])
     return np.concatenate([between, edges]), n_hits
@@ -117,10 +142,10 @@ def method1_predicts(
     """
     goal_direction = math.atan2(goal[1] - position[1], goal[0] - position[0])
     gaps, n_hits = passage_gaps(position, angles, ranges, goal_direction,
-                                math.radians(params.beta_deg))
+                                math.radians(params.beta_deg), params.edge_runs)
     if n_hits == 0:
         return False, float("nan")
-    widest = float(gaps.max())
+    widest = float(gaps.max()) if gaps.size else 0.0  # a single hit and no edge runs
     return widest < params.w_pass, widest
 
 
@@ -130,47 +155,60 @@ def method1_predicts(
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _widest_gap_kernel(x, y, angles, ranges, goal_direction, beta):
-    """``(widest gap, n_hits)`` of :func:`passage_gaps` (``nan`` when no hit)."""
+def _widest_gap_kernel(x, y, angles, ranges, goal_direction, beta, edge_runs):
+    """``(widest gap, n_hits)`` of :func:`passage_gaps` (``nan`` when no hit).
+
+    The rays' angles increase over less than a full turn, so their angles relative to the
+    goal direction, wrapped, increase but for at most one drop of 2 pi: walking the rays
+    from the one after that drop, round to it, visits them in passage_gaps' sorted order.
+    """
     two_pi = 2.0 * math.pi
     limit = beta + 1e-12
+    n = angles.shape[0]
+    rel = np.empty(n)
+    start = 0
+    for i in range(n):
+        # _wrap(phi - goal_direction): Python's % on floats is NumPy's np.mod; it leaves a
+        # value in [0, 2 pi) as it is, so only the others need the (slow) division
+        shifted = angles[i] - goal_direction + math.pi
+        if not 0.0 <= shifted < two_pi:
+            shifted = shifted % two_pi
+        rel[i] = shifted - math.pi
+        if i > 0 and rel[i] < rel[i - 1]:
+            start = i  # the wrap: the sorted order starts here
     n_hits = 0
     widest = -np.inf
     in_sector = 0  # rays in the sector so far
-    sector_first = sector_last = 0.0  # angles of the first and last ray in the sector
-    first_phi = first_r = last_phi = last_r = 0.0  # the outermost hits
+    sector_first = sector_last = 0.0  # relative angles of the first and last ray in it
+    first_rel = first_r = last_rel = last_r = 0.0  # the outermost hits
     prev_x = prev_y = 0.0
-    for i in range(angles.shape[0]):
-        phi = angles[i]
-        # _wrap(phi - goal_direction): Python's % on floats is NumPy's np.mod; it leaves a
-        # value in [0, 2 pi) as it is, so only the others need the (slow) division
-        shifted = phi - goal_direction + math.pi
-        if not 0.0 <= shifted < two_pi:
-            shifted = shifted % two_pi
-        if not abs(shifted - math.pi) <= limit:
+    for k in range(n):
+        i = (start + k) % n
+        if not abs(rel[i]) <= limit:
             continue
         if in_sector == 0:
-            sector_first = phi
-        sector_last = phi
+            sector_first = rel[i]
+        sector_last = rel[i]
         in_sector += 1
         r = ranges[i]
         if not math.isfinite(r):
             continue
+        phi = angles[i]
         px = x + r * math.cos(phi)
         py = y + r * math.sin(phi)
         if n_hits == 0:
-            first_phi, first_r = phi, r
+            first_rel, first_r = rel[i], r
         else:  # the gap to the angularly previous hit
             widest = max(widest, math.hypot(px - prev_x, py - prev_y))
         prev_x, prev_y = px, py
-        last_phi, last_r = phi, r
+        last_rel, last_r = rel[i], r
         n_hits += 1
     if n_hits == 0:
         return np.nan, 0
-    # the open runs at the two edges of the sector, chords at the outermost hits
-    widest = max(widest, 2.0 * first_r * math.sin((first_phi - sector_first) / 2.0))
-    widest = max(widest, 2.0 * last_r * math.sin((sector_last - last_phi) / 2.0))
-    return widest, n_hits
+    if edge_runs:  # the open runs at the two edges of the sector, chords at the outermost hits
+        widest = max(widest, 2.0 * first_r * math.sin((first_rel - sector_first) / 2.0))
+        widest = max(widest, 2.0 * last_r * math.sin((sector_last - last_rel) / 2.0))
+    return max(widest, 0.0), n_hits
 
 
 #: Method I at every step: ~25 us in NumPy, ~2 us compiled, ~0.2 s to compile.
@@ -186,7 +224,7 @@ def _method1_predicts_fast(position, angles, ranges, goal, params=Method1Params(
     widest, n_hits = _widest_gap_kernel(float(position[0]), float(position[1]),
                                         np.asarray(angles, dtype=float),
                                         np.asarray(ranges, dtype=float), goal_direction,
-                                        math.radians(params.beta_deg))
+                                        math.radians(params.beta_deg), params.edge_runs)
     if n_hits == 0:
         return False, float("nan")
     return widest < params.w_pass, widest

@@ -89,7 +89,8 @@ def cmd_run(args) -> int:
     print(f"scenario {scenario.name}: {episode.outcome} after {episode.steps} steps"
           + (f" (stuck at step {episode.stuck_step}, {episode.stuck_reason})"
              if episode.stuck_step is not None else ""))
-    print(f"final position ({episode.final_position[0]:.2f}, {episode.final_position[1]:.2f}) m")
+    print(f"final position ({episode.final_position[0]:.2f}, {episode.final_position[1]:.2f}) m, "
+          f"{episode.distance_to_goal:.2f} m from the goal")
     for name, alarm in episode.predictions.items():
         if alarm is None:
             print(f"  {name:8s} no alarm")

@@ -20,7 +20,17 @@ paper's. In short:
 * **Alarm** at the first step with ``bel_LM >= gamma``.
 
 Areas are measured on a raster of ``area_resolution`` metres laid over the AOI's bounding
-box; a sector's raster area is within 1 % of ``rho0^2 fov / 2`` at the default 0.1 m.
+box. By default its cell is the coarsest (at most 0.1 m) that measures one sensing sector's
+area within 1 % of ``rho0^2 fov / 2`` (:func:`lmcore.config.sector_resolution`): 0.1 m for
+the bundled 8 m, 180-degree sensor, finer for short ranges and narrow sectors. A sensor whose
+sector that raster cannot resolve is rejected (:meth:`lmcore.config.DbfParams.area_problem`),
+so the AOI always holds cells and ``L_t`` is always defined.
+
+**Hypothesis life.** Algorithm 1 never drops a hypothesis. Two drop rules of ours can be
+switched on and off apart: ``recheck_parallel`` (drop when the angle between ``F_att`` and
+``-F_rep`` exceeds ``2 parallel_tol``) and ``drop_when_passed`` (drop once the robot is more
+than ``Delta`` past ``X_lm``). Both are on by default (Table 1 uses them); both off is the
+paper's literal algorithm.
 """
 
 from __future__ import annotations
@@ -891,8 +901,7 @@ class DbfRecord:
     parallel_angle_deg : float
         Angle between ``F_att`` and ``-F_rep`` in degrees (``nan`` when ``F_rep = 0``).
     event : str or None
-        ``"trigger"`` (a hypothesis started), ``"no_root"`` (parallel, but no sign change
-        of the force along ``u``), ``"dropped_parallel"`` or ``"dropped_passed"``.
+        The last of ``events`` (None when there is none).
     active : bool
         Whether a hypothesis lives after this step.
     t0 : int or None
@@ -907,6 +916,11 @@ class DbfRecord:
         ``bel_lm >= gamma``.
     ra : numpy.ndarray of bool or None
         Snapshot of ``RA ∩ AOI`` on the hypothesis raster (when ``keep_areas``).
+    events : tuple of str
+        What happened to the hypotheses at this step, in order: ``"dropped_parallel"`` or
+        ``"dropped_passed"`` (the live one was dropped), then ``"trigger"`` (a new one
+        started) or ``"no_root"`` (parallel, but no sign change of the force along ``u``).
+        A step may drop one hypothesis and start the next: both are recorded.
     """
 
     t: int
@@ -921,6 +935,7 @@ class DbfRecord:
     bel_n: float = float("nan")
     alarm: bool = False
     ra: np.ndarray | None = None
+    events: tuple[str, ...] = ()
 
 
 class DbfPredictor:
@@ -929,8 +944,8 @@ class DbfPredictor:
     Parameters
     ----------
     params : DbfParams
-        ``gamma``, ``parallel_tol_deg``, ``recheck_parallel``, ``area_resolution``,
-        ``occlusion``.
+        ``gamma``, ``parallel_tol_deg``, ``recheck_parallel``, ``drop_when_passed``,
+        ``area_resolution``, ``occlusion``.
     keep_areas : bool
         Store a copy of ``RA ∩ AOI`` in every record (for drawing); costs memory only.
 
@@ -956,7 +971,17 @@ class DbfPredictor:
         self.context: WorldContext | None = None
 
     def reset(self, context: WorldContext) -> None:
-        """Forget everything and take the world of a new episode."""
+        """Forget everything and take the world of a new episode.
+
+        Raises
+        ------
+        ValueError
+            When the area raster cannot measure the sensor's sector within 1 %
+            (:meth:`lmcore.config.DbfParams.area_problem`).
+        """
+        problem = self.params.area_problem(context.lidar)
+        if problem is not None:
+            raise ValueError(problem)
         self.context = context
         self.alarm = None
         self.records = []
@@ -971,33 +996,36 @@ class DbfPredictor:
         rep_norm = math.hypot(record.f_rep[0], record.f_rep[1])
         # angle_between(f_att, -f_rep), on floats
         angle = _parallel_angle(record.f_att, record.f_rep) if rep_norm > 0.0 else float("nan")
-        event = None
+        events = []
 
         hyp = self.hypothesis
         if hyp is not None:
-            # hypothesis life (method.md section 5, our extension)
+            # hypothesis life: our two drop rules, each an option (Algorithm 1 has neither)
             if p.recheck_parallel and not (angle <= 2.0 * tol):
-                event = "dropped_parallel"
-            elif float(np.dot(record.position - hyp.x_lm, hyp.u)) > self.context.apf.step:
-                event = "dropped_passed"
-            if event is not None:
+                events.append("dropped_parallel")
+            elif (p.drop_when_passed and float(np.dot(record.position - hyp.x_lm, hyp.u))
+                  > self.context.apf.step):
+                events.append("dropped_passed")
+            if events:
                 hyp = self.hypothesis = None
 
         if hyp is None and rep_norm > 0.0 and angle <= tol:
             hyp = self._initialise(record)
-            event = "trigger" if hyp is not None else "no_root"
+            events.append("trigger" if hyp is not None else "no_root")
             self.hypothesis = hyp
 
         fired = None
+        event = events[-1] if events else None
         if hyp is None:
-            rec = DbfRecord(record.t, math.degrees(angle), event, False)
+            rec = DbfRecord(record.t, math.degrees(angle), event, False, events=tuple(events))
         else:
             a_t, l_t = self._recursive_step(hyp, record)
             bel_lm = math.exp(hyp.log_bel_lm)
             rec = DbfRecord(record.t, math.degrees(angle), event, True, t0=hyp.t0,
                             x_lm=hyp.x_lm, a_t=a_t, l_t=l_t, bel_lm=bel_lm,
                             bel_n=math.exp(hyp.log_bel_n), alarm=bel_lm >= p.gamma,
-                            ra=hyp.ra.copy() if self.keep_areas else None)
+                            ra=hyp.ra.copy() if self.keep_areas else None,
+                            events=tuple(events))
             if rec.alarm and self.alarm is None:
                 fired = self.alarm = self._make_alarm(record, hyp, bel_lm)
         self.records.append(rec)
@@ -1028,7 +1056,7 @@ class DbfPredictor:
 
         # AOI: union of SA(X) along X_t0 -> X_lm every Delta, X_lm included (heading u)
         rho0 = lidar.range
-        res = self.params.area_resolution
+        res = self.params.resolution_for(lidar)
         lo = np.minimum(x_t0, x_lm) - rho0
         hi = np.maximum(x_t0, x_lm) + rho0
         raster = AreaRaster.covering(lo[0], lo[1], hi[0], hi[1], res)

@@ -68,6 +68,7 @@ def run_scenario(scenario, gamma: float | None = None, keep_areas: bool = True,
         scenario.grid, scenario.start, scenario.goal, apf=scenario.apf, lidar=scenario.lidar,
         predictors=default_predictors(scenario, gamma, keep_areas),
         max_steps=scenario.max_steps, stuck=scenario.stuck, halt_on=halt_on,
+        vehicle=scenario.vehicle,
     )
 
 

@@ -13,6 +13,7 @@ scenario key                    :class:`Scenario` attribute
 ``baselines.method1``           ``method1`` (:class:`~lmcore.config.Method1Params`)
 ``baselines.method2``           ``method2`` (:class:`~lmcore.config.Method2Params`)
 ``stuck``                       ``stuck`` (:class:`~lmcore.config.StuckParams`)
+``vehicle``                     ``vehicle`` (:class:`~lmcore.config.VehicleParams`)
 ``halt_on_prediction``          ``halt_on_prediction``
 ``max_steps``                   ``max_steps`` (default 1000)
 ==============================  ===========================================
@@ -48,6 +49,7 @@ from lmcore.config import (
     Method1Params,
     Method2Params,
     StuckParams,
+    VehicleParams,
 )
 from lmcore.world import (
     EDGE_TOL,
@@ -165,6 +167,7 @@ class Scenario:
     method1 : Method1Params
     method2 : Method2Params
     stuck : StuckParams
+    vehicle : VehicleParams
     halt_on_prediction : bool
         Stop the episode at the first alarm (default False: predictors only observe).
     max_steps : int
@@ -194,6 +197,7 @@ class Scenario:
     method1: Method1Params = Method1Params()
     method2: Method2Params = Method2Params()
     stuck: StuckParams = StuckParams()
+    vehicle: VehicleParams = VehicleParams()
     halt_on_prediction: bool = False
     max_steps: int = DEFAULT_MAX_STEPS
     path: Path | None = None
@@ -313,13 +317,15 @@ _SECTIONS: list[tuple[tuple[str, ...], str, type, dict[str, tuple[str, Callable]
             "recheck_parallel": ("recheck_parallel", bool),
             "area_resolution": ("area_resolution", float),
             "occlusion": ("occlusion", bool),
+            "drop_when_passed": ("drop_when_passed", bool),
         },
     ),
     (
         ("baselines", "method1"),
         "method1",
         Method1Params,
-        {"beta_deg": ("beta_deg", float), "w_pass": ("w_pass", float)},
+        {"beta_deg": ("beta_deg", float), "w_pass": ("w_pass", float),
+         "edge_runs": ("edge_runs", bool)},
     ),
     (
         ("baselines", "method2"),
@@ -335,6 +341,16 @@ _SECTIONS: list[tuple[tuple[str, ...], str, type, dict[str, tuple[str, Callable]
             "reverse_deg": ("reverse_deg", float),
             "window": ("window", int),
             "min_progress_fraction": ("min_progress_fraction", float),
+        },
+    ),
+    (
+        ("vehicle",),
+        "vehicle",
+        VehicleParams,
+        {
+            "model": ("model", str),
+            "max_turn_deg": ("max_turn_deg", float),
+            "goal_tolerance": ("goal_tolerance", float),
         },
     ),
 ]
@@ -657,6 +673,8 @@ def _build(
             )
         )
 
+    problems.extend(_fidelity_problems(data, distance))
+
     if base_grid is not None:
         if grid is None or len(sound) < len(obstacles):
             checked_grid = rasterize(base_grid, [o for _i, o in sound])
@@ -685,6 +703,28 @@ def _build(
         path=path,
         ros_map_path=ros_map_path,
     )
+
+
+def _fidelity_problems(data: Mapping, distance: float) -> list[tuple[JsonPath, str]]:
+    """Semantic checks of the goal tolerance and of the area raster against the sensor.
+
+    The goal must lie farther from the start than the goal tolerance (else the episode ends
+    before it starts), and the DBF's area raster must measure one sensing sector within 1 %
+    (:meth:`lmcore.config.DbfParams.area_problem`: a sector too narrow for it could hold no
+    cell, and ``L_t`` would divide by zero).
+    """
+    problems: list[tuple[JsonPath, str]] = []
+    vehicle = VehicleParams(**_params(data, ("vehicle",)))
+    if vehicle.goal_tolerance is not None and distance <= vehicle.goal_tolerance:
+        problems.append((("vehicle", "goal_tolerance"),
+                         f"must be less than the distance from start to goal "
+                         f"({_num(distance)} m; got {_num(vehicle.goal_tolerance)})"))
+    dbf = DbfParams(**_params(data, ("predictor",)))
+    problem = dbf.area_problem(Lidar(**_params(data, ("sensor",))))
+    if problem is not None:
+        where = "area_resolution" if dbf.area_resolution is not None else None
+        problems.append((("predictor", where) if where else ("sensor", "fov_deg"), problem))
+    return problems
 
 
 def _params(data: Mapping, keys: tuple[str, ...]) -> dict:

@@ -2,16 +2,20 @@
 
 One time step ``t`` of :func:`simulate`:
 
-1. goal test: the episode ends with ``goal`` when ``|X(t) - X_g| <= Delta``;
+1. goal test: the episode ends with ``goal`` when ``|X(t) - X_g|`` is at most the goal
+   tolerance (``vehicle.goal_tolerance``, by default one step ``Delta``);
 2. sense: a LiDAR scan from ``X(t)`` with heading ``psi_t`` gives the hit points ``S(t)``;
 3. forces: ``F_att``, ``F_rep``, ``F_tot`` (eq. 1, :mod:`lmcore.forces`);
 4. the predictors observe the step (they never steer);
 5. ground truth: the episode is ``stuck`` when ``F_tot(t) = 0`` (Definition 1), when the
    heading reverses (angle between ``F_tot(t)`` and ``F_tot(t-1)`` above 150 deg) or when
    progress stalls (net displacement over the last ``W`` steps under ``W * Delta / 5``);
-6. move (eq. 2): ``X(t+1) = X(t) + Delta * F_tot / |F_tot|``; the episode ends with
-   ``out_of_bounds`` when ``X(t+1)`` leaves the map and with ``collision`` when it lies in an
-   occupied cell. After ``max_steps`` moves it ends with ``max_steps``.
+6. move by the vehicle model (:mod:`lmcore.vehicle`): eq. 2's holonomic step
+   ``X(t+1) = X(t) + Delta * F_tot / |F_tot|``, or the unicycle's bounded turn and forward
+   step; the episode ends with ``out_of_bounds`` when ``X(t+1)`` leaves the map and with
+   ``collision`` when the segment ``X(t) -> X(t+1)`` crosses an occupied cell (the whole
+   swept segment is tested, not only its end, so no step jumps over a thin wall). After
+   ``max_steps`` moves it ends with ``max_steps``.
 """
 
 from __future__ import annotations
@@ -23,9 +27,10 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
-from .config import ApfParams, Lidar, StuckParams
+from .config import ApfParams, Lidar, StuckParams, VehicleParams
 from .forces import _as_points, _repulsive_force_kernel, repulsive_force
 from .sensor import _PreparedGrid, _checked_scalars, _relative_angles, hit_points, scan
+from .vehicle import vehicle_step
 
 if TYPE_CHECKING:  # pragma: no cover
     from .world import OccupancyGrid
@@ -202,6 +207,8 @@ class Episode:
         The predictors that observed, with their per-step records.
     final_position : numpy.ndarray, shape (2,)
         Where the robot ended, in metres.
+    distance_to_goal : float
+        ``|final_position - X_g|`` in metres.
     """
 
     outcome: str
@@ -211,6 +218,7 @@ class Episode:
     records: list[StepRecord]
     predictors: dict[str, Predictor]
     final_position: np.ndarray
+    distance_to_goal: float = float("nan")
 
     @property
     def predictions(self) -> dict[str, Alarm | None]:
@@ -241,6 +249,7 @@ class Episode:
                 name: (dict(null) if alarm is None else alarm.to_json())
                 for name, alarm in self.predictions.items()
             },
+            "distance_to_goal": float(self.distance_to_goal),  # an extension of contracts.md
         }
 
 
@@ -254,6 +263,7 @@ def simulate(
     max_steps: int = 1000,
     stuck: StuckParams = StuckParams(),
     halt_on: str | None = None,
+    vehicle: VehicleParams = VehicleParams(),
 ) -> Episode:
     """Run one APF episode with the predictors observing.
 
@@ -277,6 +287,9 @@ def simulate(
         Name of a predictor whose first alarm stops the robot (the paper's behaviour);
         the outcome is then ``halted``. By default predictors only observe, so every
         method is scored against the same trajectory.
+    vehicle : VehicleParams
+        The motion model (``holonomic`` or ``unicycle``), its largest turn per step and
+        the goal tolerance.
 
     Returns
     -------
@@ -299,6 +312,8 @@ def simulate(
     goal_x, goal_y = float(goal[0]), float(goal[1])
     xi, eta, rho0, delta = float(apf.xi), float(apf.eta), float(lidar.range), apf.step
     heading = math.atan2(goal_y - y, goal_x - x)  # at t = 0 it faces the goal
+    goal_tolerance = delta if vehicle.goal_tolerance is None else float(vehicle.goal_tolerance)
+    max_turn = math.radians(vehicle.max_turn_deg)
     cos_reverse = math.cos(math.radians(stuck.reverse_deg))
     min_progress = stuck.min_progress_fraction * stuck.window * delta
     rel_angles = _relative_angles(lidar)
@@ -310,7 +325,7 @@ def simulate(
     prev_tot: tuple[float, float] | None = None
     t = 0
     while True:
-        if math.hypot(goal_x - x, goal_y - y) <= delta:
+        if math.hypot(goal_x - x, goal_y - y) <= goal_tolerance:
             outcome = "goal"
             break
         if t == 0:  # what scan() checks (later positions are finite: see _blocked_checker)
@@ -347,14 +362,14 @@ def simulate(
             outcome = "max_steps"
             break
 
-        # eq. 2: a fixed step along F_tot, X(t+1) = X(t) + Delta * F_tot / |F_tot|
-        next_x = x + delta * tot_x / norm
-        next_y = y + delta * tot_y / norm
-        ended = blocked(next_x, next_y)
+        # eq. 2 (holonomic: X(t+1) = X(t) + Delta * F_tot / |F_tot|) or the unicycle's step
+        next_x, next_y, next_heading = vehicle_step(vehicle.model, x, y, heading, tot_x,
+                                                    tot_y, delta, max_turn)
+        ended = blocked(next_x, next_y) or _swept_collision(context, x, y, next_x, next_y)
         if ended is not None:
             outcome = ended
             break
-        heading = math.atan2(tot_y, tot_x)
+        heading = next_heading
         x, y = next_x, next_y
         prev_tot = (tot_x, tot_y)
         t += 1
@@ -367,7 +382,19 @@ def simulate(
         records=records,
         predictors=predictors,
         final_position=np.array((x, y)),
+        distance_to_goal=math.hypot(goal_x - x, goal_y - y),
     )
+
+
+def _swept_collision(context, x, y, next_x, next_y) -> str | None:
+    """``"collision"`` when the segment ``(x, y) -> (next_x, next_y)`` enters an occupied
+    cell, else None: one ray of the LiDAR's own exact traversal along the move, as long as
+    the move (a range shorter than the move is an occupied cell on the way)."""
+    length = math.hypot(next_x - x, next_y - y)
+    if length == 0.0:
+        return None
+    hit = context._prepared_grid.cast(x, y, math.atan2(next_y - y, next_x - x), length)
+    return "collision" if hit < length else None
 
 
 def _sense(context, x, y, heading, rel_angles, rho0):

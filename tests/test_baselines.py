@@ -5,8 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from lmcore.baselines import method1_predicts, method2_horizon, passage_gaps
-from lmcore.config import Method1Params
+from lmcore.baselines import _method1_predicts_fast, method1_predicts, method2_horizon, passage_gaps
+from lmcore.config import Lidar, Method1Params
+from lmcore.sensor import scan
 from lmcore.world import Rectangle, empty_grid, rasterize
 
 # a robot at the origin facing the goal at (0, 10): 181 rays from 0 to 180 degrees
@@ -72,3 +73,49 @@ def test_method2_horizon_against_a_wall():
     assert method2_horizon(grid, np.array([5.0, 0.4]), np.array([0.0, 3.0]), 5.0) == pytest.approx(2.6)
     # pointing away from the wall: nothing within rho0
     assert method2_horizon(grid, np.array([5.0, 1.0]), np.array([0.0, -1.0]), 5.0) == math.inf
+
+
+# ----------------------------------------------------------------- issue 9
+def _room_scan(heading):
+    """A 360-degree, 360-ray scan from the centre of a closed 5.5 m room."""
+    grid = rasterize(empty_grid(7.0, 7.0), [
+        Rectangle((0.5, 0.5), (6.5, 0.75)), Rectangle((0.5, 6.25), (6.5, 6.5)),
+        Rectangle((0.5, 0.5), (0.75, 6.5)), Rectangle((6.25, 0.5), (6.5, 6.5))])
+    position = np.array([3.5, 3.5])
+    lidar = Lidar(fov_deg=360.0, n_rays=360, range=8.0)
+    angles = lidar.angles(heading)
+    return position, angles, scan(grid, position, heading, lidar)
+
+
+@pytest.mark.parametrize("heading_deg", [0.0, 90.0, 45.0, 180.0, -90.0])
+def test_method1_treats_a_full_circle_scan_as_circular(heading_deg):
+    # a closed room, walls ~2.75 m away all round: neighbouring hits lie ~5 cm apart, so no
+    # passage anywhere. The goal (up, outside the room) puts the sector at [0, 180] deg;
+    # facing 0 or -90 deg the scan's seam (heading +- 180 deg) lies at its edge or inside
+    # it, and taking the rays in array order joined two hits 180 deg apart: a ~5 m "gap"
+    # and no prediction (issue 9; these two headings failed before the fix)
+    position, angles, ranges = _room_scan(math.radians(heading_deg))
+    goal = np.array([3.5, 20.0])
+    predicted, widest = method1_predicts(position, angles, ranges, goal)
+    assert predicted and widest < 0.1
+    gaps, _ = passage_gaps(position, angles, ranges, math.pi / 2, math.pi / 2)
+    assert gaps.max() < 0.1
+    fast = _method1_predicts_fast(position, angles, ranges, goal)
+    assert fast == (predicted, widest)
+
+
+def test_method1_edge_runs_are_an_option():
+    # a 2 m wall straight ahead at 2 m, nothing else: the open runs beside it are wide
+    # edge gaps (our reading) but not passages between two obstacles (the stricter one)
+    grid = rasterize(empty_grid(10.0, 10.0), [Rectangle((4.0, 7.0), (6.0, 7.2))])
+    position, heading = np.array([5.0, 5.0]), math.pi / 2
+    lidar = Lidar(range=5.0)
+    angles, ranges = lidar.angles(heading), scan(grid, position, heading, lidar)
+    goal = np.array([5.0, 9.5])
+    ours = method1_predicts(position, angles, ranges, goal, Method1Params())
+    strict = method1_predicts(position, angles, ranges, goal, Method1Params(edge_runs=False))
+    assert ours[0] is False and ours[1] > 1.0
+    assert strict[0] is True and strict[1] < 0.1
+    for params in (Method1Params(), Method1Params(edge_runs=False)):
+        assert _method1_predicts_fast(position, angles, ranges, goal, params) == \
+            method1_predicts(position, angles, ranges, goal, params)

@@ -20,8 +20,9 @@ def test_run_json_matches_the_contract_field_by_field(bundled):
     assert res.returncode == 0, res.stderr
     out = json.loads(res.stdout)  # exactly one JSON object on stdout
     assert list(out) == ["scenario", "outcome", "steps", "stuck_step", "final_position",
-                         "predictions"]
+                         "predictions", "distance_to_goal"]
     assert out["scenario"] == "wall" and out["outcome"] == "stuck"
+    assert out["distance_to_goal"] == pytest.approx(ep.distance_to_goal)
     assert out["steps"] == ep.steps and out["stuck_step"] == ep.stuck_step
     assert out["final_position"] == pytest.approx(list(ep.final_position))
     dbf = out["predictions"]["dbf"]
@@ -66,6 +67,19 @@ def test_bad_input_exits_2_with_one_clear_message(tmp_path, content, message):
     assert res.stdout == ""
     assert message in res.stderr and "Traceback" not in res.stderr
     assert res.stderr.startswith("lmcore run: error:")
+
+
+def test_a_sector_too_narrow_for_the_area_raster_exits_2(tmp_path):
+    # the wall case with fov_deg 0.1 passed validation and died in dbf.py with a
+    # ZeroDivisionError traceback (exit 1): its AOI raster held no cell (issue 9)
+    data = json.loads(bundled_scenarios()["wall"].read_text())
+    data["sensor"]["fov_deg"] = 0.1
+    (tmp_path / "narrow.json").write_text(json.dumps(data))
+    res = lmcore("run", "narrow.json", cwd=tmp_path)
+    assert res.returncode == 2 and res.stdout == "" and "Traceback" not in res.stderr
+    assert res.stderr.count("\n") == 1
+    assert res.stderr.startswith("lmcore run: error: narrow.json: sensor.fov_deg: ")
+    assert "more than the 4,000,000 the area raster allows" in res.stderr
 
 
 @pytest.mark.parametrize("gamma", ["0", "1.5", "abc", "nan"])

@@ -1,14 +1,18 @@
 """Algorithm 1, piece by piece, against hand arithmetic (method.md section 5)."""
 
+from dataclasses import replace
 import math
 
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from lmcore.config import DbfParams
-from lmcore.dbf import (AreaRaster, bayes_update, force_along, group_a_points,
+from lmcore.config import MAX_AREA_CELLS, ApfParams, DbfParams, Lidar, sector_resolution
+from lmcore.dbf import (AreaRaster, DbfPredictor, bayes_update, force_along, group_a_points,
                         occupied_ratio, project_local_minimum, sector_mask)
+from lmcore.experiment import run_scenario
+from lmcore.simulator import WorldContext
+from lmcore.world import empty_grid
 
 
 def bel(log_lm, log_n):
@@ -107,14 +111,54 @@ def test_group_a():
 
 
 # ----------------------------------------------------------------- areas
-@pytest.mark.parametrize("fov_deg", [90.0, 180.0, 270.0, 360.0])
-def test_sector_area_on_the_raster_is_within_one_percent(fov_deg):
-    # the default 0.1 m raster: |SA| = rho0^2 fov / 2 within 1 %
-    rho0, fov = 5.0, math.radians(fov_deg)
-    raster = AreaRaster.covering(-6, -6, 6, 6, DbfParams().area_resolution)
-    xs, ys = raster.centers()
-    area = sector_mask(xs, ys, np.zeros(2), 0.3, rho0, fov).sum() * raster.cell_area
-    assert area == pytest.approx(rho0**2 * fov / 2, rel=0.01)
+def _worst_sector_error(rho0, fov, res, placements=8):
+    """The largest relative error of one sector's raster area over random placements of its
+    centre within a cell and random headings."""
+    rng = np.random.default_rng(1)
+    exact = rho0**2 * fov / 2
+    worst = 0.0
+    for _ in range(placements):
+        c = rng.random(2) * res
+        raster = AreaRaster.covering(c[0] - rho0, c[1] - rho0, c[0] + rho0, c[1] + rho0, res)
+        xs, ys = raster.centers()
+        area = sector_mask(xs, ys, c, rng.random() * 2 * math.pi, rho0, fov).sum() * res**2
+        worst = max(worst, abs(area - exact) / exact)
+    return worst
+
+
+@pytest.mark.parametrize("rho0", [0.05, 0.5, 1.0, 2.0, 5.0, 8.0, 20.0, 50.0])
+@pytest.mark.parametrize("fov_deg", [4.0, 10.0, 30.0, 60.0, 90.0, 180.0, 270.0, 360.0])
+def test_sector_area_on_the_default_raster_is_within_one_percent(rho0, fov_deg):
+    # over the ranges and fields of view the schema allows (and the area raster resolves):
+    # |SA| on the raster of the default cell = rho0^2 fov / 2 within 1 %. The fixed 0.1 m
+    # cell of old erred by 7 % at 1 m and 60 deg, 16 % at 0.5 m (issue 9)
+    lidar = Lidar(fov_deg=fov_deg, range=rho0)
+    assert DbfParams().area_problem(lidar) is None
+    res = DbfParams().resolution_for(lidar)
+    assert res == sector_resolution(rho0, lidar.fov) <= 0.1
+    assert _worst_sector_error(rho0, lidar.fov, res) <= 0.01
+
+
+def test_the_default_cell_is_the_old_one_for_the_bundled_sensor():
+    # 8 m, 180 deg: area / (16 perimeter) = 100.5 / (16 * 41.1) = 0.153 m, capped at 0.1 m
+    assert DbfParams().resolution_for(Lidar(range=8.0)) == 0.1
+    # 5 m, 180 deg: 39.270 / (16 * 25.708) = 0.09547 m
+    assert DbfParams().resolution_for(Lidar(range=5.0)) == pytest.approx(0.09547, abs=1e-5)
+
+
+def test_narrow_sectors_and_coarse_cells_are_rejected():
+    # 0.1 deg at 5 m needs cells of 0.05 * 5 * 0.00175 / 2.0017 ~ 1.4e-4 m: ~5e9 cells over
+    # the sector's 10 m square, more than MAX_AREA_CELLS (the AOI would otherwise hold no
+    # cell at 0.1 m and L_t = |RA ∩ AOI| / |AOI| divide by zero)
+    problem = DbfParams().area_problem(Lidar(fov_deg=0.1))
+    assert problem is not None and f"{MAX_AREA_CELLS:,}" in problem
+    coarse = DbfParams(area_resolution=0.1).area_problem(Lidar(fov_deg=60.0, range=1.0))
+    assert coarse is not None and "within 1 %" in coarse
+    predictor = DbfPredictor(DbfParams())
+    ctx = WorldContext(grid=empty_grid(10.0, 10.0), goal=np.array([5.0, 9.0]), apf=ApfParams(),
+                       lidar=Lidar(fov_deg=0.1))
+    with pytest.raises(ValueError, match="more than the"):
+        predictor.reset(ctx)
 
 
 def test_sector_membership():
@@ -150,3 +194,36 @@ def test_raster_geometry():
     np.testing.assert_allclose(row_y, 0.05 + 0.1 * np.arange(5))
     assert np.array_equal(xs, np.broadcast_to(col_x, (5, 10)))
     assert np.array_equal(ys, np.broadcast_to(row_y[:, None], (5, 10)))
+
+
+# ----------------------------------------------------------------- hypothesis life
+def test_the_literal_mode_never_drops_a_hypothesis(bundled):
+    # Algorithm 1 never drops a hypothesis. side_opening: with both of our drop rules off
+    # the one hypothesis (t0 = 71) lives to the goal, though the robot passes X_lm; with
+    # only recheck_parallel off it is dropped there ("dropped_passed"), as before issue 9
+    side, _ = bundled("side_opening")
+    literal = run_scenario(side.with_changes(
+        dbf=replace(side.dbf, recheck_parallel=False, drop_when_passed=False)))
+    dbf = literal.predictors["dbf"]
+    assert [r.events for r in dbf.records if r.events] == [("trigger",)]
+    assert len(dbf.hypotheses) == 1 and all(r.active for r in dbf.records[71:])
+    passed = run_scenario(side.with_changes(dbf=replace(side.dbf, recheck_parallel=False)))
+    assert ("dropped_passed",) in [r.events for r in passed.predictors["dbf"].records]
+
+
+def test_a_step_that_drops_and_starts_records_both_events(bundled):
+    # the wall case's trigger at t = 71, then the same step seen again 2 Delta past X_lm
+    # along u (forces unchanged, so still parallel): the live hypothesis is dropped as
+    # passed and a new one starts at once; the record keeps both events, in that order
+    wall, ep = bundled("wall")
+    predictor = DbfPredictor(wall.dbf, keep_areas=False)
+    predictor.reset(WorldContext(grid=wall.grid, goal=wall.goal, apf=wall.apf, lidar=wall.lidar))
+    trigger = ep.records[71]
+    predictor.observe(trigger)
+    hyp = predictor.hypothesis
+    assert predictor.records[-1].events == ("trigger",)
+    later = replace(trigger, t=72, position=hyp.x_lm + 2 * wall.apf.step * hyp.u)
+    predictor.observe(later)
+    rec = predictor.records[-1]
+    assert rec.events[0] == "dropped_passed" and rec.events[1] in ("trigger", "no_root")
+    assert len(rec.events) == 2 and rec.event == rec.events[-1]

@@ -21,7 +21,8 @@ import pytest
 import yaml
 
 import lmcore
-from lmcore.config import ApfParams, DbfParams, Lidar, Method1Params, Method2Params, StuckParams
+from lmcore.config import (ApfParams, DbfParams, Lidar, Method1Params, Method2Params, StuckParams,
+                           sector_resolution)
 from lmcore.scenario import (
     Scenario,
     ScenarioError,
@@ -804,7 +805,7 @@ def test_dict_round_trip_is_full_explicit_and_exact():
     d = scenario_to_dict(s)
     assert list(d) == [
         "version", "name", "description", "map", "start", "goal", "apf", "sensor",
-        "predictor", "baselines", "stuck", "halt_on_prediction", "max_steps",
+        "predictor", "baselines", "stuck", "vehicle", "halt_on_prediction", "max_steps",
     ]
     assert d["map"] == {
         "width": 40.0,
@@ -818,14 +819,18 @@ def test_dict_round_trip_is_full_explicit_and_exact():
         ],
     }
     assert d["predictor"] == {"gamma": 0.85, "parallel_tol_deg": 2.0, "recheck_parallel": True,
-                              "area_resolution": 0.1, "occlusion": False}
+                              "area_resolution": None, "occlusion": False,
+                              "drop_when_passed": True}
+    assert d["vehicle"] == {"model": "holonomic", "max_turn_deg": 30.0, "goal_tolerance": None}
     assert d["stuck"] == {"reverse_deg": 150.0, "window": 20, "min_progress_fraction": 0.2}
     assert d["halt_on_prediction"] is False and d["max_steps"] == 1000
     for path, number in _numbers(d):
         assert type(number) is (int if path[-1] in INTEGER_KEYS else float), path
     # the original file's keys, values unchanged
-    for key in ("name", "description", "start", "goal", "apf", "sensor", "baselines"):
+    for key in ("name", "description", "start", "goal", "apf", "sensor"):
         assert d[key] == example()[key]
+    assert d["baselines"] == {"method1": {**example()["baselines"]["method1"], "edge_runs": True},
+                              "method2": example()["baselines"]["method2"]}
 
     again = scenario_from_dict(d, source="wall.json")
     assert again == s and scenario_to_dict(again) == d
@@ -974,20 +979,30 @@ def valid_scenario_dicts(draw) -> dict:
         data["description"] = draw(st.text(max_size=40))
     optional = {
         "apf": {"xi": _floats(0.0, 100.0, True), "eta": _floats(0.0, 100.0), "step": _floats(0.0, 0.5, True)},
-        "sensor": {"fov_deg": _floats(0.0, 360.0, True), "rays": st.integers(2, 720),
+        # a field of view of at least 4 deg: the area raster resolves narrower ones only
+        # with more than MAX_AREA_CELLS cells (test_narrow_sectors_are_rejected)
+        "sensor": {"fov_deg": _floats(4.0, 360.0, True), "rays": st.integers(2, 720),
                    "range": _floats(0.0, 20.0, True)},
         "predictor": {"gamma": _floats(0.0, 1.0, True), "parallel_tol_deg": _floats(0.0, 180.0),
-                      "recheck_parallel": st.booleans(), "area_resolution": _floats(0.0, 1.0, True),
-                      "occlusion": st.booleans()},
+                      "recheck_parallel": st.booleans(), "area_resolution": _floats(0.5, 1.0),
+                      "occlusion": st.booleans(), "drop_when_passed": st.booleans()},
         "stuck": {"reverse_deg": _floats(0.0, 180.0, True), "window": st.integers(1, 100),
                   "min_progress_fraction": _floats(0.0, 1.0)},
+        "vehicle": {"model": st.sampled_from(["holonomic", "unicycle"]),
+                    "max_turn_deg": _floats(0.0, 180.0, True)},
     }
     for section, keys in optional.items():
         if draw(st.booleans()):
             data[section] = {k: draw(v) for k, v in keys.items() if draw(st.booleans())}
+    if "area_resolution" in data.get("predictor", {}):
+        # drawn as a fraction of the coarsest cell that measures the sector within 1 %
+        sensor = data.get("sensor", {})
+        fine = sector_resolution(sensor.get("range", 5.0), math.radians(sensor.get("fov_deg", 180.0)))
+        data["predictor"]["area_resolution"] *= fine
     if draw(st.booleans()):
         data["baselines"] = {
-            "method1": {"beta_deg": draw(_floats(0.0, 180.0, True)), "w_pass": draw(_floats(0.0, 5.0, True))},
+            "method1": {"beta_deg": draw(_floats(0.0, 180.0, True)), "w_pass": draw(_floats(0.0, 5.0, True)),
+                        "edge_runs": draw(st.booleans())},
             "method2": {"lambda_stagnation": draw(st.none() | _floats(0.0, 20.0, True))},
         }
     if draw(st.booleans()):
@@ -1008,7 +1023,7 @@ def test_random_valid_scenarios_round_trip(data):
     # through JSON text, as save_scenario writes it
     assert scenario_from_dict(json.loads(json.dumps(d)), source="random.json") == s
     # what the input said is what comes out (sizes only up to float noise)
-    for section in ("apf", "sensor", "predictor", "stuck", "baselines"):
+    for section in ("apf", "sensor", "predictor", "stuck", "baselines", "vehicle"):
         for key, value in data.get(section, {}).items():
             assert d[section][key] == value
     assert d["start"] == data["start"] and d["goal"] == data["goal"]

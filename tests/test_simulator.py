@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from lmcore.config import ApfParams, Lidar, StuckParams
+from lmcore.config import ApfParams, Lidar, StuckParams, VehicleParams
 from lmcore.simulator import OUTCOMES, simulate
 from lmcore.world import Rectangle, empty_grid, rasterize
 
@@ -104,8 +104,42 @@ def test_episode_json_matches_the_contract(bundled):
     _, ep = bundled("wall")
     out = ep.to_json("wall")
     assert list(out) == ["scenario", "outcome", "steps", "stuck_step", "final_position",
-                         "predictions"]
+                         "predictions", "distance_to_goal"]
+    # |final_position - goal|, from the same floats
+    assert out["distance_to_goal"] == pytest.approx(
+        float(np.hypot(*(np.asarray(out["final_position"]) - (20.0, 38.0)))), abs=1e-12)
     assert out["outcome"] in OUTCOMES and out["stuck_step"] == ep.stuck_step
     assert set(out["predictions"]) == {"dbf", "method1", "method2"}
     for name, pred in out["predictions"].items():
         assert set(pred) == {"step", "belief", "x_lm", "steps_remaining"}
+
+
+# ----------------------------------------------------------------- issue 9
+def test_a_step_never_jumps_over_a_thin_wall():
+    # eta = 0 (no repulsion), a wall one cell (0.05 m) thick across y = [1.00, 1.05), the
+    # start 0.03 m below it: the first step ends at y = 0.97 + 0.1 = 1.07, in a free cell
+    # beyond the wall. Only the end used to be tested, so the robot drove on to the goal;
+    # the swept segment crosses the wall: collision at step 0, the robot where it was
+    grid = rasterize(empty_grid(4.0, 4.0), [Rectangle((0.0, 1.0), (4.0, 1.04))])
+    assert grid.occupied[20].all() and not grid.occupied[21].any()
+    ep = simulate(grid, np.array([2.0, 0.97]), np.array([2.0, 3.5]), apf=ApfParams(eta=0.0))
+    assert ep.outcome == "collision" and ep.steps == 0
+    np.testing.assert_allclose(ep.final_position, [2.0, 0.97])
+
+
+def test_goal_tolerance_is_an_option():
+    # an open map, start (1, 1), goal (1, 2.09): 10 steps of 0.1 m up end 0.09 m short,
+    # within one step (the default tolerance) -> goal after 10 steps
+    grid = empty_grid(4.0, 4.0)
+    start, goal = np.array([1.0, 1.0]), np.array([1.0, 2.09])
+    ep = simulate(grid, start, goal)
+    assert ep.outcome == "goal" and ep.steps == 10
+    assert ep.distance_to_goal == pytest.approx(0.09)
+    # a tolerance of 0.05 m: one more step, overshooting to 0.01 m beyond the goal
+    tight = simulate(grid, start, goal, vehicle=VehicleParams(goal_tolerance=0.05))
+    assert tight.outcome == "goal" and tight.steps == 11
+    assert tight.distance_to_goal == pytest.approx(0.01)
+    # a tolerance of 0.5 m ends four steps earlier: 1.09 - 0.6 = 0.49 m <= 0.5 at step 6
+    loose = simulate(grid, start, goal, vehicle=VehicleParams(goal_tolerance=0.5))
+    assert loose.outcome == "goal" and loose.steps == 6
+    assert loose.to_json("open")["distance_to_goal"] == pytest.approx(0.49)
