@@ -102,9 +102,11 @@ def cmd_run(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
-    """``lmcore reproduce``: Table 1 beside the paper's numbers, and the figures."""
-    from .experiment import format_table1, paper_table1, run_scenario, table1
-    from .plotting import episode_figure
+    """``lmcore reproduce``: Table 1 beside the paper's numbers under both vehicle models,
+    and an analogue of every figure of the paper."""
+    from .experiment import (format_table1, paper_table1, run_scenario, table1,
+                             with_obstacle_ii, with_vehicle_model)
+    from .plotting import episode_figure, paper_figures
     from .scenario import data_dir, load_scenario
 
     reference = paper_table1()
@@ -117,10 +119,24 @@ def cmd_reproduce(args) -> int:
               file=sys.stderr, flush=True)
         scenarios[case] = load_scenario(path)
         episodes[case] = run_scenario(scenarios[case], gamma=reference["gamma"])
+    # the other vehicle model: holonomic when the file drives the unicycle, and back
+    models = {case: sc.vehicle.model for case, sc in scenarios.items()}
+    other_model = {"unicycle": "holonomic", "holonomic": "unicycle"}
+    others = {}
+    for case, sc in scenarios.items():
+        print(f"simulating {case} with the {other_model[models[case]]} vehicle ...",
+              file=sys.stderr, flush=True)
+        others[case] = run_scenario(with_vehicle_model(sc, other_model[models[case]]),
+                                    gamma=reference["gamma"], keep_areas=False)
     rows = table1(episodes, reference)
-    print(f"Table 1: time steps to local-minimum detection (gamma = {reference['gamma']})")
-    print(format_table1(rows))
-    print()
+    for label, eps, model_of in (("the scenario files' vehicle", episodes, models),
+                                 ("the other vehicle model", others,
+                                  {c: other_model[m] for c, m in models.items()})):
+        named = ", ".join(f"{c}: {m}" for c, m in model_of.items())
+        print(f"Table 1: time steps to local-minimum detection (gamma = {reference['gamma']}), "
+              f"{label} ({named})")
+        print(format_table1(table1(eps, reference)))
+        print()
     for r in rows:
         if r.method == "dbf" and r.fired:
             print(f"{r.case}: the Bayesian alarm comes {r.lead} steps before the stall "
@@ -134,7 +150,14 @@ def cmd_reproduce(args) -> int:
         print(f"[{i}/{len(episodes)}] drawing {path} ...", file=sys.stderr, flush=True)
         fig = episode_figure(scenarios[case], ep, title=reference["cases"][case]["label"])
         _save_png(fig, path)
-    print(f"\nfigures written to {out}/ ({', '.join(f'{c}.png' for c in episodes)})")
+    scene_ii = with_obstacle_ii(scenarios["wall"])
+    figures = paper_figures(scenarios, episodes, reference,
+                            obstacle_ii=(scene_ii, run_scenario(scene_ii, keep_areas=False)))
+    for name, fig in figures.items():
+        print(f"drawing {out / name} ...", file=sys.stderr, flush=True)
+        _save_png(fig, out / name)
+    written = [f"{c}.png" for c in episodes] + list(figures)
+    print(f"\nfigures written to {out}/ ({', '.join(written)})")
     print("open the lab: jupyter lab notebooks/  (after `source .venv/bin/activate`)")
     return 0
 

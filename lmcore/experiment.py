@@ -12,7 +12,7 @@ from .dbf import DbfPredictor
 from .simulator import Episode, simulate
 
 __all__ = ["METHODS", "default_predictors", "run_scenario", "paper_table1",
-           "Table1Row", "table1", "format_table1"]
+           "Table1Row", "table1", "format_table1", "with_vehicle_model", "with_obstacle_ii"]
 
 #: Predictor names in display order, with their labels in the paper's Table 1.
 METHODS = {"method1": "Method I", "method2": "Method II", "dbf": "DBF (the paper's method)"}
@@ -177,3 +177,27 @@ def format_table1(rows: list[Table1Row]) -> str:
     out = [fmt(lines[0]), "-+-".join("-" * w for w in widths)]
     out += [fmt(r) for r in lines[1:]]
     return "\n".join(out)
+
+
+def with_vehicle_model(scenario, model: str):
+    """The scenario driven by another vehicle model (``"holonomic"`` or ``"unicycle"``),
+    every other parameter, ``vehicle.max_turn_deg`` included, unchanged."""
+    return scenario.with_changes(vehicle=replace(scenario.vehicle, model=model),
+                                 name=f"{scenario.name} ({model})")
+
+
+def with_obstacle_ii(scenario):
+    """The wall case with a second obstacle, the paper's Fig. 1 "Obstacle II".
+
+    A disc of 1 m radius at (26.5, 23.5) m, in front of the wall and 6.5 m to the right of
+    the line to the goal, 8.4 m from the robot when the forces first become parallel: the
+    hypothesis starts at t0 = 71 as in the wall case, then Obstacle II comes into range,
+    its repulsion from the right turns ``F_rep`` off the line and breaks the parallelism of
+    ``F_att`` and ``-F_rep`` at step 83 (the hypothesis is dropped). Here the wall still
+    traps the robot (a new hypothesis at step 106, stuck at 108). Found by a search over
+    discs beside the wall; most start no hypothesis at t0 = 71, or break it only at the stall.
+    """
+    from .world import Circle
+
+    return scenario.with_changes(obstacles=[*scenario.obstacles, Circle((26.5, 23.5), 1.0)],
+                                 name=f"{scenario.name} + Obstacle II")

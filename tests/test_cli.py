@@ -100,5 +100,16 @@ def test_reproduce_prints_table1_and_writes_figures(tmp_path):
     assert "100 (belief 0.89)" in res.stdout and "54 (belief 0.90)" in res.stdout
     for case in ("wall", "hallway"):
         assert (tmp_path / "res" / f"{case}.png").stat().st_size > 10_000
+    # Table 1 under both vehicle models (the files drive the unicycle)
+    assert "(wall: unicycle, hallway: unicycle)" in res.stdout
+    assert "(wall: holonomic, hallway: holonomic)" in res.stdout
+    assert res.stdout.count("stall step               | 108") == 2
+    # an analogue of every figure of the paper, each its own PNG, <= 960 px wide
+    from PIL import Image
+
+    for name in ("fig1_apf_view", "fig2_areas", "fig3_occupied_angle", "fig4_maps",
+                 "fig5_methods", "fig6_belief"):
+        with Image.open(tmp_path / "res" / f"{name}.png") as image:
+            assert image.width <= 960 and image.height >= 300, name
     assert "jupyter lab" in res.stdout
     assert "[1/2]" in res.stderr  # progress is shown
