@@ -22,7 +22,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from lmcore import widgets as lw
+from lmcore.plotting import aoi_edge
 from lmcore.scenario import bundled_scenarios, data_dir, load_scenario
 from lmcore.widgets import (
     EpisodePlayer,
@@ -31,6 +31,8 @@ from lmcore.widgets import (
     obstacle_distance,
     translate_obstacle,
 )
+from lmcore.widgets import explorer as explorer_module
+from lmcore.widgets.blit import blit_box
 from lmcore.world import Circle, Polygon, Rectangle, Segment
 
 WALL_CENTRE = (20.0, 25.25)  # the middle of the wall's 0.5 m thickness
@@ -447,7 +449,7 @@ def test_callback_exception_goes_to_the_status(explorer, monkeypatch):
     def broken(*args, **kwargs):
         raise RuntimeError("simulator exploded\nsecond line")
 
-    monkeypatch.setattr(lw, "run_scenario", broken)
+    monkeypatch.setattr(explorer_module, "run_scenario", broken)
     explorer.sliders["xi"].value = 2.0  # must not raise
     assert "RuntimeError: simulator exploded" in explorer.message
     assert "second line" not in explorer.message  # one line
@@ -555,7 +557,7 @@ def test_motion_repaints_only_the_map(explorer):
     process("button_press_event", _event("button_press_event", fig, ax, WALL_CENTRE))
     process("motion_notify_event", _event("motion_notify_event", fig, ax, (25.0, 28.0)))
     during = pixels(canvas)
-    x0, y0, x1, y1 = np.round(lw._blit_box(ax).extents).astype(int)
+    x0, y0, x1, y1 = np.round(blit_box(ax).extents).astype(int)
     height = during.shape[0]
     inside = np.zeros(during.shape[:2], bool)
     inside[height - y1:height - y0, x0:x1] = True
@@ -654,12 +656,12 @@ def test_aoi_edge_hand_computed():
     # a 3 x 4 block in a 5 x 6 raster: its 10 border cells are the edge, the 2 inner not
     aoi = np.zeros((5, 6), bool)
     aoi[1:4, 1:5] = True
-    edge = lw.aoi_edge(aoi)
+    edge = aoi_edge(aoi)
     assert edge.sum() == 3 * 4 - 2
     assert not edge[2, 2] and not edge[2, 3] and edge[1, 1] and edge[3, 4]
     assert not (edge & ~aoi).any()
     # cells on the raster's own border count as edge (nothing is known beyond them)
-    assert lw.aoi_edge(np.ones((3, 3), bool)).sum() == 8
+    assert aoi_edge(np.ones((3, 3), bool)).sum() == 8
 
 
 # --------------------------------------------------------------------------- the other labs
