@@ -362,6 +362,15 @@ def test_save_and_load_round_trip(explorer, tmp_path):
     assert explorer.dropdown.value == str(path.resolve())
 
 
+def test_snapshot_is_a_png_of_the_explorer(explorer):
+    # notebook 06 shows it for static pages; a broken import in it once showed only in a browser
+    png = explorer.snapshot("wall", dpi=40)
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    width, height = int.from_bytes(png[16:20], "big"), int.from_bytes(png[20:24], "big")
+    w_in, h_in = explorer.fig.get_size_inches()
+    assert (width, height) == (round(w_in * 40), round(h_in * 40))  # the figure's inches x dpi
+
+
 def test_save_button_writes_the_file_named(explorer, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     explorer.save_button.click()  # default name, in the current directory

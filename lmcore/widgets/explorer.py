@@ -102,6 +102,7 @@ class Explorer(LabBase):
         self.sliders["step"].layout.width = "95%"
         self.step_slider = self.sliders["step"]
         self.readout = widgets.HTML()
+        self.readout.add_class("lmcore-readout")  # how a browser test finds it
 
         first = self._open(name_or_path)
         if first is None:  # the requested file does not load: say so, and show the wall
@@ -161,7 +162,7 @@ class Explorer(LabBase):
         """
         import io
 
-        from .plotting import new_figure
+        from ..plotting import new_figure
 
         fig, (ax, ax_belief) = new_figure(11.5, 5.6, ncols=2)
         view = SceneView(ax, ax_belief, layers=self.view.layers,
