@@ -144,7 +144,9 @@ def test_explorer_opens_the_wall_with_its_readout(explorer):
     assert explorer.dropdown.value == "wall"
     assert explorer.filename.value == "wall_edited.json"
     # the controls of docs/lab_api.md, all reporting on release only
-    assert set(explorer.sliders) == {"gamma", "xi", "eta", "rho0", "fov_deg", "rays", "step"}
+    assert set(explorer.sliders) == {"gamma", "xi", "eta", "rho0", "fov_deg", "rays",
+                                     "max_turn_deg", "step"}
+    assert explorer.vehicle.value == "unicycle"  # what wall.json drives
     assert not any(s.continuous_update for s in explorer.sliders.values())
 
 
@@ -155,6 +157,7 @@ def test_explorer_opens_the_wall_with_its_readout(explorer):
     ("rho0", 6.0, lambda s: s.lidar.range),
     ("fov_deg", 120.0, lambda s: s.lidar.fov_deg),
     ("rays", 91, lambda s: s.lidar.n_rays),
+    ("max_turn_deg", 10.0, lambda s: s.vehicle.max_turn_deg),
 ])
 def test_each_slider_resimulates(explorer, name, value, attr):
     before_ep, before_readout = explorer.episode, explorer.readout.value
@@ -166,7 +169,8 @@ def test_each_slider_resimulates(explorer, name, value, attr):
         # a higher threshold: the alarm comes later, at a higher belief
         alarm = explorer.episode.predictions["dbf"]
         assert alarm.step > 98 and alarm.belief >= 0.95
-    assert explorer.readout.value != before_readout
+    if name != "max_turn_deg":  # on the wall's axis the unicycle never turns: same outcome
+        assert explorer.readout.value != before_readout
 
 
 def test_gamma_one_is_valid_and_explained(explorer):
@@ -726,3 +730,18 @@ def test_episode_player_layers(wall):
     player.show_step(3)
     with pytest.raises(ValueError, match="unknown layers"):
         EpisodePlayer(wall, layers=("scan", "sound"))
+
+
+def test_the_vehicle_model_control_resimulates():
+    # side_opening: the holonomic point (its file's model) flips its heading by more than
+    # 60 deg 85 times; the unicycle never turns by more than max_turn_deg a step
+    ex = Explorer("side_opening")
+    assert ex.vehicle.value == "holonomic"
+    ex.vehicle.value = "unicycle"
+    assert ex.last_error is None, ex.message
+    assert ex.to_scenario().vehicle.model == "unicycle"
+    ex.sliders["max_turn_deg"].value = 15.0
+    headings = np.array([r.heading for r in ex.episode.records])
+    turns = np.abs(np.remainder(np.diff(headings) + np.pi, 2 * np.pi) - np.pi)
+    assert ex.to_scenario().vehicle.max_turn_deg == 15.0
+    assert turns.max() <= np.radians(15.0) + 1e-12

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import ipywidgets as widgets
 
+from ..config import VEHICLE_MODELS
 from ..experiment import run_scenario
 from ..scenario import (
     Scenario,
@@ -46,8 +47,12 @@ class Explorer(LabBase):
         the ``gamma`` line, the stall and every method's alarm.
     sliders : dict of str to ipywidgets slider
         ``"gamma"``, ``"xi"``, ``"eta"``, ``"rho0"`` (sensor range, m), ``"fov_deg"``,
-        ``"rays"`` re-simulate; ``"step"`` chooses the inspected step (also
-        ``step_slider``). All have ``continuous_update=False``.
+        ``"rays"``, ``"max_turn_deg"`` (the unicycle's largest turn per step) re-simulate;
+        ``"step"`` chooses the inspected step (also ``step_slider``). All have
+        ``continuous_update=False``.
+    vehicle : ipywidgets.ToggleButtons
+        The vehicle model, ``"holonomic"`` or ``"unicycle"`` (``lmcore.vehicle``);
+        re-simulates.
     dropdown : ipywidgets.Dropdown
         The bundled scenarios (plus files loaded by path).
     filename : ipywidgets.Text
@@ -97,8 +102,12 @@ class Explorer(LabBase):
             "rho0": make_slider(widgets.FloatSlider, "rho0 (m)", 5.0, 0.5, 20.0, 0.5),
             "fov_deg": make_slider(widgets.FloatSlider, "fov (deg)", 180.0, 10.0, 360.0, 5.0),
             "rays": make_slider(widgets.IntSlider, "rays", 181, 2, 721, 1),
+            "max_turn_deg": make_slider(widgets.FloatSlider, "max turn (deg)", 30.0, 1.0,
+                                        180.0, 1.0),
             "step": make_slider(widgets.IntSlider, "inspect step t", 0, 0, 1, 1),
         }
+        self.vehicle = widgets.ToggleButtons(options=list(VEHICLE_MODELS), description="vehicle",
+                                             style={"button_width": "90px"})
         self.sliders["step"].layout.width = "95%"
         self.step_slider = self.sliders["step"]
         self.readout = widgets.HTML()
@@ -116,8 +125,9 @@ class Explorer(LabBase):
         if problem:
             self._say(f"{problem} (showing 'wall' instead)", "error")
 
-        for name in ("gamma", "xi", "eta", "rho0", "fov_deg", "rays"):
+        for name in ("gamma", "xi", "eta", "rho0", "fov_deg", "rays", "max_turn_deg"):
             self.sliders[name].observe(self._on_param, names="value")
+        self.vehicle.observe(self._on_param, names="value")
         self.step_slider.observe(self._on_step, names="value")
         self.dropdown.observe(self._on_dropdown, names="value")
         self.save_button.on_click(self._on_save_clicked)
@@ -128,6 +138,7 @@ class Explorer(LabBase):
             *self._canvas_children(self.fig),
             self.step_slider,
             widgets.HBox(params[:3]), widgets.HBox(params[3:]),
+            widgets.HBox([self.vehicle, self.sliders["max_turn_deg"]]),
             self.readout, self.status,
         ])
         self._finish()
@@ -218,7 +229,8 @@ class Explorer(LabBase):
             s = self.sliders
             values = {"gamma": scenario.dbf.gamma, "xi": scenario.apf.xi,
                       "eta": scenario.apf.eta, "rho0": scenario.lidar.range,
-                      "fov_deg": scenario.lidar.fov_deg, "rays": scenario.lidar.n_rays}
+                      "fov_deg": scenario.lidar.fov_deg, "rays": scenario.lidar.n_rays,
+                      "max_turn_deg": scenario.vehicle.max_turn_deg}
             for name, value in values.items():
                 sl = s[name]
                 if isinstance(sl, widgets.FloatLogSlider):
@@ -229,6 +241,7 @@ class Explorer(LabBase):
                 else:
                     sl.min, sl.max = min(sl.min, value), max(sl.max, value)
                 sl.value = value
+            self.vehicle.value = scenario.vehicle.model
             self.filename.value = f"{scenario.name}_edited.json"  # in the current directory
         finally:
             self._syncing = False
@@ -361,6 +374,8 @@ class Explorer(LabBase):
             lidar=replace(s.lidar, range=float(v["rho0"]), fov_deg=float(v["fov_deg"]),
                           n_rays=int(v["rays"])),
             dbf=replace(s.dbf, gamma=float(v["gamma"])),
+            vehicle=replace(s.vehicle, model=self.vehicle.value,
+                            max_turn_deg=float(v["max_turn_deg"])),
         )
         self._simulate(changed, reset_step=True)
 
