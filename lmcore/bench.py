@@ -65,6 +65,7 @@ import time
 import numpy as np
 
 from .config import Lidar
+from .vehicle import vehicle_step
 from .dbf import (AreaRaster, _log, bayes_update, group_a_points, occupied_ratio,
                   project_local_minimum, sector_mask)
 from .baselines import method1_predicts
@@ -143,7 +144,7 @@ def reference_cast_rays(grid, position, angles, max_range, samples_per_cell: int
     return np.where(found, t[first], np.inf)
 
 
-def _reference_hypothesis(grid, x, f_tot, points, goal, apf, lidar):
+def _reference_hypothesis(grid, x, f_tot, points, goal, apf, lidar, area_resolution):
     """Algorithm 1's initialisation with the readable functions (or None: no root)."""
     u = f_tot / math.hypot(f_tot[0], f_tot[1])
     heading_u = math.atan2(u[1], u[0])
@@ -157,7 +158,7 @@ def _reference_hypothesis(grid, x, f_tot, points, goal, apf, lidar):
     group_a = group_a_points(x, u, s_lm, apf.step)
     lo = np.minimum(x, x_lm) - lidar.range
     hi = np.maximum(x, x_lm) + lidar.range
-    raster = AreaRaster.covering(lo[0], lo[1], hi[0], hi[1], 0.1)
+    raster = AreaRaster.covering(lo[0], lo[1], hi[0], hi[1], area_resolution)
     xs, ys = raster.centers()
     aoi = np.zeros(raster.shape, dtype=bool)
     for centre in group_a:
@@ -175,7 +176,8 @@ def reference_episode(scenario) -> int:
     caster, eq. 1 (:func:`lmcore.forces.repulsive_force`), Method I
     (:func:`lmcore.baselines.method1_predicts`), Method II (one sampled ray along ``F_tot``),
     Algorithm 1 (:func:`lmcore.dbf.project_local_minimum`, :func:`lmcore.dbf.sector_mask`
-    over the AOI cells, :func:`lmcore.dbf.bayes_update`) and the ground-truth detector.
+    over the AOI cells, :func:`lmcore.dbf.bayes_update`), the ground-truth detector and the
+    scenario's vehicle model (:func:`lmcore.vehicle.vehicle_step`).
     Its trajectory differs slightly from :func:`lmcore.simulator.simulate` (the ranges are
     sampled); the work per step is the same.
     """
@@ -190,10 +192,13 @@ def reference_episode(scenario) -> int:
     min_progress = scenario.stuck.min_progress_fraction * window * delta
     cos_reverse = math.cos(math.radians(scenario.stuck.reverse_deg))
     heading = math.atan2(goal[1] - x[1], goal[0] - x[0])
+    vehicle = scenario.vehicle
+    goal_tolerance = delta if vehicle.goal_tolerance is None else vehicle.goal_tolerance
+    max_turn = math.radians(vehicle.max_turn_deg)
     rel_angles = lidar.relative_angles()
     trail, prev_f_tot, hyp = [], None, None
     for t in range(scenario.max_steps + 1):
-        if math.hypot(goal[0] - x[0], goal[1] - x[1]) <= delta:
+        if math.hypot(goal[0] - x[0], goal[1] - x[1]) <= goal_tolerance:
             break
         trail.append(x)
         angles = heading + rel_angles
@@ -214,17 +219,19 @@ def reference_episode(scenario) -> int:
         rep_norm = math.hypot(f_rep[0], f_rep[1])
         angle = angle_between(f_att, -f_rep) if rep_norm > 0.0 else float("nan")
         if hyp is not None and ((dbf.recheck_parallel and not angle <= 2.0 * tol)
-                                or float(np.dot(x - hyp["x_lm"], hyp["u"])) > delta):
+                                or (dbf.drop_when_passed
+                                    and float(np.dot(x - hyp["x_lm"], hyp["u"])) > delta)):
             hyp = None
         if hyp is None and rep_norm > 0.0 and angle <= tol and norm > 0.0:
-            hyp = _reference_hypothesis(grid, x, f_tot, points, goal, apf, lidar)
+            hyp = _reference_hypothesis(grid, x, f_tot, points, goal, apf, lidar,
+                                        dbf.resolution_for(lidar))
         if hyp is not None:
             hyp["ra"] |= sector_mask(hyp["aoi_x"], hyp["aoi_y"], x, heading, rho0, lidar.fov)
             a_t = occupied_ratio(ranges)
             l_t = float(np.count_nonzero(hyp["ra"])) / hyp["ra"].size
             hyp["log_bel"] = bayes_update(*hyp["log_bel"], a_t, l_t)
 
-        # ground truth, then eq. 2
+        # ground truth, then the vehicle's step (eq. 2 or the unicycle)
         if norm == 0.0:
             break
         if prev_f_tot is not None and float(np.dot(f_tot, prev_f_tot)) < (
@@ -232,10 +239,12 @@ def reference_episode(scenario) -> int:
             break
         if t >= window and math.hypot(*(x - trail[t - window])) < min_progress:
             break
-        nxt = x + delta * f_tot / norm
+        nx, ny, next_heading = vehicle_step(vehicle.model, float(x[0]), float(x[1]), heading,
+                                            float(f_tot[0]), float(f_tot[1]), delta, max_turn)
+        nxt = np.array((nx, ny))
         if not grid.contains(nxt) or grid.is_occupied(nxt):
             break
-        heading = math.atan2(f_tot[1], f_tot[0])
+        heading = next_heading
         x, prev_f_tot = nxt, f_tot
     return len(trail)
 

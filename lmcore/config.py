@@ -127,6 +127,10 @@ MAX_AREA_CELLS = 4_000_000
 #: The coarsest area raster cell, metres (the raster the project has always used).
 MAX_AREA_RESOLUTION = 0.1
 
+#: The finest area raster cell, metres: a sensor whose sector needs finer cells (a range
+#: under ~0.05 mm) is rejected, as its raster would be one of cells of no size.
+MIN_AREA_RESOLUTION = 1e-6
+
 
 def sector_resolution(rho0: float, fov: float) -> float:
     """The default area raster cell: the coarsest, at most 0.1 m, that measures one sensing
@@ -151,9 +155,10 @@ def sector_resolution(rho0: float, fov: float) -> float:
     float
         Cell size in metres.
     """
-    area = rho0 * rho0 * fov / 2.0
-    perimeter = rho0 * fov + (0.0 if fov >= 2.0 * math.pi else 2.0 * rho0)
-    return min(MAX_AREA_RESOLUTION, area / (16.0 * perimeter))
+    # area / (16 perimeter) with rho0 taken out of both (no underflow of rho0^2):
+    # (rho0^2 fov / 2) / (16 rho0 (fov + 2)) = rho0 fov / (32 (fov + 2)), rho0 / 32 for a circle
+    full = fov >= 2.0 * math.pi
+    return min(MAX_AREA_RESOLUTION, rho0 * (1.0 / 32.0 if full else fov / (32.0 * (fov + 2.0))))
 
 
 @dataclass(frozen=True)
@@ -210,6 +215,9 @@ class DbfParams:
         if self.area_resolution is not None and res > needed * (1.0 + 1e-9):
             return (f"{res:g} m cells cannot measure the sensing sector of {sensor} within "
                     f"1 % (at most {needed:.3g} m; leave area_resolution out for that value)")
+        if res < MIN_AREA_RESOLUTION:
+            return (f"{sensor} needs area cells of {res:.3g} m, finer than the "
+                    f"{MIN_AREA_RESOLUTION:g} m the area raster allows")
         cells = (2.0 * lidar.range / res) ** 2
         if cells > MAX_AREA_CELLS:
             return (f"{sensor} needs area cells of {res:.3g} m, {cells:,.0f} over one sector's "

@@ -154,6 +154,10 @@ def test_narrow_sectors_and_coarse_cells_are_rejected():
     assert problem is not None and f"{MAX_AREA_CELLS:,}" in problem
     coarse = DbfParams(area_resolution=0.1).area_problem(Lidar(fov_deg=60.0, range=1.0))
     assert coarse is not None and "within 1 %" in coarse
+    # a range of 5e-324 m (which the schema allows) needs cells of ~1e-325 m: rejected,
+    # where dividing by that cell once gave a ZeroDivisionError
+    tiny = DbfParams().area_problem(Lidar(range=5e-324))
+    assert tiny is not None and "finer than" in tiny
     predictor = DbfPredictor(DbfParams())
     ctx = WorldContext(grid=empty_grid(10.0, 10.0), goal=np.array([5.0, 9.0]), apf=ApfParams(),
                        lidar=Lidar(fov_deg=0.1))

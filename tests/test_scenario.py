@@ -981,8 +981,10 @@ def valid_scenario_dicts(draw) -> dict:
         "apf": {"xi": _floats(0.0, 100.0, True), "eta": _floats(0.0, 100.0), "step": _floats(0.0, 0.5, True)},
         # a field of view of at least 4 deg: the area raster resolves narrower ones only
         # with more than MAX_AREA_CELLS cells (test_narrow_sectors_are_rejected)
+        # a range of at least 1 cm: shorter ones with narrow sectors need area cells under
+        # MIN_AREA_RESOLUTION (1 um)
         "sensor": {"fov_deg": _floats(4.0, 360.0, True), "rays": st.integers(2, 720),
-                   "range": _floats(0.0, 20.0, True)},
+                   "range": _floats(0.01, 20.0)},
         "predictor": {"gamma": _floats(0.0, 1.0, True), "parallel_tol_deg": _floats(0.0, 180.0),
                       "recheck_parallel": st.booleans(), "area_resolution": _floats(0.5, 1.0),
                       "occlusion": st.booleans(), "drop_when_passed": st.booleans()},
