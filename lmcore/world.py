@@ -22,10 +22,13 @@ from dataclasses import dataclass, field
 import math
 from pathlib import Path
 from typing import Iterable
+import warnings
 
 import numpy as np
 from PIL import Image, UnidentifiedImageError
 import yaml
+
+from .limits import MAX_MAP_CELLS
 
 __all__ = [
     "Rectangle",
@@ -39,6 +42,13 @@ __all__ = [
     "empty_grid",
     "rasterize",
     "MapError",
+    "MapWarning",
+    "RosMapMeta",
+    "read_map_yaml",
+    "grey_and_alpha",
+    "occupancy_values",
+    "rotate_into_world",
+    "grid_from_values",
     "load_ros_map",
     "save_ros_map",
 ]
@@ -50,6 +60,7 @@ EDGE_TOL = 1e-9
 # Grey values written by save_ros_map: the ones ROS map_saver writes for occupied / free.
 PGM_OCCUPIED = 0
 PGM_FREE = 254
+PGM_UNKNOWN = 205
 
 
 # ----------------------------------------------------------------------------------------------
@@ -364,15 +375,24 @@ class OccupancyGrid:
         Cell size in metres per cell, ``> 0``.
     origin : tuple of float
         World ``(x, y)`` in metres of the lower-left corner of cell ``[0, 0]``.
+    unknown : ndarray of bool, shape (rows, cols), optional
+        ``True`` where the map does not know the cell (a ROS map's unknown pixels, or the
+        corners a rotated ROS map does not cover). Only plots and the scenario's
+        ``map.unknown`` policy read it: the ray caster, collisions and the simulator read
+        ``occupied`` alone, so an unknown cell is driven as free unless ``occupied`` also
+        marks it (:meth:`with_unknown_occupied`). ``None`` (the default) means every cell is
+        known.
 
     Notes
     -----
-    Two grids compare equal when their arrays, resolutions and origins are equal.
+    Two grids compare equal when their arrays, resolutions and origins are equal, and their
+    unknown masks are (``None`` equals an all-false mask).
     """
 
     occupied: np.ndarray
     resolution: float
     origin: tuple[float, float] = field(default=(0.0, 0.0))
+    unknown: np.ndarray | None = None
 
     def __post_init__(self):
         occupied = np.asarray(self.occupied)
@@ -396,6 +416,14 @@ class OccupancyGrid:
         if not (math.isfinite(self.resolution) and self.resolution > 0):
             raise ValueError(f"OccupancyGrid: resolution must be > 0 m/cell (got {self.resolution})")
         self.origin = _as_point(self.origin, "OccupancyGrid: origin")
+        if self.unknown is not None:
+            unknown = np.asarray(self.unknown)
+            if unknown.dtype != np.bool_ or unknown.shape != occupied.shape:
+                raise ValueError(
+                    f"OccupancyGrid: unknown must be a bool array of shape {occupied.shape} "
+                    f"(got dtype {unknown.dtype}, shape {unknown.shape})"
+                )
+            self.unknown = np.ascontiguousarray(unknown)
 
     # -- size ---------------------------------------------------------------------------------
 
@@ -501,18 +529,57 @@ class OccupancyGrid:
         ys = oy + (np.arange(rows) + 0.5) * self.resolution
         return np.meshgrid(xs, ys)
 
+    def is_unknown(self, xy):
+        """Whether each point lies in an unknown cell; points outside the map are not unknown.
+
+        Parameters
+        ----------
+        xy : array_like of float, shape (2,) or (..., 2)
+            World points in metres.
+
+        Returns
+        -------
+        bool or ndarray of bool, shape (...)
+        """
+        row, col, inside = self._locate(xy)
+        if np.ndim(inside) == 0:
+            return bool(inside) and self.unknown is not None and bool(self.unknown[row, col])
+        result = np.zeros(np.shape(inside), dtype=bool)
+        if self.unknown is not None:
+            result[inside] = self.unknown[row[inside], col[inside]]
+        return result
+
+    def with_unknown_occupied(self) -> OccupancyGrid:
+        """This grid with every unknown cell also occupied (``map.unknown: "occupied"``).
+
+        The unknown mask is kept, so a plot still draws those cells as unknown.
+        """
+        if self.unknown is None:
+            return self.copy()
+        return OccupancyGrid(self.occupied | self.unknown, self.resolution, self.origin,
+                             self.unknown.copy())
+
     def copy(self) -> OccupancyGrid:
-        """A grid with its own copy of ``occupied``."""
-        return OccupancyGrid(self.occupied.copy(), self.resolution, self.origin)
+        """A grid with its own copy of ``occupied`` (and of ``unknown``)."""
+        unknown = None if self.unknown is None else self.unknown.copy()
+        return OccupancyGrid(self.occupied.copy(), self.resolution, self.origin, unknown)
 
     def __eq__(self, other):
         if not isinstance(other, OccupancyGrid):
             return NotImplemented
+
+        def unknown_equal(a, b):
+            if a is None or b is None:
+                rest = b if a is None else a
+                return rest is None or not bool(rest.any())
+            return bool(np.array_equal(a, b))
+
         return (
             self.shape == other.shape
             and self.resolution == other.resolution
             and self.origin == other.origin
             and bool(np.array_equal(self.occupied, other.occupied))
+            and unknown_equal(self.unknown, other.unknown)
         )
 
     __hash__ = None  # mutable array inside: not hashable
@@ -651,7 +718,8 @@ def rasterize(grid: OccupancyGrid, obstacles: Iterable[Obstacle]) -> OccupancyGr
     Returns
     -------
     OccupancyGrid
-        A new grid with the same resolution and origin.
+        A new grid with the same resolution, origin and unknown mask (a cell both occupied
+        and unknown is drawn occupied).
 
     Notes
     -----
@@ -670,7 +738,8 @@ def rasterize(grid: OccupancyGrid, obstacles: Iterable[Obstacle]) -> OccupancyGr
         if isinstance(shape, Segment):
             points = _centre_line(shape.start, shape.end, grid.resolution)
         _mark_cells(occupied, *grid.cell_of(points))
-    return OccupancyGrid(occupied, grid.resolution, grid.origin)
+    unknown = None if grid.unknown is None else grid.unknown.copy()
+    return OccupancyGrid(occupied, grid.resolution, grid.origin, unknown)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -683,8 +752,58 @@ class MapError(ValueError):
     e.g. ``"office.yaml: resolution: must be > 0 (got 0)"``."""
 
 
+class MapWarning(UserWarning):
+    """Something about a map the user should know but that does not stop the run (an image
+    found beside the YAML instead of where it says, a start in unknown space). The command
+    line prints each as one line on stderr."""
+
+
 _REQUIRED_MAP_KEYS = ("image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh")
-_ACCEPTED_MODES = ("trinary", "scale")
+_MAP_MODES = ("trinary", "scale", "raw")
+
+# nav2's OccupancyGrid values (nav2_util/occ_grid_values.hpp) and the lethal threshold of its
+# costmap static layer (lethal_cost_threshold, default 100): a cell is occupied from 100 up.
+ROS_FREE = 0
+ROS_OCCUPIED = 100
+ROS_UNKNOWN = -1
+
+# ImageMagick's Rec. 709 luma weights: nav2 converts colour images with Magick::GrayscaleType.
+_LUMA = (0.212656, 0.715158, 0.072186)
+
+# A rotated map's bounding box may exceed a whole number of cells by this fraction of a cell
+# (floating point, or a yaw of 1e-9) without gaining a row or column.
+_ROTATION_TOL = 1e-3
+
+
+@dataclass(frozen=True)
+class RosMapMeta:
+    """The YAML half of a ROS map, read by nav2's rules (:func:`read_map_yaml`).
+
+    Attributes
+    ----------
+    image_path : pathlib.Path
+        The image file: ``image`` relative to the YAML's folder, or absolute as written
+        (or the file of that name beside the YAML when the absolute path does not exist).
+    resolution : float
+        Metres per cell, ``> 0``.
+    origin : tuple of float
+        ``(x, y, yaw)``: world position in metres of the lower-left corner of the image's
+        bottom-left pixel, and the map's rotation in radians (counter-clockwise).
+    negate : bool
+        White is occupied when true.
+    occupied_thresh, free_thresh : float
+        Thresholds on the occupancy probability, in [0, 1].
+    mode : str
+        ``"trinary"``, ``"scale"`` or ``"raw"`` (lowercased, as nav2 reads it).
+    """
+
+    image_path: Path
+    resolution: float
+    origin: tuple[float, float, float]
+    negate: bool
+    occupied_thresh: float
+    free_thresh: float
+    mode: str = "trinary"
 
 
 def _map_number(value, key: str, where: str) -> float:
@@ -694,64 +813,84 @@ def _map_number(value, key: str, where: str) -> float:
     return float(value)
 
 
-def _grey_values(image: Image.Image, where: str) -> np.ndarray:
-    """Grey value 0..255 of each pixel as float, shape (height, width), first row at the top.
-
-    Colour pixels average their R, G, B channels and ignore alpha, as ROS map_server does.
-    """
-    if image.mode == "1":
-        image = image.convert("L")
-    elif image.mode == "P":
-        image = image.convert("RGBA")
-    if image.mode in ("L", "LA"):
-        return np.asarray(image, dtype=float).reshape(image.height, image.width, -1)[..., 0]
-    if image.mode in ("RGB", "RGBA"):
-        return np.asarray(image, dtype=float)[..., :3].mean(axis=2)
-    raise MapError(f"{where}: image: unsupported image mode {image.mode!r} (need 8-bit grey or RGB)")
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
 
 
-def load_ros_map(yaml_path) -> OccupancyGrid:
-    """Load a ROS ``map_server`` map (a YAML file and the PGM or PNG image it names).
+def _read_map_text(path: Path, where: str) -> str:
+    """The YAML file's text, or a one-line MapError saying why it cannot be read."""
+    if path.is_dir():
+        raise MapError(f"{where}: is a folder, not a map YAML file")
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise MapError(f"{where}: cannot read map file: {exc.strerror or exc}") from None
+    if raw[:8] == b"\x89PNG\r\n\x1a\n" or raw[:2] in (b"P2", b"P5") or raw[:2] == b"BM":
+        raise MapError(f"{where}: this is the map's image; give its YAML file instead "
+                       "(try the .yaml beside it)")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise MapError(f"{where}: not a UTF-8 text file (bad byte at offset {exc.start}); a ROS "
+                       "map is the YAML file that names the image (try the YAML)") from None
+
+
+def _image_path(image_name: str, yaml_path: Path, where: str) -> Path:
+    """Where the image is: relative names against the YAML's folder (nav2's rule); an absolute
+    path that does not exist (ROS 1's map_saver writes them) is looked for beside the YAML."""
+    written = Path(image_name)
+    candidate = written if written.is_absolute() else yaml_path.parent / written
+    if candidate.is_file():
+        return candidate
+    if candidate.is_dir():
+        raise MapError(f"{where}: image: {candidate} is a folder, not an image file")
+    if written.is_absolute():
+        beside = yaml_path.parent / written.name
+        if beside.is_file():
+            warnings.warn(f"{where}: image: {written} does not exist; using {beside}, the file "
+                          "of that name beside the YAML", MapWarning, stacklevel=3)
+            return beside
+        raise MapError(f"{where}: image: file not found: {written} (also looked beside the "
+                       f"YAML for {beside}); fix the image: line of the YAML")
+    raise MapError(f"{where}: image: file not found: {candidate}")
+
+
+def read_map_yaml(yaml_path) -> RosMapMeta:
+    """Read and check a ROS map's YAML file by nav2_map_server's rules (``loadMapYaml``).
 
     Parameters
     ----------
     yaml_path : str or Path
-        The map's YAML file, with keys ``image`` (path relative to the YAML file),
-        ``resolution`` (m/cell, > 0), ``origin`` ``[x, y, yaw]`` (metres; yaw must be 0:
-        rotated maps are not supported), ``negate`` (0 or 1), ``occupied_thresh`` and
-        ``free_thresh`` (in [0, 1], ``free_thresh <= occupied_thresh``) and optionally
-        ``mode`` (``"trinary"``, the default, or ``"scale"``; both read the same here).
 
     Returns
     -------
-    OccupancyGrid
-        One cell per pixel, the image flipped so that its bottom row is grid row 0, and
-        ``origin`` the world position of the bottom-left pixel's lower-left corner.
+    RosMapMeta
 
     Raises
     ------
     MapError
-        Missing or unreadable file, missing key or bad value; the message names the file
-        and the key.
+        One line naming the file and the key: a missing or unreadable file, an image passed
+        instead of the YAML, text that is not UTF-8, a YAML syntax error (with its line and
+        column), a missing key, a bad value, an image that does not exist or is a folder.
 
     Notes
     -----
-    With ``v`` the grey value of a pixel (0..255; R, G, B averaged, alpha ignored) the
-    occupancy is ``p = (255 - v) / 255`` (``negate: 0``, black is occupied) or ``p = v / 255``
-    (``negate: 1``). A pixel is occupied if ``p > occupied_thresh`` and free if
-    ``p < free_thresh``; in between it is *unknown*, which this grid treats as **free**,
-    like the unobserved world outside the map (method.md section 1).
+    As nav2: ``mode`` is optional (default ``trinary``) and matched ignoring case
+    (``Trinary`` is trinary); ``negate`` is an integer or a boolean, any non-zero integer
+    meaning true; ``origin`` has three numbers and any yaw. Stricter than nav2, which
+    accepts them silently: the thresholds must lie in [0, 1] with
+    ``free_thresh <= occupied_thresh``.
     """
     path = Path(yaml_path)
     where = str(yaml_path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise MapError(f"{where}: cannot read map file: {exc.strerror or exc}") from None
+    text = _read_map_text(path, where)
     try:
         meta = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise MapError(f"{where}: invalid YAML: {exc}") from None
+        mark = getattr(exc, "problem_mark", None)
+        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or type(exc).__name__
+        raise MapError(f"{where}: invalid YAML{at}: {_one_line(problem)}") from None
     if not isinstance(meta, dict):
         raise MapError(f"{where}: expected a YAML mapping with keys {', '.join(_REQUIRED_MAP_KEYS)}")
     for key in _REQUIRED_MAP_KEYS:
@@ -766,12 +905,10 @@ def load_ros_map(yaml_path) -> OccupancyGrid:
     if not isinstance(origin, list) or len(origin) != 3:
         raise MapError(f"{where}: origin: expected [x, y, yaw] (got {origin!r})")
     ox, oy, yaw = (_map_number(v, "origin", where) for v in origin)
-    if yaw != 0.0:
-        raise MapError(f"{where}: origin: yaw must be 0, rotated maps are not supported (got {origin[2]!r})")
 
     negate = meta["negate"]
-    if negate not in (0, 1):  # also accepts true/false, which equal 1/0
-        raise MapError(f"{where}: negate: must be 0 or 1 (got {negate!r})")
+    if not isinstance(negate, (bool, int)):  # nav2 reads an int, else a bool
+        raise MapError(f"{where}: negate: must be an integer or true/false (got {negate!r})")
     occupied_thresh = _map_number(meta["occupied_thresh"], "occupied_thresh", where)
     free_thresh = _map_number(meta["free_thresh"], "free_thresh", where)
     for key, value in (("occupied_thresh", occupied_thresh), ("free_thresh", free_thresh)):
@@ -782,26 +919,277 @@ def load_ros_map(yaml_path) -> OccupancyGrid:
             f"{where}: free_thresh: must be <= occupied_thresh ({free_thresh} > {occupied_thresh})"
         )
     mode = meta.get("mode", "trinary")
-    if mode not in _ACCEPTED_MODES:
-        raise MapError(f"{where}: mode: must be one of {', '.join(_ACCEPTED_MODES)} (got {mode!r})")
+    if not isinstance(mode, str) or mode.lower() not in _MAP_MODES:
+        raise MapError(f"{where}: mode: must be one of {', '.join(_MAP_MODES)}, in any case "
+                       f"(got {mode!r})")
 
     image_name = meta["image"]
     if not isinstance(image_name, str) or not image_name:
         raise MapError(f"{where}: image: expected a file name (got {image_name!r})")
-    image_path = path.parent / image_name
-    if not image_path.is_file():
-        raise MapError(f"{where}: image: file not found: {image_path}")
-    try:
-        with Image.open(image_path) as image:
-            image.load()
-            grey = _grey_values(image, where)
-    except (OSError, UnidentifiedImageError) as exc:
-        raise MapError(f"{where}: image: cannot read {image_path}: {exc}") from None
+    return RosMapMeta(
+        image_path=_image_path(image_name, path, where),
+        resolution=resolution,
+        origin=(ox, oy, yaw),
+        negate=bool(negate),
+        occupied_thresh=occupied_thresh,
+        free_thresh=free_thresh,
+        mode=mode.lower(),
+    )
 
-    p = grey / 255.0 if negate else (255.0 - grey) / 255.0
-    occupied = p > occupied_thresh  # p < free_thresh is free; in between unknown, also free
+
+def grey_and_alpha(image: Image.Image, where: str = "image") -> tuple[np.ndarray, np.ndarray | None]:
+    """The 8-bit grey value and alpha of each pixel, as nav2 reads them through ImageMagick.
+
+    Parameters
+    ----------
+    image : PIL.Image.Image
+        A decoded image: bilevel, 8-bit grey, 16-bit grey, palette, RGB, with or without
+        alpha.
+    where : str
+        Name for error messages.
+
+    Returns
+    -------
+    grey : ndarray of uint8, shape (height, width)
+        First row at the top. Colour pixels take ImageMagick's Rec. 709 luma
+        ``y = 0.212656 R + 0.715158 G + 0.072186 B``, as 8 bits
+        ``floor(round(257 y) / 257)`` (ImageMagick 6.9 Q16 computes it on 16-bit values;
+        this formula matched ``convert -type Grayscale`` on 20,000 random colours);
+        16-bit grey ``v`` becomes ``floor(v / 257)`` the same way.
+    alpha : ndarray of uint8, shape (height, width), or None
+        The alpha channel (a palette's transparency included); None for an opaque mode.
+
+    Raises
+    ------
+    MapError
+        An image mode nav2 could not read as a map (CMYK, floating point, ...).
+    """
+    if image.mode == "1":
+        image = image.convert("L")
+    elif image.mode == "P":
+        image = image.convert("RGBA" if "transparency" in image.info else "RGB")
+    elif image.mode == "PA":
+        image = image.convert("RGBA")
+    if image.mode in ("I;16", "I;16B", "I;16L", "I"):
+        v = np.asarray(image).astype(np.int64)
+        grey = (np.clip(v, 0, 65535) // 257).astype(np.uint8)
+        return grey, None
+    if image.mode == "L":
+        return np.asarray(image, dtype=np.uint8), None
+    if image.mode == "LA":
+        pixels = np.asarray(image, dtype=np.uint8)
+        return np.ascontiguousarray(pixels[..., 0]), np.ascontiguousarray(pixels[..., 1])
+    if image.mode in ("RGB", "RGBA"):
+        pixels = np.asarray(image)
+        grey = np.empty(pixels.shape[:2], dtype=np.uint8)
+        for r0 in range(0, pixels.shape[0], 512):  # in bands: float64 for 512 rows at a time
+            band = pixels[r0:r0 + 512, :, :3].astype(np.float64)
+            y = band[..., 0] * _LUMA[0] + band[..., 1] * _LUMA[1] + band[..., 2] * _LUMA[2]
+            grey[r0:r0 + 512] = np.floor(np.rint(257.0 * y) / 257.0).astype(np.uint8)
+        alpha = np.ascontiguousarray(pixels[..., 3]) if image.mode == "RGBA" else None
+        return grey, alpha
+    raise MapError(f"{where}: image: unsupported image mode {image.mode!r} "
+                   "(need grey, 16-bit grey, palette or RGB, with or without alpha)")
+
+
+def occupancy_values(grey: np.ndarray, alpha: np.ndarray | None, meta: RosMapMeta) -> np.ndarray:
+    """nav2's OccupancyGrid values of an image (``loadMapFromFile``), first row at the top.
+
+    Parameters
+    ----------
+    grey : ndarray of uint8, shape (h, w)
+        Grey values 0..255 (:func:`grey_and_alpha`).
+    alpha : ndarray of uint8, shape (h, w), or None
+        Alpha 0..255, or None for an opaque image.
+    meta : RosMapMeta
+        ``mode``, ``negate`` and the thresholds are read.
+
+    Returns
+    -------
+    ndarray of int8, shape (h, w)
+        100 occupied, 0 free, -1 unknown, and in scale mode 1..99 in between.
+
+    Notes
+    -----
+    trinary and scale, in float32 as nav2 computes them: ``p = v / 255`` and, unless
+    ``negate``, ``p = 1 - p`` (black is occupied). ``p >= occupied_thresh`` is occupied (100);
+    ``p <= free_thresh`` is free (0), and wins when both hold; anything else is unknown
+    (-1), or in scale mode ``round(100 (p - free_thresh) / (occupied_thresh - free_thresh))``.
+    Then every pixel with alpha below 255 is unknown. raw: the grey value itself, ``v`` in
+    0..100 kept, anything else unknown; ``negate``, the thresholds and alpha play no part.
+    """
+    grey = np.asarray(grey, dtype=np.uint8)
+    if meta.mode == "raw":
+        return np.where(grey <= ROS_OCCUPIED, grey, ROS_UNKNOWN).astype(np.int8)
+    occ_t, free_t = np.float32(meta.occupied_thresh), np.float32(meta.free_thresh)
+    # 256 possible grey values: compute the value of each once, then look the pixels up.
+    p = np.arange(256, dtype=np.float32) / np.float32(255.0)
+    if not meta.negate:
+        p = np.float32(1.0) - p
+    table = np.full(256, ROS_UNKNOWN, dtype=np.int8)
+    if meta.mode == "scale":
+        between = (p > free_t) & (p < occ_t)
+        scaled = (p - free_t) / (occ_t - free_t) * np.float32(100.0)
+        table[between] = np.round(scaled[between]).astype(np.int8)  # Eigen rounds half away
+    table[p >= occ_t] = ROS_OCCUPIED
+    table[p <= free_t] = ROS_FREE
+    values = table[grey]
+    if alpha is not None:
+        values[np.asarray(alpha) < 255] = ROS_UNKNOWN
+    return values
+
+
+def _check_map_size(width: int, height: int, where: str, what: str) -> None:
+    cells = width * height
+    if cells > MAX_MAP_CELLS:
+        raise MapError(f"{where}: {what} is {width} x {height} = {cells:,} "
+                       f"cells, more than the {MAX_MAP_CELLS:,} lmcore loads (crop it or use a "
+                       "coarser map)")
+
+
+def _read_image(image_path: Path, where: str) -> tuple[np.ndarray, np.ndarray | None]:
+    """Grey and alpha of the image, its size checked against MAX_MAP_CELLS before decoding."""
+    try:
+        with warnings.catch_warnings():
+            # Pillow warns above 89 M pixels at open; the cap below is lower and has its own line.
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            with Image.open(image_path) as image:  # reads the header only
+                _check_map_size(image.width, image.height, where, f"image: {image_path.name}")
+                image.load()
+                return grey_and_alpha(image, where)
+    except Image.DecompressionBombError:
+        raise MapError(f"{where}: image: {image_path.name} has more than "
+                       f"{2 * Image.MAX_IMAGE_PIXELS:,} pixels, more than the "
+                       f"{MAX_MAP_CELLS:,} cells lmcore loads (crop it or use a coarser map)") from None
+    except (OSError, UnidentifiedImageError, ValueError) as exc:
+        if isinstance(exc, MapError):
+            raise
+        raise MapError(f"{where}: image: cannot read {image_path}: {_one_line(exc)}") from None
+
+
+def rotate_into_world(values: np.ndarray, resolution: float, origin) -> tuple[np.ndarray, tuple[float, float]]:
+    """Resample a rotated map onto the world-aligned grid that holds it.
+
+    Parameters
+    ----------
+    values : ndarray of int8, shape (rows, cols)
+        nav2 values with row 0 at the **bottom** (the map's own frame).
+    resolution : float
+        Metres per cell, of the map and of the result.
+    origin : tuple of float
+        ``(x, y, yaw)``: the world position of the map's lower-left corner and its rotation
+        in radians, counter-clockwise (nav2's ``origin``: the map frame is the world frame
+        rotated by ``yaw`` about that corner).
+
+    Returns
+    -------
+    values : ndarray of int8, shape (rows', cols')
+        The world-aligned grid covering the rotated map's bounding box, at the same
+        resolution, row 0 at the bottom. Each cell takes the value of the map cell under its
+        centre (nearest neighbour); cells whose centre falls outside the rotated map are
+        unknown (-1).
+    origin : tuple of float
+        World ``(x, y)`` of the result's lower-left corner (the bounding box's).
+
+    Notes
+    -----
+    A world point ``w`` lies in map cell ``floor(R(-yaw) (w - o) / res)``. A yaw that is a
+    multiple of 90 deg gives the map turned cell for cell; any other yaw loses detail finer
+    than a cell along the rotated edges.
+    """
+    ox, oy, yaw = (float(v) for v in origin)
+    rows, cols = values.shape
+    c, s = math.cos(yaw), math.sin(yaw)
+    w, h = cols * resolution, rows * resolution
+    corners_x = [ox, ox + c * w, ox - s * h, ox + c * w - s * h]
+    corners_y = [oy, oy + s * w, oy + c * h, oy + s * w + c * h]
+    x0, y0 = min(corners_x), min(corners_y)
+    new_cols = max(1, math.ceil((max(corners_x) - x0) / resolution - _ROTATION_TOL))
+    new_rows = max(1, math.ceil((max(corners_y) - y0) / resolution - _ROTATION_TOL))
+    _check_map_size(new_cols, new_rows, "origin", "the world-aligned grid holding the rotated map")
+    out = np.empty((new_rows, new_cols), dtype=np.int8)
+    dx = x0 - ox + (np.arange(new_cols) + 0.5) * resolution
+    band = max(1, 2_000_000 // new_cols)  # rows per band: a few float64 arrays of ~16 MB
+    for r0 in range(0, new_rows, band):
+        dy = y0 - oy + (np.arange(r0, min(new_rows, r0 + band)) + 0.5) * resolution
+        # R(-yaw) (w - o): the map frame's coordinates, then the cell by flooring.
+        col = np.floor((c * dx[np.newaxis, :] + s * dy[:, np.newaxis]) / resolution + EDGE_TOL)
+        row = np.floor((-s * dx[np.newaxis, :] + c * dy[:, np.newaxis]) / resolution + EDGE_TOL)
+        inside = (col >= 0) & (col < cols) & (row >= 0) & (row < rows)
+        chunk = np.full(col.shape, ROS_UNKNOWN, dtype=np.int8)
+        chunk[inside] = values[row[inside].astype(np.intp), col[inside].astype(np.intp)]
+        out[r0:r0 + len(dy)] = chunk
+    return out, (x0, y0)
+
+
+def grid_from_values(values: np.ndarray, resolution: float, origin) -> OccupancyGrid:
+    """The occupancy grid of nav2 values whose row 0 is the bottom of the map.
+
+    Parameters
+    ----------
+    values : ndarray of int8, shape (rows, cols)
+        100 occupied, 0 free, -1 unknown, 1..99 costs (scale and raw modes).
+    resolution : float
+        Metres per cell.
+    origin : tuple of float
+        ``(x, y, yaw)``; a non-zero yaw is resampled by :func:`rotate_into_world`.
+
+    Returns
+    -------
+    OccupancyGrid
+        ``occupied`` where the value is 100 or more and ``unknown`` where it is -1, as nav2's
+        costmap static layer reads a map with its defaults (``lethal_cost_threshold`` 100,
+        unknown tracked); costs 1..99 are free.
+    """
+    ox, oy, yaw = (float(v) for v in origin)
+    if yaw != 0.0:
+        values, (ox, oy) = rotate_into_world(values, resolution, (ox, oy, yaw))
+    return OccupancyGrid(values >= ROS_OCCUPIED, resolution, (ox, oy), values == ROS_UNKNOWN)
+
+
+def load_ros_map(yaml_path) -> OccupancyGrid:
+    """Load a ROS map (a YAML file and the image it names) as nav2_map_server does.
+
+    Parameters
+    ----------
+    yaml_path : str or Path
+        The map's YAML file (keys ``image``, ``resolution``, ``origin`` ``[x, y, yaw]``,
+        ``negate``, ``occupied_thresh``, ``free_thresh`` and optionally ``mode``; see
+        :func:`read_map_yaml`).
+
+    Returns
+    -------
+    OccupancyGrid
+        One cell per pixel, the image flipped so that its bottom row is grid row 0, the
+        origin the world position of the bottom-left pixel's lower-left corner, and the
+        ``unknown`` mask set. A map with a yaw is resampled onto the world-aligned grid
+        holding it (:func:`rotate_into_world`).
+
+    Raises
+    ------
+    MapError
+        One line naming the file: see :func:`read_map_yaml`; an unreadable image; an image
+        of more than ``lmcore.limits.MAX_MAP_CELLS`` pixels (read from its header, before
+        decoding).
+
+    Notes
+    -----
+    The rules of nav2_map_server's ``map_io`` (ROS 2, 2025 on), where ROS 1's map_server
+    and older nav2 differ:
+
+    - colour is ImageMagick's luma, not the mean of the channels (:func:`grey_and_alpha`);
+    - every pixel with alpha below 255 is unknown, in trinary and scale modes alike (ROS 1
+      averages alpha into the grey value in trinary mode);
+    - thresholds compare with ``>=`` and ``<=`` (ROS 1: ``>`` and ``<``), in float32, so
+      ``occupied_thresh: 1.0`` still makes black occupied;
+    - ``mode`` ignores case and ``raw`` exists; 16-bit grey images are read
+      (:func:`occupancy_values`).
+    """
+    meta = read_map_yaml(yaml_path)
+    grey, alpha = _read_image(meta.image_path, str(yaml_path))
+    values = occupancy_values(grey, alpha, meta)
     # Image row 0 is the top of the map; grid row 0 is the bottom.
-    return OccupancyGrid(np.flipud(occupied).copy(), resolution, (ox, oy))
+    return grid_from_values(np.flipud(values), meta.resolution, meta.origin)
 
 
 def save_ros_map(grid: OccupancyGrid, yaml_path, image: str | None = None) -> Path:
@@ -823,7 +1211,7 @@ def save_ros_map(grid: OccupancyGrid, yaml_path, image: str | None = None) -> Pa
 
     Notes
     -----
-    Occupied cells are written black (0) and free ones 254, with ``negate: 0``,
+    Occupied cells are written black (0), unknown ones 205 and free ones 254, with ``negate: 0``,
     ``occupied_thresh: 0.65``, ``free_thresh: 0.196`` and ``origin: [ox, oy, 0.0]``, as
     ROS ``map_saver`` does.
     """
@@ -835,7 +1223,10 @@ def save_ros_map(grid: OccupancyGrid, yaml_path, image: str | None = None) -> Pa
     image_path.parent.mkdir(parents=True, exist_ok=True)
 
     # Grid row 0 is the bottom; the image's first row is the top.
-    pixels = np.where(np.flipud(grid.occupied), PGM_OCCUPIED, PGM_FREE).astype(np.uint8)
+    pixels = np.where(grid.occupied, PGM_OCCUPIED, PGM_FREE).astype(np.uint8)
+    if grid.unknown is not None:
+        pixels[grid.unknown & ~grid.occupied] = PGM_UNKNOWN
+    pixels = np.flipud(pixels)
     Image.fromarray(pixels).save(image_path, format="PPM")  # mode "L" -> binary P5 PGM
 
     meta = {

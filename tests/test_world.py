@@ -387,13 +387,17 @@ def test_load_lower_threshold(tmp_path):
     assert np.argwhere(grid.occupied).tolist() == [[0, 3], [1, 1], [2, 0], [2, 3]]
 
 
-def test_value_exactly_at_threshold_is_unknown_hence_free(tmp_path):
-    # occupied_thresh 0.6: v = 102 gives p = 153/255 = 0.6, not > 0.6, so unknown -> free.
-    # v = 100 (p = 0.608 > 0.6) is occupied.
+def test_value_exactly_at_threshold_is_occupied_as_in_nav2(tmp_path):
+    # nav2 compares p >= occupied_thresh in float32: v = 102 gives p = 1 - 102/255 = 0.6, which
+    # float32 rounds to float32(0.6) exactly, so it is occupied (ROS 1's p > 0.6 made it unknown).
+    # v = 100 (p = 0.608 > 0.6) is occupied too.
     grid = load_ros_map(_write_map(tmp_path, occupied_thresh=0.6))
-    assert not grid.occupied[1, 1] and grid.occupied[2, 3]
-    # Between the thresholds (v = 200, p = 0.216 in [0.196, 0.65]) is unknown -> free as well.
-    assert not load_ros_map(_write_map(tmp_path)).occupied[1, 2]
+    assert grid.occupied[1, 1] and grid.occupied[2, 3]
+    # Between the thresholds (0.196, 0.65) is unknown, driven as free: v = 200 (p = 0.216),
+    # v = 102 (p = 0.6) and v = 100 (p = 0.608), at grid [1, 2], [1, 1] and [2, 3].
+    grid = load_ros_map(_write_map(tmp_path))
+    assert not grid.occupied[1, 2]
+    assert np.argwhere(grid.unknown).tolist() == [[1, 1], [1, 2], [2, 3]]
 
 
 def test_load_negate(tmp_path):
@@ -421,15 +425,17 @@ def test_load_ascii_pgm_and_mode_scale(tmp_path):
 def test_load_png_grey_rgb_rgba(tmp_path):
     grid = load_ros_map(_write_map(tmp_path, image_name="map.png"))
     assert np.argwhere(grid.occupied).tolist() == [[0, 3], [2, 0]]
-    # RGB: channels are averaged, (0 + 0 + 90) / 3 = 30 -> p = 0.88 occupied;
-    # (255 + 255 + 0) / 3 = 170 -> p = 0.333 unknown -> free.
+    # RGB: ImageMagick's luma y = 0.212656 R + 0.715158 G + 0.072186 B, 8 bits floor(round(257 y)/257):
+    # (0, 0, 90): y = 6.497 -> 6, p = 249/255 = 0.976 occupied;
+    # (255, 255, 0): y = 236.59 -> 236, p = 19/255 = 0.075 <= 0.196 free.
     rgb = np.array([[[0, 0, 90], [255, 255, 0]]], dtype=np.uint8)
     grid = load_ros_map(_write_map(tmp_path, image_name="rgb.png", pixels=rgb))
-    assert grid.occupied.tolist() == [[True, False]]
-    # RGBA: alpha is ignored, even a fully transparent black pixel is occupied.
+    assert grid.occupied.tolist() == [[True, False]] and not grid.unknown.any()
+    # RGBA: alpha below 255 is unknown (nav2), so a transparent black pixel is not occupied.
     rgba = np.array([[[0, 0, 0, 0], [255, 255, 255, 255]]], dtype=np.uint8)
     grid = load_ros_map(_write_map(tmp_path, image_name="rgba.png", pixels=rgba))
-    assert grid.occupied.tolist() == [[True, False]]
+    assert grid.occupied.tolist() == [[False, False]]
+    assert grid.unknown.tolist() == [[True, False]]
 
 
 @pytest.mark.parametrize(
@@ -439,12 +445,12 @@ def test_load_png_grey_rgb_rgba(tmp_path):
         ({}, ("negate",), "map.yaml: negate: missing"),
         ({"resolution": 0}, (), r"map.yaml: resolution: must be > 0 \(got 0\)"),
         ({"resolution": "fine"}, (), "map.yaml: resolution: must be a finite number"),
-        ({"origin": [0.0, 0.0, 0.5]}, (), "map.yaml: origin: yaw must be 0"),
+        ({"origin": [0.0, 0.0, "up"]}, (), "map.yaml: origin: must be a finite number"),
         ({"origin": [0.0, 0.0]}, (), r"map.yaml: origin: expected \[x, y, yaw\]"),
-        ({"negate": 2}, (), "map.yaml: negate: must be 0 or 1"),
+        ({"negate": 0.5}, (), "map.yaml: negate: must be an integer or true/false"),
         ({"occupied_thresh": 1.5}, (), r"map.yaml: occupied_thresh: must be in \[0, 1\]"),
         ({"free_thresh": 0.7}, (), "map.yaml: free_thresh: must be <= occupied_thresh"),
-        ({"mode": "raw"}, (), "map.yaml: mode: must be one of trinary, scale"),
+        ({"mode": "binary"}, (), "map.yaml: mode: must be one of trinary, scale, raw"),
         ({"image": "missing.pgm"}, (), "map.yaml: image: file not found: .*missing.pgm"),
     ],
 )
