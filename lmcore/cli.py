@@ -36,12 +36,17 @@ def _parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     run = sub.add_parser("run", help="run one scenario with every predictor observing")
-    run.add_argument("scenario", metavar="SCENARIO.json")
+    run.add_argument("scenario", metavar="SCENARIO.json", nargs="?", default=None,
+                     help="the scenario file (or give --map, --start and --goal instead)")
+    _add_map_options(run)
     run.add_argument("--gamma", type=_gamma, default=None,
                      help="alarm threshold of the Bayesian predictor, in (0, 1]")
     run.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     run.add_argument("--plot", metavar="OUT.png", default=None,
                      help="write the trajectory and belief figure to this PNG file")
+    run.add_argument("--extent", metavar="XMIN,XMAX,YMIN,YMAX", type=_extent, default=None,
+                     help="the map region the figure shows, in metres (default: the "
+                          "trajectory, start, goal and the predictor's areas)")
 
     rep = sub.add_parser("reproduce", help="the paper's Table 1 from the bundled scenarios")
     rep.add_argument("--out", metavar="DIR", default="results",
@@ -73,16 +78,38 @@ def _save_png(fig, path: Path) -> None:
 
 def cmd_run(args) -> int:
     """``lmcore run``: one episode, a summary or the contract's JSON."""
-    from .experiment import run_scenario
+    import warnings
 
-    scenario = _load(args.scenario)
+    from .world import MapWarning
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", MapWarning)
+        try:
+            return _run(args)
+        finally:
+            for w in caught:  # a map's warnings, one line each (others as Python shows them)
+                if issubclass(w.category, MapWarning):
+                    print(f"lmcore run: warning: {w.message}", file=sys.stderr)
+                else:
+                    warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+
+
+def _run(args) -> int:
+    from .experiment import run_scenario
+    from .gains import moving_away_warning
+
     if args.plot is not None and not args.plot.lower().endswith(".png"):
         raise UsageError(f"--plot: the figure is written as PNG, name it *.png (got {args.plot})")
+    scenario = _scenario_of(args)
     episode = run_scenario(scenario, gamma=args.gamma)
+    warning = moving_away_warning(scenario, episode)
+    if warning is not None:
+        print(f"lmcore run: warning: {warning}", file=sys.stderr)
     if args.plot is not None:
         from .plotting import episode_figure
 
-        _save_png(episode_figure(scenario, episode, title=scenario.name), Path(args.plot))
+        fig = episode_figure(scenario, episode, title=scenario.name, extent=args.extent)
+        _save_png(fig, Path(args.plot))
     if args.json:
         print(json.dumps(episode.to_json(scenario.name)))
         return 0
@@ -98,6 +125,124 @@ def cmd_run(args) -> int:
     if args.plot is not None:
         print(f"figure written to {args.plot}")
     return 0
+
+
+def _point_option(text: str) -> list[float]:
+    """``X,Y`` in metres, for ``--start`` and ``--goal``."""
+    parts = text.split(",")
+    try:
+        point = [float(p) for p in parts]
+    except ValueError:
+        point = []
+    if len(point) != 2 or not all(math.isfinite(v) for v in point):
+        raise argparse.ArgumentTypeError(f"expected X,Y in metres, e.g. 1.5,2 (got {text!r})")
+    return point
+
+
+def _extent(text: str) -> tuple[float, float, float, float]:
+    """``XMIN,XMAX,YMIN,YMAX`` in metres, for ``--extent``."""
+    try:
+        box = tuple(float(p) for p in text.split(","))
+    except ValueError:
+        box = ()
+    if len(box) != 4 or not all(math.isfinite(v) for v in box) or not (
+            box[0] < box[1] and box[2] < box[3]):
+        raise argparse.ArgumentTypeError(
+            f"expected XMIN,XMAX,YMIN,YMAX in metres with XMIN < XMAX and YMIN < YMAX (got {text!r})")
+    return box  # type: ignore[return-value]
+
+
+def _setting(text: str) -> tuple[list[str], object]:
+    """``key.path=value`` for ``--set``: the value as JSON when it parses, else a string."""
+    key, sep, raw = text.partition("=")
+    path = key.strip().split(".")
+    if not sep or not all(path):
+        raise argparse.ArgumentTypeError(
+            f"expected key.path=value, e.g. apf.eta=0.1 or map.unknown=occupied (got {text!r})")
+    try:
+        value = json.loads(raw)
+    except ValueError:
+        value = raw
+    return path, value
+
+
+def _add_map_options(run) -> None:
+    """The options of ``lmcore run`` that build or change a scenario on the command line."""
+    run.add_argument("--map", metavar="MAP.yaml", default=None,
+                     help="a ROS map (map_server YAML) to run on instead of a scenario file")
+    run.add_argument("--start", metavar="X,Y", type=_point_option, default=None,
+                     help="start position in metres (needed with --map)")
+    run.add_argument("--goal", metavar="X,Y", type=_point_option, default=None,
+                     help="goal position in metres (needed with --map)")
+    run.add_argument("--set", metavar="KEY.PATH=VALUE", type=_setting, action="append",
+                     default=[], dest="settings",
+                     help="set any scenario field, e.g. --set apf.eta=0.1 --set sensor.range=3 "
+                          "--set map.unknown=occupied (repeatable; the value is JSON or a string)")
+    run.add_argument("--save-scenario", metavar="OUT.json", default=None,
+                     help="write the scenario that runs (every field explicit) to this file")
+
+
+def _scenario_data(path: str) -> dict:
+    """The JSON object of a scenario file, or the loader's one-line error."""
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, ValueError, RecursionError):
+        data = None
+    if not isinstance(data, dict):
+        _load(path)  # raises the loader's own message
+        raise UsageError(f"{path}: expected a JSON object")
+    return data
+
+
+def _scenario_of(args):
+    """The scenario to run: a file, or ``--map`` with ``--start`` and ``--goal``, then ``--set``."""
+    from .scenario import ScenarioError, save_scenario, scenario_from_dict
+
+    if args.scenario is not None and args.scenario.lower().endswith((".yaml", ".yml")):
+        raise UsageError(f"{args.scenario}: this is a ROS map, not a scenario: run it with "
+                         f"lmcore run --map {args.scenario} --start X,Y --goal X,Y")
+    if args.scenario is not None and args.map is not None:
+        raise UsageError("give a scenario file or --map, not both (change a scenario's map "
+                         "with --set map.ros_map=PATH)")
+    if args.scenario is None and args.map is None:
+        raise UsageError("give a scenario file, or --map MAP.yaml --start X,Y --goal X,Y")
+    if args.map is not None:
+        missing = [o for o, v in (("--start", args.start), ("--goal", args.goal)) if v is None]
+        if missing:
+            raise UsageError(f"--map needs {' and '.join(missing)} (X,Y in metres)")
+        data: dict = {"version": 1, "name": Path(args.map).stem, "map": {"ros_map": args.map}}
+        source, base_dir = args.map, Path.cwd()
+    elif not (args.settings or args.start or args.goal or args.save_scenario):
+        return _load(args.scenario)  # exactly as contracts.md: the file as it is
+    else:
+        data = _scenario_data(args.scenario)
+        source, base_dir = args.scenario, Path(args.scenario).parent
+    for key, point in (("start", args.start), ("goal", args.goal)):
+        if point is not None:
+            data[key] = point
+    for path, value in args.settings:
+        target = data
+        for key in path[:-1]:
+            if not isinstance(target.get(key, {}), dict):
+                raise UsageError(f"--set {'.'.join(path)}: {key} is not a section")
+            target = target.setdefault(key, {})
+        target[path[-1]] = value
+    eta_rule = "ros_map" in data.get("map", {}) and "eta" not in data.get("apf", {})
+    try:
+        scenario = scenario_from_dict(data, source=source, base_dir=base_dir)
+    except ScenarioError as err:
+        raise UsageError(str(err)) from None
+    if eta_rule:
+        print(f"lmcore run: apf.eta = {scenario.apf.eta:.3g} from the map's rule (lmcore.gains; "
+              "set it with --set apf.eta=...)", file=sys.stderr)
+    if args.save_scenario is not None:
+        try:
+            save_scenario(scenario, args.save_scenario)
+        except OSError as err:
+            raise UsageError(f"{args.save_scenario}: cannot write the scenario "
+                             f"({err.strerror or err})") from None
+        print(f"scenario written to {args.save_scenario}", file=sys.stderr)
+    return scenario
 
 
 def cmd_reproduce(args) -> int:

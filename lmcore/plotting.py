@@ -14,7 +14,9 @@ from matplotlib.figure import Figure
 __all__ = [
     "COLORS",
     "new_figure",
+    "grid_image",
     "draw_grid",
+    "episode_view",
     "draw_start_goal",
     "draw_trajectory",
     "draw_scan",
@@ -71,25 +73,86 @@ def new_figure(width: float = 10.0, height: float = 5.0, ncols: int = 1, **subpl
     return fig, list(axes)
 
 
-def draw_grid(ax, grid, **kwargs):
-    """Occupied cells in black over the map extent (``aspect='equal'``).
+#: The most image pixels :func:`draw_grid` makes along either axis; a larger region is
+#: downsampled by a whole factor (a figure is about 1,300 pixels wide at 110 dpi).
+MAX_GRID_PIXELS = 1600
+
+# RGBA of the three cell kinds of draw_grid's image: free is transparent (the areas and rays
+# below show through), unknown a light grey, occupied near-black.
+_GRID_RGBA = np.array([(0, 0, 0, 0), (150, 150, 150, 110), (34, 34, 34, 255)], dtype=np.uint8)
+
+
+def grid_image(grid, bounds=None, max_pixels: int = MAX_GRID_PIXELS):
+    """The uint8 RGBA image of the part of ``grid`` within ``bounds``, downsampled to fit.
+
+    Parameters
+    ----------
+    grid : OccupancyGrid
+    bounds : tuple of float, optional
+        ``(xmin, xmax, ymin, ymax)`` in metres; default the whole map. Clipped to the map.
+    max_pixels : int
+        Most pixels along either axis; a region of more cells is downsampled by the whole
+        factor ``k = ceil(cells / max_pixels)``, each pixel covering ``k x k`` cells and
+        taking the strongest kind among them (occupied over unknown over free, so a wall
+        one cell thick stays visible).
+
+    Returns
+    -------
+    rgba : ndarray of uint8, shape (ny, nx, 4)
+        Row 0 at the bottom (``imshow(..., origin="lower")``); free cells transparent,
+        unknown grey, occupied near-black. Memory is 4 bytes a pixel plus one byte a cell
+        of the region, never the whole map's when ``bounds`` is smaller.
+    extent : tuple of float
+        ``(xmin, xmax, ymin, ymax)`` in metres that the image covers (whole cells).
+    """
+    rows, cols = grid.shape
+    res, (ox, oy) = grid.resolution, grid.origin
+    c0, c1, r0, r1 = 0, cols, 0, rows
+    if bounds is not None:
+        xmin, xmax, ymin, ymax = bounds
+        c0 = min(max(0, int(np.floor((xmin - ox) / res))), cols - 1)
+        c1 = max(min(cols, int(np.ceil((xmax - ox) / res))), c0 + 1)
+        r0 = min(max(0, int(np.floor((ymin - oy) / res))), rows - 1)
+        r1 = max(min(rows, int(np.ceil((ymax - oy) / res))), r0 + 1)
+    k = max(1, -(-max(r1 - r0, c1 - c0) // int(max_pixels)))
+    # one byte a cell: 0 free, 1 unknown, 2 occupied
+    kind = grid.occupied[r0:r1, c0:c1].view(np.uint8) * np.uint8(2)
+    if grid.unknown is not None:
+        np.maximum(kind, grid.unknown[r0:r1, c0:c1].view(np.uint8), out=kind)
+    if k > 1:
+        ny, nx = -(-(r1 - r0) // k), -(-(c1 - c0) // k)
+        padded = np.zeros((ny * k, nx * k), dtype=np.uint8)
+        padded[: r1 - r0, : c1 - c0] = kind
+        kind = padded.reshape(ny, k, nx, k).max(axis=(1, 3))
+        r1, c1 = min(rows, r0 + ny * k), min(cols, c0 + nx * k)
+        extent = (ox + c0 * res, ox + (c0 + nx * k) * res, oy + r0 * res, oy + (r0 + ny * k) * res)
+    else:
+        extent = (ox + c0 * res, ox + c1 * res, oy + r0 * res, oy + r1 * res)
+    return _GRID_RGBA[kind], extent
+
+
+def draw_grid(ax, grid, bounds=None, max_pixels: int = MAX_GRID_PIXELS, **kwargs):
+    """Occupied cells in near-black and unknown ones grey (``aspect='equal'``).
 
     Parameters
     ----------
     ax : matplotlib.axes.Axes
     grid : OccupancyGrid
+    bounds : tuple of float, optional
+        ``(xmin, xmax, ymin, ymax)`` in metres: draw only this region and set the axes'
+        limits to it (default: the whole map).
+    max_pixels : int
+        Downsampling bound of :func:`grid_image`.
 
     Returns
     -------
     matplotlib.image.AxesImage
     """
-    xmin, xmax, ymin, ymax = grid.extent
-    rgba = np.zeros(grid.occupied.shape + (4,))
-    rgba[grid.occupied] = (0.13, 0.13, 0.13, 1.0)
+    rgba, extent = grid_image(grid, bounds, max_pixels)
     # above the area shading and the rays, below the hit points
     kwargs.setdefault("zorder", 2.5)
-    img = ax.imshow(rgba, origin="lower", extent=(xmin, xmax, ymin, ymax),
-                    interpolation="nearest", **kwargs)
+    img = ax.imshow(rgba, origin="lower", extent=extent, interpolation="nearest", **kwargs)
+    xmin, xmax, ymin, ymax = grid.extent if bounds is None else bounds
     ax.set_xlim(xmin, xmax)
     ax.set_ylim(ymin, ymax)
     ax.set_aspect("equal")
@@ -323,7 +386,44 @@ def draw_belief(ax, dbf_records, gamma: float, stuck_step: int | None = None,
     return artists
 
 
-def episode_figure(scenario, episode, title: str | None = None, zoom: float | None = 12.0):
+def episode_view(scenario, episode, hypothesis=None, scan_at=None, margin: float = 1.0):
+    """The region an episode figure shows: what happened, not the whole map.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    episode : Episode
+    hypothesis : Hypothesis, optional
+        Its area raster is included (the predictor's AOI, RA and UA).
+    scan_at : array_like, shape (2,), optional
+        A position whose scan is drawn: the disc of radius ``rho0`` round it is included.
+    margin : float
+        Metres added on every side, plus 5 % of the larger span.
+
+    Returns
+    -------
+    tuple of float
+        ``(xmin, xmax, ymin, ymax)`` in metres: the bounding box of the trajectory, start,
+        goal and the above, with the margin, clipped to the map where the map is larger.
+    """
+    points = [episode.positions(), np.asarray(scenario.start)[None], np.asarray(scenario.goal)[None]]
+    if hypothesis is not None:
+        x0, x1, y0, y1 = hypothesis.raster.extent
+        points.append(np.array([[x0, y0], [x1, y1]]))
+    if scan_at is not None:
+        r = scenario.lidar.range
+        points.append(np.asarray(scan_at, dtype=float) + np.array([[-r, -r], [r, r]]))
+    xy = np.concatenate([np.asarray(p, dtype=float).reshape(-1, 2) for p in points])
+    (xmin, ymin), (xmax, ymax) = xy.min(axis=0), xy.max(axis=0)
+    pad = margin + 0.05 * max(xmax - xmin, ymax - ymin)
+    gx0, gx1, gy0, gy1 = scenario.grid.extent
+    # clipped to the map, but never so far that a drawn point falls outside the view
+    return (max(xmin - pad, min(gx0, xmin)), min(xmax + pad, max(gx1, xmax)),
+            max(ymin - pad, min(gy0, ymin)), min(ymax + pad, max(gy1, ymax)))
+
+
+def episode_figure(scenario, episode, title: str | None = None, zoom: float | None = None,
+                   extent=None):
     """The two figures of ``lmcore reproduce`` side by side for one episode.
 
     Left: the map, trajectory, the scan and forces at the DBF's alarm step (or the last
@@ -335,14 +435,20 @@ def episode_figure(scenario, episode, title: str | None = None, zoom: float | No
     episode : Episode
     title : str, optional
     zoom : float, optional
-        Half-width in metres of the view around the hypothesis (``None``: the whole map).
+        Half-width in metres of a view centred on the hypothesis.
+    extent : tuple of float, optional
+        ``(xmin, xmax, ymin, ymax)`` in metres: the view (``scenario.grid.extent`` for the
+        whole map). Default: :func:`episode_view`, the trajectory, start, goal, the scan
+        and the predictor's areas. Only the cells in view are drawn, downsampled where a
+        pixel covers several (:func:`grid_image`), so a large map costs what its visible
+        part costs.
 
     Returns
     -------
     matplotlib.figure.Figure
+        The legend sits outside the map axes, to their right.
     """
     fig, (ax_map, ax_bel) = new_figure(12.0, 5.5, ncols=2)
-    draw_grid(ax_map, scenario.grid)
     dbf = episode.predictors.get("dbf")
     alarm = dbf.alarm if dbf is not None else None
     show_t = alarm.step if alarm is not None else episode.records[-1].t
@@ -355,6 +461,12 @@ def episode_figure(scenario, episode, title: str | None = None, zoom: float | No
         if hyp is not None:
             draw_areas(ax_map, hyp, rec.ra if rec.ra is not None and rec.t0 == hyp.t0 else None)
             draw_hypothesis(ax_map, hyp)
+    if extent is None and zoom is not None and hyp is not None:
+        cx, cy = (hyp.x_t0 + hyp.x_lm) / 2
+        extent = (cx - zoom, cx + zoom, cy - zoom * 0.8, cy + zoom * 0.8)
+    if extent is None:
+        extent = episode_view(scenario, episode, hyp, record.position)
+    draw_grid(ax_map, scenario.grid, bounds=extent)
     draw_scan(ax_map, record, scenario.lidar.range, every=3)
     path = episode.positions()
     draw_trajectory(ax_map, path[: show_t + 1])
@@ -367,14 +479,12 @@ def episode_figure(scenario, episode, title: str | None = None, zoom: float | No
                     zorder=8, label=f"stuck (step {episode.stuck_step})")
     draw_start_goal(ax_map, scenario.start, scenario.goal)
     draw_forces(ax_map, record, length=min(2.0, scenario.lidar.range / 2))
-    if zoom is not None and hyp is not None:
-        cx, cy = (hyp.x_t0 + hyp.x_lm) / 2
-        ax_map.set_xlim(cx - zoom, cx + zoom)
-        ax_map.set_ylim(cy - zoom * 0.8, cy + zoom * 0.8)
+    ax_map.set_xlim(extent[0], extent[1])  # the arrows and areas must not widen the view
+    ax_map.set_ylim(extent[2], extent[3])
     ax_map.set_title(f"step {show_t}" + (" (the alarm)" if alarm is not None else "")
                      + ": forces (green att, red rep, black tot), RA cyan, UA olive",
                      fontsize=9)
-    ax_map.legend(loc="lower left", fontsize=7)
+    ax_map.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=7)
     if dbf is not None:
         draw_belief(ax_bel, dbf.records, dbf.params.gamma, episode.stuck_step,
                     alarm.step if alarm else None)

@@ -36,6 +36,7 @@ import os
 from pathlib import Path
 import re
 import sys
+import warnings
 from typing import Any, Callable, Mapping
 
 import numpy as np
@@ -49,7 +50,9 @@ from lmcore.config import (
     Method2Params,
     StuckParams,
 )
+from lmcore.gains import eta_for_map
 from lmcore.world import (
+    MapWarning,
     EDGE_TOL,
     MapError,
     OccupancyGrid,
@@ -173,6 +176,11 @@ class Scenario:
         The file the scenario was loaded from (None when built from a dictionary).
     ros_map_path : pathlib.Path or None
         Absolute path of the ROS map YAML that ``ros_map`` resolved to, or None.
+    unknown : str
+        ``map.unknown``: ``"free"`` (default) drives a ROS map's unknown cells as free;
+        ``"occupied"`` makes them occupied in ``grid`` (rays stop there, the robot collides,
+        start and goal may not lie there). ``base_grid`` keeps the map as loaded, its
+        ``unknown`` mask included.
 
     Notes
     -----
@@ -198,6 +206,7 @@ class Scenario:
     max_steps: int = DEFAULT_MAX_STEPS
     path: Path | None = None
     ros_map_path: Path | None = None
+    unknown: str = "free"
 
     def with_changes(self, **changes: Any) -> "Scenario":
         """A copy with some fields replaced, re-validated like a loaded file.
@@ -228,7 +237,7 @@ class Scenario:
             raise TypeError("grid is computed from base_grid and obstacles: change those instead")
         new = replace(self, **changes)
         reload_ros_map = "ros_map" in changes and "base_grid" not in changes
-        regrid = bool({"obstacles", "base_grid", "ros_map"} & changes.keys())
+        regrid = bool({"obstacles", "base_grid", "ros_map", "unknown"} & changes.keys())
         data = scenario_to_dict(new)
         base_dir = new.path.parent if new.path is not None else None
         return _build(
@@ -522,7 +531,7 @@ def scenario_to_dict(scenario: Scenario) -> dict:
     s = scenario
     obstacles = [_floatify(_plain(obstacle_to_dict(o))) for o in s.obstacles]
     if s.ros_map is not None:
-        map_d: dict = {"ros_map": s.ros_map, "obstacles": obstacles}
+        map_d: dict = {"ros_map": s.ros_map, "unknown": s.unknown, "obstacles": obstacles}
     else:
         base = s.base_grid
         if bool(np.any(base.occupied)) or tuple(map(float, base.origin)) != (0.0, 0.0):
@@ -538,6 +547,8 @@ def scenario_to_dict(scenario: Scenario) -> dict:
             "resolution": res,
             "obstacles": obstacles,
         }
+        if s.unknown != "free":
+            map_d["unknown"] = s.unknown
     out: dict = {
         "version": SCENARIO_VERSION,
         "name": s.name,
@@ -657,9 +668,10 @@ def _build(
             )
         )
 
+    unknown = map_d.get("unknown", "free")
     if base_grid is not None:
         if grid is None or len(sound) < len(obstacles):
-            checked_grid = rasterize(base_grid, [o for _i, o in sound])
+            checked_grid = rasterize(_driven_map(base_grid, unknown), [o for _i, o in sound])
         else:
             checked_grid = grid
         problems.extend(_map_problems(base_grid, checked_grid, sound, start, goal))
@@ -670,6 +682,11 @@ def _build(
         raise ScenarioError(_format(source, problems))
 
     params = {attr: cls(**_params(data, keys)) for keys, attr, cls, _ in _SECTIONS}
+    if ros_map is not None and "eta" not in _section(data, ("apf",)):
+        # a ROS map without apf.eta: the rule of lmcore.gains, not method.md's 10 (outdoor scale)
+        eta, _clearance = eta_for_map(grid, start, params["lidar"], params["apf"].xi)
+        params["apf"] = replace(params["apf"], eta=eta)
+    _warn_unknown(source, base_grid, unknown, start, goal)
     return Scenario(
         name=data.get("name", default_name),
         description=data.get("description", ""),
@@ -684,7 +701,27 @@ def _build(
         max_steps=int(data.get("max_steps", DEFAULT_MAX_STEPS)),
         path=path,
         ros_map_path=ros_map_path,
+        unknown=unknown,
     )
+
+
+def _driven_map(base_grid: OccupancyGrid, unknown: str) -> OccupancyGrid:
+    """The base grid as the robot drives it: unknown cells occupied under ``"occupied"``."""
+    if unknown == "occupied" and base_grid.unknown is not None:
+        return base_grid.with_unknown_occupied()
+    return base_grid
+
+
+def _warn_unknown(source: str, base_grid, unknown: str, start, goal) -> None:
+    """One warning line for a start or goal in unknown space that is driven as free."""
+    if unknown != "free" or base_grid is None:
+        return
+    for key, point in (("start", start), ("goal", goal)):
+        if base_grid.is_unknown(point):
+            warnings.warn(
+                f"{source}: {key}: {_point(point.tolist())} is in unknown space of the ROS map, "
+                "driven as free (set map.unknown to \"occupied\" to refuse it)",
+                MapWarning, stacklevel=4)
 
 
 def _params(data: Mapping, keys: tuple[str, ...]) -> dict:
@@ -807,6 +844,8 @@ def _culprit(base_grid, sound, point) -> str:
             return f"an obstacle (map.obstacles[{i}], a {type(o).__name__.lower()})"
     if bool(base_grid.is_occupied(point)):
         return "an occupied cell of the ROS map"
+    if bool(base_grid.is_unknown(point)):
+        return "unknown space of the ROS map (map.unknown is \"occupied\")"
     for i, o in sound:  # the cell's centre, not the point, is inside the shape
         if bool(rasterize(base_grid, [o]).is_occupied(point)):
             return f"a cell occupied by map.obstacles[{i}] (a {type(o).__name__.lower()})"
