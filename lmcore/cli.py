@@ -201,6 +201,9 @@ def _scenario_of(args):
     if args.scenario is not None and args.scenario.lower().endswith((".yaml", ".yml")):
         raise UsageError(f"{args.scenario}: this is a ROS map, not a scenario: run it with "
                          f"lmcore run --map {args.scenario} --start X,Y --goal X,Y")
+    if args.scenario is not None and args.scenario.lower().endswith((".pgm", ".png")):
+        raise UsageError(f"{args.scenario}: this is a map image, not a scenario: run its YAML "
+                         "with lmcore run --map MAP.yaml --start X,Y --goal X,Y")
     if args.scenario is not None and args.map is not None:
         raise UsageError("give a scenario file or --map, not both (change a scenario's map "
                          "with --set map.ros_map=PATH)")

@@ -7,7 +7,17 @@ An :class:`OccupancyGrid` stores ``occupied[row, col]`` with row 0 at the **bott
 Obstacles are small frozen dataclasses (:class:`Rectangle`, :class:`Circle`, :class:`Polygon`,
 :class:`Segment`) with the JSON form of the scenario files (``contracts.md``).
 :func:`rasterize` burns them into a grid; :func:`load_ros_map` / :func:`save_ros_map` read and
-write ROS ``map_server`` maps (a YAML file next to a PGM or PNG image).
+write ROS maps (a YAML file next to a PGM or PNG image).
+
+ROS maps are read by the rules of ROS 2's ``nav2_map_server`` (its ``map_io``, 2025 on). Where
+ROS 1's ``map_server`` differs, this module follows nav2: colour is ImageMagick's luma, not the
+channel mean; a pixel with alpha below 255 is unknown (ROS 1 averaged alpha into the grey
+value in trinary mode); the thresholds compare with ``>=`` / ``<=`` in float32 (ROS 1: ``>`` /
+``<``); ``mode`` ignores case and may be ``raw``; 16-bit grey images are read; a non-zero
+origin yaw rotates the map into the world frame. The grid here is axis-aligned, so a rotated
+map is resampled onto the world-aligned grid that holds it (:func:`rotate_into_world`), the
+uncovered corners unknown. Unknown cells are kept in :attr:`OccupancyGrid.unknown`; the
+simulator drives them as free unless the scenario's ``map.unknown`` is ``"occupied"``.
 
 Example
 -------
@@ -1030,7 +1040,11 @@ def occupancy_values(grey: np.ndarray, alpha: np.ndarray | None, meta: RosMapMet
     if meta.mode == "scale":
         between = (p > free_t) & (p < occ_t)
         scaled = (p - free_t) / (occ_t - free_t) * np.float32(100.0)
-        table[between] = np.round(scaled[between]).astype(np.int8)  # Eigen rounds half away
+        # Eigen's round() is std::round, half away from zero (NumPy's rounds half to even);
+        # scaled is positive here, and the fraction test is exact in float32.
+        whole = np.floor(scaled)
+        scaled = np.where(scaled - whole >= np.float32(0.5), whole + 1, whole)
+        table[between] = scaled[between].astype(np.int8)
     table[p >= occ_t] = ROS_OCCUPIED
     table[p <= free_t] = ROS_FREE
     values = table[grey]

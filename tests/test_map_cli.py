@@ -192,3 +192,21 @@ def test_episode_figure_zooms_and_puts_the_legend_outside(bundled):
     assert legend.x0 >= ax.get_window_extent().x1  # right of the map axes, off the data
     fig = episode_figure(scenario, episode, extent=scenario.grid.extent)
     assert fig.axes[0].get_xlim() == pytest.approx(scenario.grid.extent[:2])
+
+
+def test_moved_map_warns_in_one_line_and_runs(tmp_path, capsys):
+    # ROS 1's map_saver wrote an absolute image path; the map was copied here since.
+    (tmp_path / "office.pgm").write_bytes(OFFICE_MAP.with_suffix(".pgm").read_bytes())
+    meta = yaml.safe_load(OFFICE_MAP.read_text())
+    meta["image"] = "/home/robot/maps/office.pgm"
+    (tmp_path / "office.yaml").write_text(yaml.safe_dump(meta))
+    code, out, err = _run(capsys, "run", "--map", str(tmp_path / "office.yaml"), "--start",
+                          "10,8.5", "--goal", "10,2", "--set", "apf.eta=0.1", "--json")
+    assert code == 0 and json.loads(out)["outcome"] == "stuck"
+    lines = [line for line in err.splitlines() if "warning" in line]
+    assert len(lines) == 1 and "does not exist; using" in lines[0] and "beside the YAML" in lines[0]
+
+
+def test_image_as_scenario_hint(capsys):
+    code, _, err = _run(capsys, "run", str(OFFICE_MAP.with_suffix(".pgm")))
+    assert code == 2 and "this is a map image, not a scenario" in err

@@ -3,12 +3,15 @@
 import math
 import warnings
 
+from hypothesis import given, settings, strategies as st
+from hypothesis.extra.numpy import arrays
 import numpy as np
 from PIL import Image
 import pytest
 import yaml
 
 from lmcore import world
+from lmcore.plotting import grid_image
 from lmcore.world import (
     MapError,
     MapWarning,
@@ -284,3 +287,34 @@ def test_map_size_cap_is_read_from_the_header(tmp_path, monkeypatch):
     monkeypatch.setattr(world, "MAX_MAP_CELLS", 3)
     pixels = np.zeros((2, 2), dtype=np.uint8)
     assert "2 x 2 = 4 cells, more than the 3" in _message(_write(tmp_path, pixels))
+
+
+# -- properties -----------------------------------------------------------------------------
+
+_values = arrays(np.int8, st.tuples(st.integers(1, 7), st.integers(1, 7)),
+                 elements=st.sampled_from([-1, 0, 37, 100]))
+
+
+@settings(max_examples=60, deadline=None)
+@given(_values, st.integers(-4, 4), st.floats(-50, 50), st.floats(-50, 50))
+def test_quarter_turns_are_exact_rotations(values, k, ox, oy):
+    # Row 0 at the bottom: a counter-clockwise quarter turn of the world is np.rot90(., -1).
+    out, _origin = rotate_into_world(values, 0.25, (ox, oy, k * math.pi / 2))
+    assert np.array_equal(out, np.rot90(values, -k))
+
+
+@settings(max_examples=60, deadline=None)
+@given(arrays(np.bool_, st.tuples(st.integers(1, 12), st.integers(1, 12))),
+       st.integers(0, 2**31 - 1), st.integers(1, 6))
+def test_downsampled_pixel_is_occupied_iff_a_cell_under_it_is(occupied, seed, max_pixels):
+    unknown = np.random.default_rng(seed).random(occupied.shape) < 0.3
+    grid = OccupancyGrid(occupied, 0.1, (0.0, 0.0), unknown)
+    rgba, _ = grid_image(grid, max_pixels=max_pixels)
+    rows, cols = occupied.shape
+    k = -(-max(rows, cols) // max_pixels)
+    assert rgba.shape[:2] == (-(-rows // k), -(-cols // k))
+    for r in range(rgba.shape[0]):
+        for c in range(rgba.shape[1]):
+            block = np.s_[r * k:(r + 1) * k, c * k:(c + 1) * k]
+            assert (rgba[r, c, 3] == 255) == bool(occupied[block].any())
+            assert (rgba[r, c, 3] == 0) == (not occupied[block].any() and not unknown[block].any())
