@@ -518,11 +518,16 @@ class OccupancyGrid:
         -------
         bool or ndarray of bool, shape (...)
         """
+        return self._look_up(self.occupied, xy)
+
+    def _look_up(self, mask, xy):
+        """``mask`` at the cell of each point; False outside the map or when ``mask`` is None."""
         row, col, inside = self._locate(xy)
         if np.ndim(inside) == 0:
-            return bool(inside) and bool(self.occupied[row, col])
+            return bool(inside) and mask is not None and bool(mask[row, col])
         result = np.zeros(np.shape(inside), dtype=bool)
-        result[inside] = self.occupied[row[inside], col[inside]]
+        if mask is not None:
+            result[inside] = mask[row[inside], col[inside]]
         return result
 
     def cell_centers(self) -> tuple[np.ndarray, np.ndarray]:
@@ -551,13 +556,7 @@ class OccupancyGrid:
         -------
         bool or ndarray of bool, shape (...)
         """
-        row, col, inside = self._locate(xy)
-        if np.ndim(inside) == 0:
-            return bool(inside) and self.unknown is not None and bool(self.unknown[row, col])
-        result = np.zeros(np.shape(inside), dtype=bool)
-        if self.unknown is not None:
-            result[inside] = self.unknown[row[inside], col[inside]]
-        return result
+        return self._look_up(self.unknown, xy)
 
     def with_unknown_occupied(self) -> OccupancyGrid:
         """This grid with every unknown cell also occupied (``map.unknown: "occupied"``).
@@ -841,8 +840,8 @@ def _read_map_text(path: Path, where: str) -> str:
     try:
         return raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise MapError(f"{where}: not a UTF-8 text file (bad byte at offset {exc.start}); a ROS "
-                       "map is the YAML file that names the image (try the YAML)") from None
+        raise MapError(f"{where}: not a UTF-8 text file (bad byte at offset {exc.start}): a ROS "
+                       "map is given by its YAML text file, the one naming the image") from None
 
 
 def _image_path(image_name: str, yaml_path: Path, where: str) -> Path:
