@@ -78,29 +78,12 @@ def _save_png(fig, path: Path) -> None:
 
 def cmd_run(args) -> int:
     """``lmcore run``: one episode, a summary or the contract's JSON."""
-    import warnings
-
-    from .world import MapWarning
-
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", MapWarning)
-        try:
-            return _run(args)
-        finally:
-            for w in caught:  # a map's warnings, one line each (others as Python shows them)
-                if issubclass(w.category, MapWarning):
-                    print(f"lmcore run: warning: {w.message}", file=sys.stderr)
-                else:
-                    warnings.showwarning(w.message, w.category, w.filename, w.lineno)
-
-
-def _run(args) -> int:
     from .experiment import run_scenario
     from .gains import moving_away_warning
 
     if args.plot is not None and not args.plot.lower().endswith(".png"):
         raise UsageError(f"--plot: the figure is written as PNG, name it *.png (got {args.plot})")
-    scenario = _scenario_of(args)
+    scenario = _with_map_warnings(_scenario_of, args)
     episode = run_scenario(scenario, gamma=args.gamma)
     warning = moving_away_warning(scenario, episode)
     if warning is not None:
@@ -180,6 +163,24 @@ def _add_map_options(run) -> None:
                           "--set map.unknown=occupied (repeatable; the value is JSON or a string)")
     run.add_argument("--save-scenario", metavar="OUT.json", default=None,
                      help="write the scenario that runs (every field explicit) to this file")
+
+
+def _with_map_warnings(function, *args):
+    """``function(*args)``, printing each map warning it raises as one line on stderr."""
+    import warnings
+
+    from .world import MapWarning
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", MapWarning)
+        try:
+            return function(*args)
+        finally:
+            for w in caught:  # other warnings as Python shows them
+                if issubclass(w.category, MapWarning):
+                    print(f"lmcore run: warning: {w.message}", file=sys.stderr)
+                else:
+                    warnings.showwarning(w.message, w.category, w.filename, w.lineno)
 
 
 def _scenario_data(path: str) -> dict:
