@@ -154,7 +154,8 @@ def _add_map_options(run) -> None:
     run.add_argument("--map", metavar="MAP.yaml", default=None,
                      help="a ROS map (map_server YAML) to run on instead of a scenario file")
     run.add_argument("--start", metavar="X,Y", type=_point_option, default=None,
-                     help="start position in metres (needed with --map)")
+                     help="start position in metres (needed with --map; a negative x as "
+                          "--start=-1.5,2)")
     run.add_argument("--goal", metavar="X,Y", type=_point_option, default=None,
                      help="goal position in metres (needed with --map)")
     run.add_argument("--set", metavar="KEY.PATH=VALUE", type=_setting, action="append",
