@@ -979,11 +979,12 @@ def valid_scenario_dicts(draw) -> dict:
         data["description"] = draw(st.text(max_size=40))
     optional = {
         "apf": {"xi": _floats(0.0, 100.0, True), "eta": _floats(0.0, 100.0), "step": _floats(0.0, 0.5, True)},
-        # a field of view of at least 4 deg: the area raster resolves narrower ones only
-        # with more than MAX_AREA_CELLS cells (test_narrow_sectors_are_rejected)
+        # a field of view of at least 8 deg: narrower ones need more than MAX_AREA_CELLS
+        # cells at half the default area cell (the finest drawn below; at 8 deg 3.8 M), and
+        # under ~4 deg even at the default (test_narrow_sectors_and_coarse_cells_are_rejected)
         # a range of at least 1 cm: shorter ones with narrow sectors need area cells under
         # MIN_AREA_RESOLUTION (1 um)
-        "sensor": {"fov_deg": _floats(4.0, 360.0, True), "rays": st.integers(2, 720),
+        "sensor": {"fov_deg": _floats(8.0, 360.0), "rays": st.integers(2, 720),
                    "range": _floats(0.01, 20.0)},
         "predictor": {"gamma": _floats(0.0, 1.0, True), "parallel_tol_deg": _floats(0.0, 180.0),
                       "recheck_parallel": st.booleans(), "area_resolution": _floats(0.5, 1.0),
