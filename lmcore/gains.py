@@ -3,44 +3,98 @@
 The repulsive force of eq. 1 sums over every hit point of the scan, so the same ``eta``
 that balances a 40 m outdoor scene with an 8 m LiDAR pins a robot to the spot in a 2 m
 indoor corridor, where 181 hit points lie within a metre. The rule here picks ``eta``
-from what the robot meets where it starts:
+from what the robot meets where it starts, in three parts:
 
-    c = clearance at the start (the shortest of 360 rays, 1 deg apart, within rho0),
-        clipped to [rho0 / 4, rho0 / 2]
+    A    = xi * min(|X_g - X_0|, rho0)       the attraction at the start (eq. 1), or one
+                                              sensor range from the goal when it is farther
+    P_0  = |F_rep(X_0)| / eta                the push of the robot's own first scan (from X_0,
+                                              facing the goal), per unit eta
     W(c) = sum over the rays k with |phi_k| < 90 deg and r_k = c / cos(phi_k) < rho0 of
            (1 / r_k - 1 / rho0) / r_k^2 * cos(phi_k)
-    eta = xi * rho0 / W(c)
+                                              the push of a straight wall faced squarely at the
+                                              start's clearance c, per unit eta (the map's scale)
+    eta  = A / (SAFETY * max(P_0, W(c))),    SAFETY = 2
 
-``W(c)`` is eq. 1's repulsion per unit ``eta`` of a straight wall faced squarely at distance
-``c``, summed over the sensor's own rays (``phi_k`` their angles from the heading); so the
-rule says: *a wall faced at the start's clearance pushes back as hard as a goal one sensor
-range away pulls* (``xi * rho0``, eq. 1's attraction at ``rho0``). The clearance is the
-map's scale where the robot starts (half a corridor's width, the distance to the nearest
-shelf); the clip keeps a start against a wall or in the open from giving an extreme gain.
-The bundled office map (a 3 m LiDAR with 181 rays, the start 0.5 m from the corridor's
-wall, so ``c`` = 0.75 m) gives ``eta`` = 0.026, beside the 0.1 its scenario sets by hand:
-the robot drives into the alcove either way.
+with ``c`` the shortest of 360 rays from the start (1 deg apart, within ``rho0``), clipped
+to ``[res / 2, rho0 / 2]`` (``res`` the map's resolution) and ``phi_k`` the sensor's ray
+angles from the heading. So the strongest push at the start, whether from what the robot
+sees ahead (``P_0``) or from the nearest obstacle in any direction turned to face it
+(``W(c)``), is at most half the pull towards the goal: the robot starts towards the goal
+and keeps a margin for the obstacles it meets on the way. The clip to ``rho0 / 2`` gives a
+start in the open a scale (a wall at half the range); the floor at half a cell keeps a
+start on a cell's edge finite.
+
+Last, the first :data:`WARNING_STEPS` steps are simulated (no predictors: they never
+steer): while they end farther from the goal than the start, ``eta`` is halved (at most
+:data:`MAX_HALVINGS` times). The rule's ``eta`` therefore never draws the warning below.
+On the bundled office map (a 3 m LiDAR with 181 rays, the start 0.5 m below the corridor's
+wall) the rule gives 0.0088 (the scenario sets 0.1 by hand: the robot drives into the
+alcove either way); on the TurtleBot3 arena (a 5 m LiDAR, pillars 1.1 m apart) about
+0.002-0.004 where the robot starts among the pillars.
 
 ``lmcore.scenario`` uses the rule for a ROS map scenario that leaves ``apf.eta`` out
-(scenarios on a blank map keep method.md's default, 10).
+(scenarios on a blank map keep method.md's default, 10). When the first steps move away
+from the goal, :func:`moving_away_warning` names a smaller ``eta`` that has been tried:
+with the value it prints, the first steps get closer to the goal.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, replace
 import math
 
 import numpy as np
 
-from .config import Lidar
-from .sensor import cast_rays
+from .config import ApfParams, Lidar, StuckParams
+from .forces import repulsive_force
+from .sensor import cast_rays, hit_points, scan
+from .simulator import simulate
 
-__all__ = ["wall_push", "start_clearance", "eta_for_map", "moving_away_warning"]
+__all__ = ["EtaChoice", "wall_push", "start_clearance", "scan_push", "moves_away",
+           "eta_for_map", "suggested_eta", "moving_away_warning"]
 
 #: Rays of the clearance scan: 360, 1 deg apart.
 CLEARANCE_RAYS = 360
 
 #: Steps after which the warning checks whether the robot got any closer to the goal.
 WARNING_STEPS = 5
+
+#: The rule's margin: the strongest push at the start is at most 1/SAFETY of the pull.
+SAFETY = 2.0
+
+#: Most halvings of eta while the first steps move away from the goal.
+MAX_HALVINGS = 30
+
+
+@dataclass(frozen=True)
+class EtaChoice:
+    """The rule's ``eta`` and the numbers it came from (module docstring).
+
+    Attributes
+    ----------
+    eta : float
+        The chosen gain, after the halvings.
+    formula : float
+        ``A / (SAFETY * max(P_0, W(c)))``, before them.
+    attraction : float
+        ``A`` (units of ``xi`` times metres).
+    scan_push : float
+        ``P_0`` in 1/m^2.
+    clearance : float
+        ``c`` in metres, after clipping.
+    wall : float
+        ``W(c)`` in 1/m^2.
+    halvings : int
+        How many times ``formula`` was halved.
+    """
+
+    eta: float
+    formula: float
+    attraction: float
+    scan_push: float
+    clearance: float
+    wall: float
+    halvings: int
 
 
 def wall_push(clearance: float, lidar: Lidar) -> float:
@@ -91,28 +145,126 @@ def start_clearance(grid, start, rho0: float) -> float:
     return float(min(np.min(ranges), rho0))
 
 
-def eta_for_map(grid, start, lidar: Lidar, xi: float) -> tuple[float, float]:
-    """The rule's ``eta`` (module docstring) for a robot starting at ``start``.
+def scan_push(grid, start, goal, lidar: Lidar) -> float:
+    """``P_0``: ``|F_rep|`` per unit ``eta`` of the first scan, from ``start`` facing ``goal``.
 
     Parameters
     ----------
     grid : OccupancyGrid
-    start : array_like, shape (2,)
-        Start ``(x, y)`` in metres.
+    start, goal : array_like, shape (2,)
+        ``X_0`` and ``X_g`` in metres; the heading at ``t = 0`` faces the goal (method.md §1).
     lidar : Lidar
-    xi : float
-        Attractive gain, ``> 0``.
 
     Returns
     -------
-    eta : float
-        ``xi * rho0 / W(c)``.
-    clearance : float
-        ``c`` in metres, after clipping to ``[rho0/4, rho0/2]``.
+    float
+        ``|sum_p (1/d - 1/rho0) / d^2 * (X_0 - p)/d|`` over the scan's hit points (eq. 1 with
+        ``eta = 1``), in 1/m^2; 0 when the scan sees nothing within ``rho0``.
+    """
+    start = np.asarray(start, dtype=float)
+    goal = np.asarray(goal, dtype=float)
+    heading = math.atan2(goal[1] - start[1], goal[0] - start[0])
+    ranges = scan(grid, start, heading, lidar)
+    points = hit_points(start, lidar.angles(heading), ranges)
+    return float(np.hypot(*repulsive_force(start, points, 1.0, lidar.rho0)))
+
+
+def _moved_away(positions: np.ndarray, goal, steps: int):
+    """``(k, before, after)`` when step ``k = min(steps, len - 1)`` ends farther from ``goal``
+    than ``positions[0]`` (distances in metres), else None."""
+    k = min(steps, len(positions) - 1)
+    if k < 1:
+        return None
+    goal = np.asarray(goal, dtype=float)
+    before = float(np.hypot(*(positions[0] - goal)))
+    after = float(np.hypot(*(positions[k] - goal)))
+    return (k, before, after) if after > before else None
+
+
+def moves_away(grid, start, goal, apf: ApfParams, lidar: Lidar,
+               stuck: StuckParams = StuckParams(), steps: int = WARNING_STEPS) -> bool:
+    """Whether the first ``steps`` steps of the episode end farther from the goal than the start.
+
+    Parameters
+    ----------
+    grid : OccupancyGrid
+    start, goal : array_like, shape (2,)
+        In metres.
+    apf : ApfParams
+    lidar : Lidar
+    stuck : StuckParams
+        The episode's stuck detector (it may end the episode within ``steps``).
+    steps : int
+
+    Returns
+    -------
+    bool
+        The test of :func:`moving_away_warning`, on a ``steps``-step simulation without
+        predictors (they only observe, so the first steps are those of the full episode).
+    """
+    episode = simulate(grid, start, goal, apf=apf, lidar=lidar, max_steps=steps, stuck=stuck)
+    return _moved_away(episode.positions(), goal, steps) is not None
+
+
+def eta_for_map(grid, start, goal, lidar: Lidar, apf: ApfParams = ApfParams(),
+                stuck: StuckParams = StuckParams()) -> EtaChoice:
+    """The rule's ``eta`` (module docstring) for a robot going from ``start`` to ``goal``.
+
+    Parameters
+    ----------
+    grid : OccupancyGrid
+        The map as the robot drives it.
+    start, goal : array_like, shape (2,)
+        ``X_0`` and ``X_g`` in metres.
+    lidar : Lidar
+    apf : ApfParams
+        ``xi`` and the step (its ``eta`` is ignored).
+    stuck : StuckParams
+        The episode's stuck detector, for the first-steps test.
+
+    Returns
+    -------
+    EtaChoice
     """
     rho0 = lidar.rho0
-    c = min(max(start_clearance(grid, start, rho0), rho0 / 4.0), rho0 / 2.0)
-    return xi * rho0 / wall_push(c, lidar), c
+    start = np.asarray(start, dtype=float)
+    goal = np.asarray(goal, dtype=float)
+    attraction = apf.xi * min(float(np.hypot(*(goal - start))), rho0)
+    clearance = min(max(start_clearance(grid, start, rho0), grid.resolution / 2.0), rho0 / 2.0)
+    wall = wall_push(clearance, lidar)
+    push = scan_push(grid, start, goal, lidar)
+    formula = attraction / (SAFETY * max(push, wall))
+    eta, halvings = formula, 0
+    while halvings < MAX_HALVINGS and moves_away(grid, start, goal, replace(apf, eta=eta),
+                                                 lidar, stuck):
+        eta, halvings = eta / 2.0, halvings + 1
+    return EtaChoice(eta, formula, attraction, push, clearance, wall, halvings)
+
+
+def suggested_eta(scenario) -> float:
+    """A smaller ``eta``, as :func:`moving_away_warning` prints it, whose first steps approach.
+
+    Parameters
+    ----------
+    scenario : Scenario
+
+    Returns
+    -------
+    float
+        Starting from the smaller of the rule's ``eta`` and half the scenario's, halved
+        until the value rounded to two significant digits (the value printed) passes
+        :func:`moves_away` (at most :data:`MAX_HALVINGS` times).
+    """
+    where = (scenario.grid, scenario.start, scenario.goal)
+    rule = eta_for_map(*where, scenario.lidar, scenario.apf, scenario.stuck).eta
+    eta = min(rule, scenario.apf.eta / 2.0)
+    for _ in range(MAX_HALVINGS):
+        printed = float(f"{eta:.2g}")
+        if not moves_away(*where, replace(scenario.apf, eta=printed), scenario.lidar,
+                          scenario.stuck):
+            break
+        eta /= 2.0
+    return printed
 
 
 def moving_away_warning(scenario, episode, steps: int = WARNING_STEPS) -> str | None:
@@ -128,20 +280,16 @@ def moving_away_warning(scenario, episode, steps: int = WARNING_STEPS) -> str | 
     Returns
     -------
     str or None
-        The warning, naming the gains to change and the rule's ``eta``; None when the robot
-        got closer (or the episode ended at once).
+        The warning, naming the gains to change and an ``eta`` (:func:`suggested_eta`) with
+        which the first steps get closer to the goal; None when the robot got closer (or the
+        episode ended at once).
     """
-    positions = episode.positions()
-    k = min(steps, len(positions) - 1)
-    if k < 1:
+    away = _moved_away(episode.positions(), scenario.goal, steps)
+    if away is None:
         return None
-    goal = np.asarray(scenario.goal, dtype=float)
-    before = float(np.hypot(*(positions[0] - goal)))
-    after = float(np.hypot(*(positions[k] - goal)))
-    if after <= before:
-        return None
-    suggested, _c = eta_for_map(scenario.grid, scenario.start, scenario.lidar, scenario.apf.xi)
+    k, before, after = away
+    suggested = suggested_eta(scenario)
     return (f"the first {k} steps move away from the goal ({before:.2f} m -> {after:.2f} m): "
-            f"repulsion dominates; lower apf.eta (now {scenario.apf.eta:g}; the map's rule gives "
-            f"{suggested:.3g}, used when eta is left out) or sensor.range "
-            f"(now {scenario.lidar.range:g} m), e.g. --set apf.eta={suggested:.3g}")
+            f"repulsion dominates; lower apf.eta (now {scenario.apf.eta:.3g}) or sensor.range "
+            f"(now {scenario.lidar.range:g} m): with --set apf.eta={suggested:g} the first "
+            "steps get closer to the goal")

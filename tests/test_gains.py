@@ -2,16 +2,21 @@
 
 import importlib.util
 import json
+import math
 from pathlib import Path
+import re
 
 import numpy as np
 import pytest
 
+from lmcore import gains
 from lmcore.config import ApfParams, Lidar
 from lmcore.experiment import run_scenario
-from lmcore.gains import eta_for_map, moving_away_warning, start_clearance, wall_push
+from lmcore.gains import (eta_for_map, moves_away, moving_away_warning, scan_push,
+                          start_clearance, wall_push)
 from lmcore.scenario import bundled_scenarios, load_scenario, scenario_from_dict
-from lmcore.world import OccupancyGrid, Rectangle, empty_grid, rasterize
+from lmcore.world import (Circle, OccupancyGrid, Rectangle, Segment, empty_grid, rasterize,
+                          save_ros_map)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -29,17 +34,52 @@ def test_wall_push_by_hand():
     assert wall_push(1.5, _lidar3()) == pytest.approx(0.074074, abs=1e-6)
 
 
-def test_eta_rule_by_hand():
-    # A wall whose near face is at y = 3, the start at (5, 2): clearance 1 m, inside
-    # [rho0/4, rho0/2] = [0.5, 1]; eta = xi rho0 / W(1) = 1 * 2 / 0.646447 = 3.0938.
-    grid = rasterize(empty_grid(10.0, 10.0, 0.05), [Rectangle((0.0, 3.0), (10.0, 3.5))])
+def _wall_grid():
+    # 10 m square, a wall whose near face is at y = 3 (the map's edges are no obstacle).
+    return rasterize(empty_grid(10.0, 10.0, 0.05), [Rectangle((0.0, 3.0), (10.0, 3.5))])
+
+
+def test_eta_rule_by_hand_wall_behind():
+    # Start (5, 2), goal (5, 1): the first scan faces down and sees nothing, P_0 = 0; the
+    # clearance is the wall 1 m above, c = 1 in [res/2, rho0/2] = [0.025, 1], W(1) = 0.646447;
+    # A = xi min(|X_g - X_0|, rho0) = 1 * min(1, 2) = 1; eta = 1 / (2 * 0.646447) = 0.773460.
+    # The robot drives straight down to the goal: no halving.
+    grid = _wall_grid()
     assert start_clearance(grid, (5.0, 2.0), 2.0) == pytest.approx(1.0)
-    eta, c = eta_for_map(grid, (5.0, 2.0), _lidar3(), xi=1.0)
-    assert c == pytest.approx(1.0) and eta == pytest.approx(3.0938, abs=1e-4)
-    # xi doubles eta; a start 0.2 m from the wall is clipped to c = 0.5; in the open to c = 1.
-    assert eta_for_map(grid, (5.0, 2.0), _lidar3(), xi=2.0)[0] == pytest.approx(2 * eta)
-    assert eta_for_map(grid, (5.0, 2.8), _lidar3(), 1.0)[1] == pytest.approx(0.5)
-    assert eta_for_map(empty_grid(10.0, 10.0), (5.0, 5.0), _lidar3(), 1.0)[1] == pytest.approx(1.0)
+    assert scan_push(grid, (5.0, 2.0), (5.0, 1.0), _lidar3()) == 0.0
+    choice = eta_for_map(grid, (5.0, 2.0), (5.0, 1.0), _lidar3())
+    assert choice.attraction == 1.0 and choice.clearance == pytest.approx(1.0)
+    assert choice.wall == pytest.approx(0.646447, abs=1e-6)
+    assert choice.eta == choice.formula == pytest.approx(0.773460, abs=1e-6)
+    assert choice.halvings == 0
+    # xi doubles A and eta.
+    twice = eta_for_map(grid, (5.0, 2.0), (5.0, 1.0), _lidar3(), ApfParams(xi=2.0))
+    assert twice.eta == pytest.approx(2 * choice.eta)
+
+
+def test_eta_rule_by_hand_wall_ahead():
+    # Start (5, 2), goal (5, 5) beyond the wall: the first scan faces the wall squarely, so
+    # P_0 = W(1) = 0.646447 (the middle ray's point 1 m away pushes 0.5, the side points at
+    # sqrt 2 push (0.70711 - 0.5) / 2 = 0.103553 each, 0.073223 of it along y); A = min(3, 2) = 2;
+    # eta = 2 / (2 * 0.646447) = 1.546918. The first step: pull 3 up, push 1.0 down: no halving.
+    grid = _wall_grid()
+    assert scan_push(grid, (5.0, 2.0), (5.0, 5.0), _lidar3()) == pytest.approx(0.646447, abs=1e-6)
+    choice = eta_for_map(grid, (5.0, 2.0), (5.0, 5.0), _lidar3())
+    assert choice.attraction == 2.0 and choice.halvings == 0
+    assert choice.eta == pytest.approx(1.546918, abs=1e-6)
+
+
+def test_eta_rule_by_hand_clearance_clipped():
+    # In the open the clearance is rho0 = 2, clipped to rho0/2 = 1: eta = 2 / (2 W(1)) = 1.546918
+    # (A = min(4, 2) = 2, P_0 = 0). Next to the wall, c is the true 0.2 m (no lower clip but
+    # half a cell): W(0.2) = (5 - 0.5) / 0.04 + 2 (3.53553 - 0.5) / 0.08 * 0.70711
+    # = 112.5 + 2 * 37.9442 * 0.70711 = 166.162.
+    open_ = eta_for_map(empty_grid(10.0, 10.0), (5.0, 5.0), (5.0, 9.0), _lidar3())
+    assert open_.clearance == 1.0 and open_.scan_push == 0.0
+    assert open_.eta == pytest.approx(1.546918, abs=1e-6)
+    near = eta_for_map(_wall_grid(), (5.0, 2.8), (5.0, 1.0), _lidar3())
+    assert near.clearance == pytest.approx(0.2) and near.wall == pytest.approx(166.162, abs=1e-3)
+    assert near.formula == pytest.approx(1.8 / (2 * 166.162), rel=1e-5)  # A = min(1.8, 2)
 
 
 def test_bundled_scenarios_set_eta_so_the_rule_never_changes_them():
@@ -60,26 +100,92 @@ def _office_without_eta():
 
 
 def test_office_map_rule():
-    # The office start (10, 8.5) is 0.5 m below the corridor's upper wall: clipped up to
-    # c = rho0/4 = 0.75 m with the 3 m LiDAR; W(0.75) over 181 rays gives eta = 0.0261
-    # (the scenario's hand-set 0.1 is of the same order).
+    # The office start (10, 8.5) is 0.5 m below the corridor's upper wall: W(0.5) = 438.1 over
+    # 181 rays of a 3 m LiDAR dominates the first scan's P_0 = 1.77; A = min(6.5, 3) = 3:
+    # eta = 3 / (2 * 438.1) = 0.00342 (the scenario's hand-set 0.1 gives the same story).
     s = _office_without_eta()
-    assert s.apf.eta == pytest.approx(0.0261, abs=1e-4)
+    assert s.apf.eta == pytest.approx(0.003424, abs=1e-6)
     ep = run_scenario(s)
     # It drives towards the goal, into the alcove, and all three predictors fire there.
     assert moving_away_warning(s, ep) is None
     assert ep.outcome == "stuck" and all(a is not None for a in ep.predictions.values())
 
 
-def test_warning_names_the_gain_when_repulsion_dominates():
+def _suggested(text: str) -> float:
+    return float(re.search(r"--set apf\.eta=(\S+) ", text).group(1))
+
+
+def test_warning_names_a_gain_that_works():
     s = load_scenario(bundled_scenarios()["office"])
     bad = s.with_changes(apf=ApfParams(xi=1.0, eta=10.0, step=0.05))
-    ep = run_scenario(bad)
-    text = moving_away_warning(bad, ep)
+    text = moving_away_warning(bad, run_scenario(bad))
     assert text is not None and "\n" not in text
-    assert "repulsion dominates; lower apf.eta (now 10;" in text and "sensor.range" in text
-    assert "--set apf.eta=0.0261" in text
+    assert "repulsion dominates; lower apf.eta (now 10)" in text and "sensor.range" in text
+    # The suggestion, applied, no longer moves away.
+    tried = bad.with_changes(apf=ApfParams(xi=1.0, eta=_suggested(text), step=0.05))
+    assert _suggested(text) < 10.0 and moving_away_warning(tried, run_scenario(tried)) is None
     assert moving_away_warning(s, run_scenario(s)) is None
+
+
+def _arena(tmp_path) -> Path:
+    """A ROS map like the TurtleBot3 world: a hexagonal wall 5.6 m across, 3 x 3 pillars of
+    0.15 m radius 1.1 m apart, unknown outside the wall (0.05 m cells, origin (-4, -4))."""
+    corners = [(-2.8, 0.0), (-1.45, 2.55), (1.45, 2.55), (2.8, 0.0), (1.45, -2.55), (-1.45, -2.55)]
+    walls = [Segment(a, b, 0.1) for a, b in zip(corners, corners[1:] + corners[:1])]
+    pillars = [Circle((x, y), 0.15) for x in (-1.1, 0.0, 1.1) for y in (-1.1, 0.0, 1.1)]
+    grid = rasterize(empty_grid(8.0, 8.0, 0.05, origin=(-4.0, -4.0)), walls + pillars)
+    xs, ys = grid.cell_centers()
+    outside = np.zeros(grid.shape, dtype=bool)
+    for (ax, ay), (bx, by) in zip(corners, corners[1:] + corners[:1]):  # clockwise: left is out
+        outside |= (bx - ax) * (ys - ay) - (by - ay) * (xs - ax) > 0.05
+    grid = OccupancyGrid(grid.occupied & ~outside, 0.05, (-4.0, -4.0), unknown=outside)
+    return save_ros_map(grid, tmp_path / "arena.yaml")
+
+
+ARENA_STARTS = [(-2.0, -0.5), (-1.5, 0.0), (-0.5, -1.5), (0.5, -2.0)]
+
+
+@pytest.mark.parametrize("start", ARENA_STARTS)
+def test_arena_rule_starts_towards_the_goal(tmp_path, start):
+    # With the default 5 m LiDAR the former rule (clearance clipped to [rho0/4, rho0/2]) gave
+    # eta = 0.2 here and the robot turned back at step 1; the rule's eta now never moves away.
+    s = scenario_from_dict({"version": 1, "map": {"ros_map": str(_arena(tmp_path))},
+                            "start": list(start), "goal": [1.5, 1.5]})
+    assert s.apf.eta < 0.02
+    ep = run_scenario(s)
+    assert moving_away_warning(s, ep) is None and ep.steps >= gains.WARNING_STEPS
+    assert ep.outcome in ("goal", "stuck")  # pillars make real local minima; no collision
+
+
+@pytest.mark.parametrize("start", ARENA_STARTS)
+def test_arena_warning_suggestion_works_when_tried(tmp_path, start):
+    s = scenario_from_dict({"version": 1, "map": {"ros_map": str(_arena(tmp_path))},
+                            "start": list(start), "goal": [1.5, 1.5], "apf": {"eta": 0.2}})
+    text = moving_away_warning(s, run_scenario(s))  # every one of these starts turns back
+    assert text is not None
+    tried = s.with_changes(apf=ApfParams(eta=_suggested(text)))
+    assert moving_away_warning(tried, run_scenario(tried)) is None
+
+
+def test_arena_old_failure_is_warned_and_fixed(tmp_path):
+    # The lead's case: start (-2, -0.5) with eta = 0.2 turns back at once.
+    s = scenario_from_dict({"version": 1, "map": {"ros_map": str(_arena(tmp_path))},
+                            "start": [-2.0, -0.5], "goal": [1.5, 1.5], "apf": {"eta": 0.2}})
+    text = moving_away_warning(s, run_scenario(s))
+    assert text is not None and "(now 0.2)" in text and _suggested(text) < 0.2
+
+
+def test_halvings_when_the_formula_turns_back(tmp_path, monkeypatch):
+    # A margin of 1/500 instead of 2 makes the formula 1000 times too bold for the arena: the
+    # rule halves it until the first steps approach; the value before the last halving did not.
+    monkeypatch.setattr(gains, "SAFETY", 0.002)
+    s = scenario_from_dict({"version": 1, "map": {"ros_map": str(_arena(tmp_path))},
+                            "start": [-2.0, -0.5], "goal": [1.5, 1.5]})
+    choice = eta_for_map(s.grid, s.start, s.goal, s.lidar, s.apf, s.stuck)
+    assert choice.halvings >= 1 and choice.eta == choice.formula / 2 ** choice.halvings
+    assert not moves_away(s.grid, s.start, s.goal, s.apf, s.lidar, s.stuck)
+    bolder = ApfParams(eta=2 * choice.eta)
+    assert moves_away(s.grid, s.start, s.goal, bolder, s.lidar, s.stuck)
 
 
 def _make_large_map():
@@ -91,15 +197,16 @@ def _make_large_map():
 
 def test_generated_large_map_rule(tmp_path):
     # 3000 x 3000 cells (150 m square): the start (20, 5) is 7.2 m from the first shelf, in the
-    # open for a 3 m LiDAR: c = rho0/2 = 1.5 m. The robot approaches the shelf and stalls there.
+    # open for a 3 m LiDAR: c = rho0/2 = 1.5 m, A = xi rho0 = 3, eta = 3 / (2 W(1.5)).
     make = _make_large_map()
     yaml_path = make.write(tmp_path, 3000, 3000)
     s = scenario_from_dict({"version": 1, "map": {"ros_map": str(yaml_path)},
                             "start": list(make.START), "goal": list(make.GOAL),
                             "apf": {"step": 0.05}, "sensor": {"range": 3.0}})
     assert s.grid.shape == (3000, 3000) and s.grid.unknown.any()
-    eta, c = eta_for_map(s.grid, s.start, s.lidar, 1.0)
-    assert c == 1.5 and s.apf.eta == eta
+    choice = eta_for_map(s.grid, s.start, s.goal, s.lidar, s.apf, s.stuck)
+    assert choice.clearance == 1.5 and choice.halvings == 0
+    assert s.apf.eta == choice.eta == pytest.approx(3.0 / (2 * wall_push(1.5, s.lidar)))
     ep = run_scenario(s)
     assert moving_away_warning(s, ep) is None
     assert ep.outcome == "stuck" and ep.final_position[1] > 9.0  # in front of the shelf at 12.2 m
