@@ -149,13 +149,43 @@ def _setting(text: str) -> tuple[list[str], object]:
     return path, value
 
 
+#: The options whose value may start with '-' (a negative coordinate), and its number count.
+_POINT_OPTIONS = {"--start": 2, "--goal": 2, "--extent": 4}
+
+
+def _joined_points(argv: list[str]) -> list[str]:
+    """``argv`` with ``--start -2,-0.5`` written as ``--start=-2,-0.5`` (also ``--goal``, ``--extent``).
+
+    argparse takes a value starting with '-' for an option and stops with "expected one
+    argument"; a value that reads as numbers separated by commas, as many as the option
+    wants, is joined to its option here so that negative coordinates work as written.
+    """
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        token = argv[i]
+        count = _POINT_OPTIONS.get(token)
+        if count is not None and i + 1 < len(argv) and argv[i + 1].startswith("-"):
+            parts = argv[i + 1].split(",")
+            try:
+                numbers = len(parts) == count and all(math.isfinite(float(p)) for p in parts)
+            except ValueError:
+                numbers = False
+            if numbers:
+                out.append(f"{token}={argv[i + 1]}")
+                i += 2
+                continue
+        out.append(token)
+        i += 1
+    return out
+
+
 def _add_map_options(run) -> None:
     """The options of ``lmcore run`` that build or change a scenario on the command line."""
     run.add_argument("--map", metavar="MAP.yaml", default=None,
                      help="a ROS map (map_server YAML) to run on instead of a scenario file")
     run.add_argument("--start", metavar="X,Y", type=_point_option, default=None,
-                     help="start position in metres (needed with --map; a negative x as "
-                          "--start=-1.5,2)")
+                     help="start position in metres (needed with --map), e.g. --start -1.5,2")
     run.add_argument("--goal", metavar="X,Y", type=_point_option, default=None,
                      help="goal position in metres (needed with --map)")
     run.add_argument("--set", metavar="KEY.PATH=VALUE", type=_setting, action="append",
@@ -297,7 +327,7 @@ def cmd_bench(args) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``python -m lmcore`` and the ``lmcore`` console script."""
-    args = _parser().parse_args(argv)
+    args = _parser().parse_args(_joined_points(sys.argv[1:] if argv is None else argv))
     commands = {"run": cmd_run, "reproduce": cmd_reproduce, "bench": cmd_bench}
     try:
         return commands[args.command](args)

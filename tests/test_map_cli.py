@@ -106,14 +106,14 @@ def test_run_map_without_eta_uses_the_rule_and_says_so(tmp_path, capsys):
     code, out, err = _run(capsys, "run", "--map", str(OFFICE_MAP), "--start", "10,8.5",
                           "--goal", "10,2", "--set", "sensor.range=3", "--json")
     assert code == 0
-    assert "apf.eta = 0.0261 from the map's rule" in err
+    assert "apf.eta = 0.00342 from the map's rule" in err
 
 
 def test_run_warns_when_repulsion_dominates(capsys):
     code, out, err = _run(capsys, "run", str(OFFICE), "--set", "apf.eta=10")
     assert code == 0
     lines = [line for line in err.splitlines() if "warning" in line]
-    assert len(lines) == 1 and "repulsion dominates; lower apf.eta (now 10;" in lines[0]
+    assert len(lines) == 1 and "repulsion dominates; lower apf.eta (now 10)" in lines[0]
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -147,6 +147,38 @@ def test_bad_options_exit_2():
                              capture_output=True, text=True)
         assert res.returncode == 2 and "Traceback" not in res.stderr
 
+
+
+def test_negative_coordinates_as_written(tmp_path, capsys):
+    # The room moved to origin (-5, -5): --start -4,0 used to stop argparse ("expected one
+    # argument"); now it is the same run as --start=-4,0, and --extent takes negatives too.
+    yaml_path = _room(tmp_path)
+    meta = yaml.safe_load(yaml_path.read_text())
+    meta["origin"] = [-5.0, -5.0, 0.0]
+    yaml_path.write_text(yaml.safe_dump(meta))
+    common = ["--set", "apf.eta=0.1", "--set", "sensor.range=3", "--json"]
+    code, out, err = _run(capsys, "run", "--map", str(yaml_path), "--start", "-4,0",
+                          "--goal", "-1,-0.5", *common)
+    assert code == 0, err
+    code, joined, _ = _run(capsys, "run", "--map", str(yaml_path), "--start=-4,0",
+                           "--goal=-1,-0.5", *common)
+    assert code == 0 and json.loads(out) == json.loads(joined)
+    assert json.loads(out)["outcome"] == "goal"
+    png = tmp_path / "neg.png"
+    code, _, err = _run(capsys, "run", "--map", str(yaml_path), "--start", "-4,0", "--goal",
+                        "-1,-0.5", "--extent", "-5,0,-2.5,2.5", "--plot", str(png), "--set",
+                        "apf.eta=0.1")
+    assert code == 0 and png.exists(), err
+
+
+def test_negative_value_that_is_no_point_is_left_to_argparse():
+    # One number, or an option after --start, is not joined: argparse's own usage errors.
+    for bad, says in ((["--start", "-4", "--goal", "1,1"], "expected X,Y in metres"),
+                      (["--start", "--goal", "1,1"], "expected one argument")):
+        res = subprocess.run([sys.executable, "-m", "lmcore", "run", "--map", str(OFFICE_MAP),
+                              *bad], capture_output=True, text=True)
+        assert res.returncode == 2 and "--start" in res.stderr and says in res.stderr
+        assert "Traceback" not in res.stderr
 
 # -- the figure -----------------------------------------------------------------------------
 
@@ -210,3 +242,16 @@ def test_moved_map_warns_in_one_line_and_runs(tmp_path, capsys):
 def test_image_as_scenario_hint(capsys):
     code, _, err = _run(capsys, "run", str(OFFICE_MAP.with_suffix(".pgm")))
     assert code == 2 and "this is a map image, not a scenario" in err
+
+
+def test_short_episode_belief_axis_starts_at_zero():
+    # A goal 0.35 m away with 0.1 m steps: reached at step 4, no hypothesis. The belief panel
+    # spans steps 0 to max(4 + 3, 0 + BELIEF_MIN_STEPS) = 10 (it was 3.8-4.2 around the points).
+    from lmcore.experiment import run_scenario
+
+    s = scenario_from_dict({"version": 1, "map": {"width": 5, "height": 5},
+                            "start": [1.0, 1.0], "goal": [1.35, 1.0]})
+    ep = run_scenario(s)
+    assert ep.outcome == "goal" and ep.steps < 7
+    fig = episode_figure(s, ep)
+    assert fig.axes[-1].get_xlim() == (0.0, 10.0)
