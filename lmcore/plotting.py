@@ -77,6 +77,10 @@ def new_figure(width: float = 10.0, height: float = 5.0, ncols: int = 1, **subpl
 #: downsampled by a whole factor (a figure is about 1,300 pixels wide at 110 dpi).
 MAX_GRID_PIXELS = 1600
 
+#: The fewest time steps the belief panel of :func:`episode_figure` spans (a 2-step episode
+#: gets steps 0-10, not an axis a tenth of a step wide).
+BELIEF_MIN_STEPS = 10
+
 # RGBA of the three cell kinds of draw_grid's image: free is transparent (the areas and rays
 # below show through), unknown a light grey, occupied near-black.
 _GRID_RGBA = np.array([(0, 0, 0, 0), (150, 150, 150, 110), (34, 34, 34, 255)], dtype=np.uint8)
@@ -489,8 +493,9 @@ def episode_figure(scenario, episode, title: str | None = None, zoom: float | No
         draw_belief(ax_bel, dbf.records, dbf.params.gamma, episode.stuck_step,
                     alarm.step if alarm else None)
         active = [r.t for r in dbf.records if r.active]
-        if active:
-            ax_bel.set_xlim(max(0, active[0] - 10), episode.steps + 3)
+        # from 10 steps before the first hypothesis (or step 0), at least BELIEF_MIN_STEPS wide
+        first = max(0, active[0] - 10) if active else 0
+        ax_bel.set_xlim(first, max(episode.steps + 3, first + BELIEF_MIN_STEPS))
     ax_bel.set_title("Dynamic Bayesian filter", fontsize=9)
     if title:
         fig.suptitle(title)
