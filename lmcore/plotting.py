@@ -369,12 +369,18 @@ def draw_belief(ax, dbf_records, gamma: float, stuck_step: int | None = None,
     Returns
     -------
     dict of str to artist
-        ``belief``, ``gamma``, and ``stall`` / ``alarm`` when given.
+        ``belief``, ``gamma``, and ``stall`` / ``alarm`` when given; ``lone``, the markers of
+        the steps whose belief has no neighbour to draw a line to, when there are any.
     """
     t = np.array([r.t for r in dbf_records], dtype=float)
     b = np.array([r.bel_lm for r in dbf_records], dtype=float)
     artists = {}
     (artists["belief"],) = ax.plot(t, b, color=COLORS["belief"], lw=2, label="bel_LM(t)")
+    # a hypothesis that lives one step is one point between gaps: a line cannot show it
+    known = np.isfinite(b)
+    lone = known & ~np.r_[False, known[:-1]] & ~np.r_[known[1:], False]
+    if lone.any():
+        (artists["lone"],) = ax.plot(t[lone], b[lone], "o", color=COLORS["belief"], ms=5)
     artists["gamma"] = ax.axhline(gamma, color=COLORS["gamma"], ls="--", lw=1,
                                   label=f"gamma = {gamma:.2f}")
     if stuck_step is not None:
@@ -390,7 +396,8 @@ def draw_belief(ax, dbf_records, gamma: float, stuck_step: int | None = None,
     return artists
 
 
-def episode_view(scenario, episode, hypothesis=None, scan_at=None, margin: float = 1.0):
+def episode_view(scenario, episode, hypothesis=None, scan_at=None, margin: float = 1.0,
+                 scan=None):
     """The region an episode figure shows: what happened, not the whole map.
 
     Parameters
@@ -401,6 +408,9 @@ def episode_view(scenario, episode, hypothesis=None, scan_at=None, margin: float
         Its area raster is included (the predictor's AOI, RA and UA).
     scan_at : array_like, shape (2,), optional
         A position whose scan is drawn: the disc of radius ``rho0`` round it is included.
+    scan : StepRecord, optional
+        A scan that is drawn: the ends of its rays (:func:`scan_segments`) are included,
+        the hits where they hit (a robot among pillars is not shown a 2 ``rho0`` square).
     margin : float
         Metres added on every side, plus 5 % of the larger span.
 
@@ -417,6 +427,8 @@ def episode_view(scenario, episode, hypothesis=None, scan_at=None, margin: float
     if scan_at is not None:
         r = scenario.lidar.range
         points.append(np.asarray(scan_at, dtype=float) + np.array([[-r, -r], [r, r]]))
+    if scan is not None:
+        points.append(scan_segments(scan, scenario.lidar.range)[:, 1])
     xy = np.concatenate([np.asarray(p, dtype=float).reshape(-1, 2) for p in points])
     (xmin, ymin), (xmax, ymax) = xy.min(axis=0), xy.max(axis=0)
     pad = margin + 0.05 * max(xmax - xmin, ymax - ymin)
@@ -469,7 +481,7 @@ def episode_figure(scenario, episode, title: str | None = None, zoom: float | No
         cx, cy = (hyp.x_t0 + hyp.x_lm) / 2
         extent = (cx - zoom, cx + zoom, cy - zoom * 0.8, cy + zoom * 0.8)
     if extent is None:
-        extent = episode_view(scenario, episode, hyp, record.position)
+        extent = episode_view(scenario, episode, hyp, scan=record)
     draw_grid(ax_map, scenario.grid, bounds=extent)
     draw_scan(ax_map, record, scenario.lidar.range, every=3)
     path = episode.positions()
@@ -492,6 +504,7 @@ def episode_figure(scenario, episode, title: str | None = None, zoom: float | No
     if dbf is not None:
         draw_belief(ax_bel, dbf.records, dbf.params.gamma, episode.stuck_step,
                     alarm.step if alarm else None)
+        ax_bel.legend(loc="best", fontsize=8)  # off the belief, which may be high early
         active = [r.t for r in dbf.records if r.active]
         # from 10 steps before the first hypothesis (or step 0), at least BELIEF_MIN_STEPS wide
         first = max(0, active[0] - 10) if active else 0

@@ -255,3 +255,39 @@ def test_short_episode_belief_axis_starts_at_zero():
     assert ep.outcome == "goal" and ep.steps < 7
     fig = episode_figure(s, ep)
     assert fig.axes[-1].get_xlim() == (0.0, 10.0)
+
+
+def test_belief_of_a_one_step_hypothesis_is_drawn():
+    # Beliefs nan, nan, 1.0, nan, 0.3, 0.4: step 2 has no neighbour to draw a line to and gets
+    # a marker; steps 4-5 are a line.
+    from types import SimpleNamespace
+
+    import matplotlib.pyplot as plt
+
+    from lmcore.plotting import draw_belief
+
+    beliefs = [np.nan, np.nan, 1.0, np.nan, 0.3, 0.4]
+    records = [SimpleNamespace(t=t, bel_lm=b) for t, b in enumerate(beliefs)]
+    fig, ax = plt.subplots()
+    artists = draw_belief(ax, records, 0.85)
+    assert list(artists["lone"].get_xdata()) == [2.0] and list(artists["lone"].get_ydata()) == [1.0]
+    assert "lone" not in draw_belief(ax, records[3:], 0.85)
+    plt.close(fig)
+
+
+def test_view_follows_the_drawn_rays_not_the_range_disc(tmp_path):
+    # A 6 m room with a 5 m LiDAR: every ray hits a wall within 3 m of the start, so the view is
+    # the room (its rays' ends, with the margin), not the 10 m square round the scan.
+    from lmcore.experiment import run_scenario
+    from lmcore.world import Rectangle
+
+    walls = [Rectangle((0.0, 0.0), (6.0, 0.2)), Rectangle((0.0, 5.8), (6.0, 6.0)),
+             Rectangle((0.0, 0.0), (0.2, 6.0)), Rectangle((5.8, 0.0), (6.0, 6.0))]
+    s = scenario_from_dict({"version": 1, "map": {"width": 30, "height": 30, "obstacles": [
+        {"type": "rectangle", "min": list(w.min), "max": list(w.max)} for w in walls]},
+        "start": [3.0, 3.0], "goal": [3.0, 3.35], "apf": {"eta": 0.01}})
+    ep = run_scenario(s)
+    view = episode_view(s, ep, scan=ep.records[-1])
+    assert view[1] - view[0] < 9.0 and view[3] - view[2] < 9.0
+    wide = episode_view(s, ep, scan_at=ep.records[-1].position)
+    assert wide[1] - wide[0] > 10.0
