@@ -28,9 +28,11 @@ Last, the first :data:`WARNING_STEPS` steps are simulated (no predictors: they n
 steer): while they end farther from the goal than the start, ``eta`` is halved (at most
 :data:`MAX_HALVINGS` times). The rule's ``eta`` therefore never draws the warning below.
 On the bundled office map (a 3 m LiDAR with 181 rays, the start 0.5 m below the corridor's
-wall) the rule gives 0.0088 (the scenario sets 0.1 by hand: the robot drives into the
-alcove either way); on the TurtleBot3 arena (a 5 m LiDAR, pillars 1.1 m apart) about
-0.002-0.004 where the robot starts among the pillars.
+wall: ``W(0.5)`` = 438 against ``P_0`` = 1.8, ``A`` = 3) the rule gives 0.0034 (the scenario
+sets 0.1 by hand: the robot drives into the alcove either way); on the TurtleBot3 arena (a
+5 m LiDAR, pillars 1.1 m apart) 0.0004-0.004, the smallest for a start 0.25 m from a
+pillar. (The former rule clipped ``c`` to at least ``rho0 / 4`` and compared the wall with
+``xi * rho0``: 0.2 on that arena, where the robot turned back at its first step.)
 
 ``lmcore.scenario`` uses the rule for a ROS map scenario that leaves ``apf.eta`` out
 (scenarios on a blank map keep method.md's default, 10). When the first steps move away
