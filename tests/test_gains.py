@@ -6,6 +6,8 @@ import math
 from pathlib import Path
 import re
 
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 import numpy as np
 import pytest
 
@@ -127,8 +129,8 @@ def test_warning_names_a_gain_that_works():
     assert moving_away_warning(s, run_scenario(s)) is None
 
 
-def _arena(tmp_path) -> Path:
-    """A ROS map like the TurtleBot3 world: a hexagonal wall 5.6 m across, 3 x 3 pillars of
+def _arena_grid() -> OccupancyGrid:
+    """A map like the TurtleBot3 world: a hexagonal wall 5.6 m across, 3 x 3 pillars of
     0.15 m radius 1.1 m apart, unknown outside the wall (0.05 m cells, origin (-4, -4))."""
     corners = [(-2.8, 0.0), (-1.45, 2.55), (1.45, 2.55), (2.8, 0.0), (1.45, -2.55), (-1.45, -2.55)]
     walls = [Segment(a, b, 0.1) for a, b in zip(corners, corners[1:] + corners[:1])]
@@ -138,8 +140,34 @@ def _arena(tmp_path) -> Path:
     outside = np.zeros(grid.shape, dtype=bool)
     for (ax, ay), (bx, by) in zip(corners, corners[1:] + corners[:1]):  # clockwise: left is out
         outside |= (bx - ax) * (ys - ay) - (by - ay) * (xs - ax) > 0.05
-    grid = OccupancyGrid(grid.occupied & ~outside, 0.05, (-4.0, -4.0), unknown=outside)
-    return save_ros_map(grid, tmp_path / "arena.yaml")
+    return OccupancyGrid(grid.occupied & ~outside, 0.05, (-4.0, -4.0), unknown=outside)
+
+
+def _arena(tmp_path) -> Path:
+    """:func:`_arena_grid` written as a ROS map."""
+    return save_ros_map(_arena_grid(), tmp_path / "arena.yaml")
+
+
+ARENA = _arena_grid()
+
+
+@settings(max_examples=25, deadline=None)
+@given(x=st.floats(-2.2, 2.2), y=st.floats(-2.0, 2.0), gx=st.floats(-2.2, 2.2),
+       gy=st.floats(-2.0, 2.0))
+def test_rule_never_starts_away_from_the_goal(x, y, gx, gy):
+    # Any start and goal in free space inside the arena (0.3 m apart at least): the rule's eta is
+    # the formula halved, and its first steps end closer to the goal.
+    start, goal = np.array([x, y]), np.array([gx, gy])
+    assume(np.hypot(*(goal - start)) > 0.3)
+    assume(not ARENA.is_occupied(start) and not ARENA.is_occupied(goal))
+    assume(not ARENA.is_unknown(start) and not ARENA.is_unknown(goal))
+    assume(start_clearance(ARENA, start, 5.0) > 0.1)
+    lidar = Lidar()
+    choice = eta_for_map(ARENA, start, goal, lidar)
+    assert choice.formula == pytest.approx(
+        choice.attraction / (gains.SAFETY * max(choice.scan_push, choice.wall)))
+    assert choice.eta == choice.formula / 2 ** choice.halvings
+    assert not moves_away(ARENA, start, goal, ApfParams(eta=choice.eta), lidar)
 
 
 ARENA_STARTS = [(-2.0, -0.5), (-1.5, 0.0), (-0.5, -1.5), (0.5, -2.0)]
