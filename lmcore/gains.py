@@ -47,7 +47,7 @@ import math
 
 import numpy as np
 
-from .config import ApfParams, Lidar, StuckParams
+from .config import ApfParams, Lidar, StuckParams, VehicleParams
 from .forces import repulsive_force
 from .sensor import cast_rays, hit_points, scan
 from .simulator import simulate
@@ -184,7 +184,8 @@ def _moved_away(positions: np.ndarray, goal, steps: int):
 
 
 def moves_away(grid, start, goal, apf: ApfParams, lidar: Lidar,
-               stuck: StuckParams = StuckParams(), steps: int = WARNING_STEPS) -> bool:
+               stuck: StuckParams = StuckParams(), steps: int = WARNING_STEPS,
+               vehicle: VehicleParams = VehicleParams()) -> bool:
     """Whether the first ``steps`` steps of the episode end farther from the goal than the start.
 
     Parameters
@@ -197,6 +198,8 @@ def moves_away(grid, start, goal, apf: ApfParams, lidar: Lidar,
     stuck : StuckParams
         The episode's stuck detector (it may end the episode within ``steps``).
     steps : int
+    vehicle : VehicleParams
+        The episode's vehicle model, so that the trial drives as the run will.
 
     Returns
     -------
@@ -204,12 +207,14 @@ def moves_away(grid, start, goal, apf: ApfParams, lidar: Lidar,
         The test of :func:`moving_away_warning`, on a ``steps``-step simulation without
         predictors (they only observe, so the first steps are those of the full episode).
     """
-    episode = simulate(grid, start, goal, apf=apf, lidar=lidar, max_steps=steps, stuck=stuck)
+    episode = simulate(grid, start, goal, apf=apf, lidar=lidar, max_steps=steps, stuck=stuck,
+                       vehicle=vehicle)
     return _moved_away(episode.positions(), goal, steps) is not None
 
 
 def eta_for_map(grid, start, goal, lidar: Lidar, apf: ApfParams = ApfParams(),
-                stuck: StuckParams = StuckParams()) -> EtaChoice:
+                stuck: StuckParams = StuckParams(),
+                vehicle: VehicleParams = VehicleParams()) -> EtaChoice:
     """The rule's ``eta`` (module docstring) for a robot going from ``start`` to ``goal``.
 
     Parameters
@@ -223,6 +228,8 @@ def eta_for_map(grid, start, goal, lidar: Lidar, apf: ApfParams = ApfParams(),
         ``xi`` and the step (its ``eta`` is ignored).
     stuck : StuckParams
         The episode's stuck detector, for the first-steps test.
+    vehicle : VehicleParams
+        The episode's vehicle model, for the first-steps test.
 
     Returns
     -------
@@ -238,7 +245,7 @@ def eta_for_map(grid, start, goal, lidar: Lidar, apf: ApfParams = ApfParams(),
     formula = attraction / (SAFETY * max(push, wall))
     eta, halvings = formula, 0
     while halvings < MAX_HALVINGS and moves_away(grid, start, goal, replace(apf, eta=eta),
-                                                 lidar, stuck):
+                                                 lidar, stuck, vehicle=vehicle):
         eta, halvings = eta / 2.0, halvings + 1
     return EtaChoice(eta, formula, attraction, push, clearance, wall, halvings)
 
@@ -258,12 +265,12 @@ def suggested_eta(scenario) -> float:
         :func:`moves_away` (at most :data:`MAX_HALVINGS` times).
     """
     where = (scenario.grid, scenario.start, scenario.goal)
-    rule = eta_for_map(*where, scenario.lidar, scenario.apf, scenario.stuck).eta
+    rule = eta_for_map(*where, scenario.lidar, scenario.apf, scenario.stuck, scenario.vehicle).eta
     eta = min(rule, scenario.apf.eta / 2.0)
     for _ in range(MAX_HALVINGS):
         printed = float(f"{eta:.2g}")
         if not moves_away(*where, replace(scenario.apf, eta=printed), scenario.lidar,
-                          scenario.stuck):
+                          scenario.stuck, vehicle=scenario.vehicle):
             break
         eta /= 2.0
     return printed

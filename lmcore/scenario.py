@@ -702,7 +702,8 @@ def _build(
     params = {attr: cls(**_params(data, keys)) for keys, attr, cls, _ in _SECTIONS}
     if ros_map is not None and "eta" not in _section(data, ("apf",)):
         # a ROS map without apf.eta: the rule of lmcore.gains, not method.md's 10 (outdoor scale)
-        choice = eta_for_map(grid, start, goal, params["lidar"], params["apf"], params["stuck"])
+        choice = eta_for_map(grid, start, goal, params["lidar"], params["apf"], params["stuck"],
+                             params["vehicle"])
         params["apf"] = replace(params["apf"], eta=choice.eta)
     _warn_unknown(source, base_grid, unknown, start, goal)
     return Scenario(

@@ -238,3 +238,24 @@ def test_generated_large_map_rule(tmp_path):
     ep = run_scenario(s)
     assert moving_away_warning(s, ep) is None
     assert ep.outcome == "stuck" and ep.final_position[1] > 9.0  # in front of the shelf at 12.2 m
+
+
+def test_the_rule_tries_the_scenarios_own_vehicle(tmp_path, monkeypatch):
+    # The rule's first-steps trial must drive the model the run will drive: a unicycle that
+    # turns on the spot does not move away where a point robot does. Every trial simulate()
+    # of the rule gets the scenario's vehicle.
+    seen = []
+    real = gains.simulate
+
+    def spy(*args, **kwargs):
+        seen.append(kwargs.get("vehicle"))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(gains, "simulate", spy)
+    save_ros_map(_wall_grid(), tmp_path / "m.yaml", image="m.pgm")
+    data = {"version": 1, "map": {"ros_map": "m.yaml"}, "start": [5.0, 2.0], "goal": [5.0, 8.0],
+            "vehicle": {"model": "unicycle", "max_turn_deg": 20.0}}
+    (tmp_path / "s.json").write_text(json.dumps(data))
+    scenario = load_scenario(tmp_path / "s.json")
+    assert seen and all(v == scenario.vehicle for v in seen)
+    assert scenario.vehicle.model == "unicycle"
