@@ -17,11 +17,11 @@ from dataclasses import dataclass
 import math
 
 import numpy as np
-from numba import njit
 
 from .config import Method1Params, Method2Params
+from .fastpath import Warmup, njit
 from .sensor import cast_rays
-from .simulator import Alarm, StepRecord, WorldContext, _Warmup
+from .simulator import Alarm, StepRecord, WorldContext
 
 __all__ = [
     "passage_gaps",
@@ -174,12 +174,12 @@ def _widest_gap_kernel(x, y, angles, ranges, goal_direction, beta):
 
 
 #: Method I at every step: ~25 us in NumPy, ~2 us compiled, ~0.2 s to compile.
-_METHOD1_WARMUP = _Warmup(500)
+_METHOD1_WARMUP = Warmup(500)
 
 
 def _method1_predicts_fast(position, angles, ranges, goal, params=Method1Params()):
     """:func:`method1_predicts` through :func:`_widest_gap_kernel` (same result); itself
-    while warming up (see :class:`lmcore.simulator._Warmup`)."""
+    while warming up (see :class:`lmcore.fastpath.Warmup`)."""
     if _METHOD1_WARMUP():
         return method1_predicts(position, angles, ranges, goal, params)
     goal_direction = math.atan2(goal[1] - position[1], goal[0] - position[0])

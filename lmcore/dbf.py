@@ -29,11 +29,11 @@ from dataclasses import dataclass, field
 import math
 
 import numpy as np
-from numba import njit
 
 from .config import DbfParams
+from .fastpath import Warmup, hypot, njit
 from .forces import _as_points, repulsive_force
-from .simulator import Alarm, StepRecord, WorldContext, _Warmup
+from .simulator import Alarm, StepRecord, WorldContext
 
 __all__ = [
     "occupied_ratio",
@@ -198,7 +198,7 @@ def _force_along_kernel(s, x0, y0, ux, uy, gx, gy, points, xi, eta, rho0):
     for i in range(points.shape[0]):  # repulsive_force(x, points, eta, rho0)
         dx = x - points[i, 0]
         dy = y - points[i, 1]
-        d = math.hypot(dx, dy)
+        d = hypot(dx, dy)
         if d > 0.0 and d < rho0:
             magnitude = eta * (1.0 / d - 1.0 / rho0) / d**2
             rep_x += magnitude * dx / d
@@ -308,12 +308,12 @@ def _bracket_sign_change_kernel(x0, y0, ux, uy, gx, gy, points, xi, eta, rho0, h
 
 #: The search for X_lm at a trigger (or a parallel step without a root): a few ms in NumPy,
 #: ~50 us compiled, ~0.6 s to compile.
-_SEARCH_WARMUP = _Warmup(16)
+_SEARCH_WARMUP = Warmup(16)
 
 
 def _project_local_minimum_fast(x_t0, u, goal, points, xi, eta, rho0, step, s_max):
     """:func:`project_local_minimum` through the kernels above (same arguments, same result);
-    while warming up (see :class:`lmcore.simulator._Warmup`) its own NumPy search, with the
+    while warming up (see :class:`lmcore.fastpath.Warmup`) its own NumPy search, with the
     root refined by :func:`_brent_root` as here (no ``scipy.optimize`` to import)."""
     if _SEARCH_WARMUP():
         f, args = force_along, (x_t0, u, goal, points, xi, eta, rho0)
@@ -699,9 +699,9 @@ def _sector_constants(heading: float, rho0: float, fov: float) -> tuple:
 
 
 #: The AOI at a trigger: ~10 ms in NumPy, ~0.3 ms compiled, ~0.3 s to compile.
-_AOI_WARMUP = _Warmup(4)
+_AOI_WARMUP = Warmup(4)
 #: The RA update at every step of a hypothesis: ~0.5 ms in NumPy, ~10 us compiled, ~0.15 s.
-_RECOGNIZE_WARMUP = _Warmup(64)
+_RECOGNIZE_WARMUP = Warmup(64)
 
 
 def _aoi_cells(raster, aoi):
@@ -716,7 +716,7 @@ def _aoi_fast(raster, group_a, heading, rho0, fov):
     """``(aoi, idx, x, y)``: ``aoi = aoi_mask(*raster.centers(), group_a, heading, rho0,
     fov)`` and :func:`_aoi_cells` of it, from one pass of :func:`_union_of_sectors_kernel`
     (the same values, without the centres' full arrays); the two functions themselves while
-    warming up (see :class:`lmcore.simulator._Warmup`)."""
+    warming up (see :class:`lmcore.fastpath.Warmup`)."""
     if _AOI_WARMUP():
         aoi = aoi_mask(*raster.centers(), group_a, heading, rho0, fov)
         return (aoi, *_aoi_cells(raster, aoi))
@@ -737,7 +737,7 @@ def _recognize_fast(hyp, position, heading, rho0, fov, ranges=None, ray_angles=N
     The same cells as ``hyp._ra_flat |= sector_mask(hyp._aoi_x, hyp._aoi_y, position,
     heading, rho0, fov, ranges, ray_angles)``; only the cells still unseen are tested (RA only
     grows), the geometric footprint by :func:`_recognize_kernel`, the occlusion option (and
-    the footprint while warming up, see :class:`lmcore.simulator._Warmup`) by
+    the footprint while warming up, see :class:`lmcore.fastpath.Warmup`) by
     :func:`sector_mask` itself. Updates ``hyp._ra_flat``, ``hyp.ra`` and ``hyp._n_unseen``.
     """
     if (ranges is not None and ray_angles is not None) or _RECOGNIZE_WARMUP():

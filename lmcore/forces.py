@@ -13,10 +13,9 @@ with ``d = |X(t) - p|``. Every LiDAR hit point counts as one obstacle point.
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
-from numba import njit
+from .fastpath import hypot, njit
 
 __all__ = ["attractive_force", "repulsive_force", "total_force", "angle_between", "unit"]
 
@@ -136,7 +135,7 @@ def _repulsive_force_kernel(x, y, points, eta, rho0):
     for i in range(points.shape[0]):
         dx = x - points[i, 0]
         dy = y - points[i, 1]
-        d = math.hypot(dx, dy)
+        d = hypot(dx, dy)
         if d > 0.0 and d < rho0:
             magnitude = eta * (1.0 / d - 1.0 / rho0) / d**2
             fx += magnitude * dx / d

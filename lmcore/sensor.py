@@ -58,9 +58,9 @@ import math
 import weakref
 
 import numpy as np
-from numba import njit
 
 from .config import Lidar
+from .fastpath import njit
 
 __all__ = ["cast_rays", "cast_rays_reference", "scan", "hit_points", "AXIS_SNAP", "CORNER_TOL",
            "ORIGIN_SNAP"]

@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 import numpy as np
 
 from .config import ApfParams, Lidar, StuckParams
+from .fastpath import Warmup
 from .forces import _as_points, _repulsive_force_kernel, repulsive_force
 from .sensor import _PreparedGrid, _checked_scalars, _relative_angles, hit_points, scan
 
@@ -44,40 +45,8 @@ __all__ = [
 OUTCOMES = ("goal", "stuck", "collision", "out_of_bounds", "max_steps", "halted")
 
 
-class _Warmup:
-    """How many more calls of one fast path take its NumPy version before its kernel.
-
-    A numba kernel costs 0.1-0.6 s to compile on a cold cache, the time of hundreds of
-    calls of its NumPy version: so the first ``calls`` calls in a process take the NumPy
-    version (the same values to the bit: tests/test_fast_paths.py), and only a process that
-    keeps calling compiles the kernel. The first episode after a fresh start then compiles
-    the scan alone. ``_Warmup.enabled = False`` sends every call to the kernels (tests);
-    ``_Warmup.restart()`` counts again from the start.
-    """
-
-    enabled = True
-    _all: list = []
-
-    def __init__(self, calls: int):
-        self.calls = calls
-        self.left = calls
-        _Warmup._all.append(self)
-
-    def __call__(self) -> bool:
-        """Whether this call takes the NumPy version."""
-        if self.left <= 0 or not _Warmup.enabled:
-            return False
-        self.left -= 1
-        return True
-
-    @classmethod
-    def restart(cls) -> None:
-        for warmup in cls._all:
-            warmup.left = warmup.calls
-
-
 #: The simulator's F_rep: ~15 us a step in NumPy, ~1 us compiled, ~0.15 s to compile.
-_FORCES_WARMUP = _Warmup(500)
+_FORCES_WARMUP = Warmup(500)
 
 
 @dataclass
@@ -386,7 +355,7 @@ def _sense_fast(context, x, y, heading, rel_angles, rho0):
 def _forces(x, y, goal_x, goal_y, points, xi, eta, rho0):
     """``(F_att_x, F_att_y, F_rep_x, F_rep_y)`` of eq. 1 (floats): what
     :func:`lmcore.forces.total_force` computes, without its arrays; F_rep by
-    :func:`lmcore.forces.repulsive_force` while warming up (see :class:`_Warmup`)."""
+    :func:`lmcore.forces.repulsive_force` while warming up (see :class:`lmcore.fastpath.Warmup`)."""
     if _FORCES_WARMUP():
         rep_x, rep_y = repulsive_force(np.array((x, y)), points, eta, rho0)
         rep_x, rep_y = float(rep_x), float(rep_y)

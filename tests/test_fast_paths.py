@@ -25,9 +25,10 @@ from lmcore.dbf import (AreaRaster, _aoi_cells, _aoi_fast, _brent_root, _cast_fa
                         _project_local_minimum_fast, _recognize_fast, aoi_mask, force_along,
                         group_a_points, project_local_minimum, sector_mask)
 from lmcore.experiment import default_predictors
+from lmcore.fastpath import Warmup
 from lmcore.forces import angle_between, attractive_force, repulsive_force, total_force
 from lmcore.sensor import _PreparedGrid, _relative_angles, cast_rays, hit_points, scan
-from lmcore.simulator import WorldContext, _blocked, _blocked_checker, _forces, _Warmup, simulate
+from lmcore.simulator import WorldContext, _blocked, _blocked_checker, _forces, simulate
 from lmcore.world import Circle, Rectangle, empty_grid, rasterize
 
 
@@ -35,10 +36,10 @@ from lmcore.world import Circle, Rectangle, empty_grid, rasterize
 def kernels_only():
     """Every fast path through its compiled kernel from the first call (no NumPy warm-up):
     these tests compare the kernels with the readable versions."""
-    before = _Warmup.enabled
-    _Warmup.enabled = False
+    before = Warmup.enabled
+    Warmup.enabled = False
     yield
-    _Warmup.enabled = before
+    Warmup.enabled = before
 
 # coordinates on a 0.1 mm lattice: distances are 0 or >= 1e-4 m (the reference overflows
 # in 1/d**3 at subnormal distances, a case the simulator never meets)
@@ -503,8 +504,8 @@ def _assert_same_episode(a, b):
 
 def test_warm_up_calls_are_the_numpy_versions(monkeypatch):
     # a fresh process: the first calls of each fast path go to its NumPy version
-    monkeypatch.setattr(_Warmup, "enabled", True)
-    _Warmup.restart()
+    monkeypatch.setattr(Warmup, "enabled", True)
+    Warmup.restart()
     rng = np.random.default_rng(5)
     angles = np.linspace(-1.5, 1.5, 181)
     ranges = np.where(rng.random(181) < 0.5, rng.uniform(0.5, 6.0, 181), np.inf)
@@ -519,7 +520,7 @@ def test_warm_up_calls_are_the_numpy_versions(monkeypatch):
     assert _project_local_minimum_fast(*args) == project_local_minimum(*args)
     for warmup in (baselines._METHOD1_WARMUP, simulator._FORCES_WARMUP, dbf._SEARCH_WARMUP):
         assert warmup.left == warmup.calls - 1  # each took the NumPy version once
-    _Warmup.restart()
+    Warmup.restart()
 
 
 @pytest.mark.parametrize("name", ["wall", "u_trap", "office"])
@@ -527,10 +528,10 @@ def test_bundled_episode_is_the_same_while_warming_up(name, bundled, monkeypatch
     # the same episode, every fast path first in NumPy (a fresh process) or compiled at once
     scenario, _ = bundled(name)
     compiled = _run(scenario)
-    monkeypatch.setattr(_Warmup, "enabled", True)
-    _Warmup.restart()
+    monkeypatch.setattr(Warmup, "enabled", True)
+    Warmup.restart()
     _assert_same_episode(compiled, _run(scenario))
-    _Warmup.restart()
+    Warmup.restart()
 
 
 @pytest.mark.parametrize("name", ["wall", "hallway", "u_trap", "office", "side_opening",
