@@ -3,6 +3,7 @@
 #   bash run.sh reproduce   set up, then reproduce the paper's Table 1 and figures (results/)
 #   bash run.sh test        set up, then run the whole suite (pytest, nbval, benchmark smoke)
 #   bash run.sh lab         set up, then open the lab in JupyterLab
+#   bash run.sh book        set up, then build the book (static HTML) into build/book/
 #   bash run.sh setup       only set up
 set -euo pipefail
 cd "$(dirname "$0")"
@@ -41,6 +42,12 @@ run_tests() {
     "$py" -m pytest -n 2 --dist loadfile -q -p no:cacheprovider --nbval \
         --nbval-cell-timeout=600 --nbval-sanitize-with tests/nbval_sanitize.cfg \
         notebooks/*.ipynb notebooks/exercises/solutions/*.ipynb
+    echo "== core tests with numba hidden (lmcore on its readable references)"
+    PYTHONPATH=tests/no_numba "$py" -m pytest -n 2 -q -p no:cacheprovider \
+        tests/test_forces.py tests/test_sensor.py tests/test_dbf.py tests/test_baselines.py \
+        tests/test_simulator.py tests/test_scoring.py tests/test_paper_cases.py tests/test_world.py
+    echo "== the book: built offline, warnings as errors, internal links checked"
+    "$py" scripts/build_book.py
     echo "== benchmark, quick mode (proves it runs; figures are rough)"
     "$VENV/bin/lmcore" bench --quick
 }
@@ -51,5 +58,6 @@ case "$cmd" in
     reproduce) setup; shift; "$VENV/bin/lmcore" reproduce "$@" ;;
     test) setup; run_tests ;;
     lab) setup; exec "$VENV/bin/jupyter" lab notebooks/ ;;
-    *) echo "usage: bash run.sh {reproduce|test|lab|setup}" >&2; exit 2 ;;
+    book) setup; "$VENV/bin/python" scripts/build_book.py ;;
+    *) echo "usage: bash run.sh {reproduce|test|lab|book|setup}" >&2; exit 2 ;;
 esac

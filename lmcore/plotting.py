@@ -724,3 +724,29 @@ def draw_obstacles(ax, obstacles, **kwargs):
     for obstacle in obstacles:
         out.append(ax.add_patch(obstacle_patch(obstacle, **kwargs)))
     return out
+
+
+# --------------------------------------------------------------------------- static pictures
+def png(fig, dpi: int = 72) -> bytes:
+    """A figure made with :func:`new_figure` as PNG data, for a static picture of a widget.
+
+    A notebook shows it with ``IPython.display.Image(png(fig))``: a plain image that an HTML
+    export, the book and GitHub's notebook viewer keep, where a live canvas is lost.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        A figure not shown by a widget (its canvas is not an ipympl one).
+    dpi : int
+        Resolution in dots per inch.
+
+    Returns
+    -------
+    bytes
+        The PNG file's contents.
+    """
+    import io
+
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=dpi)
+    return buffer.getvalue()

@@ -1,0 +1,56 @@
+"""Sphinx configuration of the lmcore book (built by ``bash run.sh book``).
+
+``scripts/build_book.py`` lays out the sources (this folder's pages at the top, the notebooks,
+the exercises' student versions and docs/method.md at their repository paths) and runs
+``sphinx-build -W -c docs/book``. The notebooks are shown with their committed outputs and
+never executed here: nbval already re-executes and compares them in ``bash run.sh test``.
+"""
+
+project = "lmcore"
+author = "the lmcore authors"
+copyright = "2026, the lmcore authors (MIT licence)"
+
+extensions = [
+    "myst_nb",                 # Markdown (MyST) pages and notebooks with their stored outputs
+    "sphinx.ext.autodoc",      # the API reference, from the docstrings
+    "numpydoc",                # ... which are numpydoc
+    "sphinx.ext.mathjax",
+]
+
+root_doc = "index"
+# Only these pages: the staging folder links the whole repository (so that a notebook's link
+# to a data file or a script resolves), but only these are the book.
+include_patterns = [
+    "index.md", "instructor.md", "api.md",
+    "docs/method.md",
+    "notebooks/*.ipynb",
+    "notebooks/exercises/student/*.ipynb",
+]
+exclude_patterns = ["**/.ipynb_checkpoints"]
+
+# the committed outputs, as they are (never re-executed: nbval does that)
+nb_execution_mode = "off"
+nb_merge_streams = True
+# (scripts/build_book.py replaces the notebooks' widget views, which hold no widget state, by
+# their PNG or a one-line note: every widget cell is followed by a still of what it shows)
+myst_enable_extensions = ["dollarmath", "amsmath"]
+myst_heading_anchors = 3
+
+numpydoc_show_class_members = False
+numpydoc_validation_checks = set()
+autodoc_member_order = "bysource"
+autodoc_default_options = {"members": True}
+# links to Python, NumPy, ...: not resolved (built offline; no intersphinx inventories)
+nitpicky = False
+
+html_theme = "alabaster"
+html_title = "lmcore: predicting local minima by Dynamic Bayesian filtering"
+html_theme_options = {
+    "description": "A lab on Lee, Jo, Robert and Tilbury (2025)",
+    "page_width": "1180px",
+    "sidebar_width": "220px",
+    "fixed_sidebar": True,
+}
+html_show_sourcelink = False
+html_copy_source = False
+html_last_updated_fmt = None
