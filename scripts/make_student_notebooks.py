@@ -4,9 +4,15 @@ For every ``notebooks/exercises/solutions/*.ipynb`` this writes
 ``notebooks/exercises/student/<same name>`` in which
 
 * every region between a ``### BEGIN SOLUTION`` and a ``### END SOLUTION`` line is replaced
-  by nbgrader's stub, indented like the ``BEGIN`` line: ``# YOUR CODE HERE`` and
-  ``raise NotImplementedError()`` in code cells, ``YOUR ANSWER HERE`` in markdown cells
-  (what ``nbgrader generate_assignment`` does with its default settings);
+  by the stub, indented like the ``BEGIN`` line: ``# YOUR CODE HERE`` and ``...`` in code
+  cells, ``YOUR ANSWER HERE`` in markdown cells. That is what ``nbgrader
+  generate_assignment`` does with notebooks/exercises/nbgrader_config.py, whose code stub
+  is ``...`` instead of nbgrader's default ``raise NotImplementedError()``: an unanswered
+  cell then raises nothing, its self-check (``lmcore.selfcheck.self_check``) says "not
+  answered yet", and Run All goes on;
+* every region between ``### BEGIN HIDDEN TESTS`` and ``### END HIDDEN TESTS`` is removed,
+  markers included (nbgrader's ClearHiddenTests: the grader keeps them, the student does
+  not see them);
 * outputs and execution counts are stripped;
 * the notebook metadata is reduced to the kernelspec and each cell's metadata to its
   ``nbgrader`` entry (solution / grade cells, so the student version still grades).
@@ -39,7 +45,10 @@ STUDENT = ROOT / "notebooks" / "exercises" / "student"
 
 BEGIN = "### BEGIN SOLUTION"
 END = "### END SOLUTION"
-CODE_STUB = ("# YOUR CODE HERE", "raise NotImplementedError()")
+#: the code stub; notebooks/exercises/nbgrader_config.py gives nbgrader the same one
+CODE_STUB = ("# YOUR CODE HERE", "...")
+BEGIN_HIDDEN = "### BEGIN HIDDEN TESTS"
+END_HIDDEN = "### END HIDDEN TESTS"
 TEXT_STUB = ("YOUR ANSWER HERE",)
 KERNELSPEC = {"name": "python3", "display_name": "Python 3 (ipykernel)", "language": "python"}
 
@@ -87,6 +96,32 @@ def clear_solutions(source: str, cell_type: str = "code") -> str:
     return "\n".join(out)
 
 
+def clear_hidden_tests(source: str) -> str:
+    """The source without its hidden-test regions (the marker lines included).
+
+    Raises
+    ------
+    SolutionError
+        On unmatched or nested hidden-test markers.
+    """
+    out, hidden = [], None
+    for i, line in enumerate(source.split("\n")):
+        marker = line.strip()
+        if marker == BEGIN_HIDDEN:
+            if hidden is not None:
+                raise SolutionError(f"line {i + 1}: nested {BEGIN_HIDDEN!r}")
+            hidden = i
+        elif marker == END_HIDDEN:
+            if hidden is None:
+                raise SolutionError(f"line {i + 1}: {END_HIDDEN!r} without {BEGIN_HIDDEN!r}")
+            hidden = None
+        elif hidden is None:
+            out.append(line)
+    if hidden is not None:
+        raise SolutionError(f"line {hidden + 1}: {BEGIN_HIDDEN!r} never closed")
+    return "\n".join(out)
+
+
 def is_solution_cell(cell) -> bool:
     """Whether nbgrader metadata marks the cell as a solution cell."""
     return bool(cell.get("metadata", {}).get("nbgrader", {}).get("solution", False))
@@ -106,7 +141,7 @@ def student_notebook(solution) -> nbformat.NotebookNode:
         where = f"cell {index} (id {cell.get('id', '?')})"
         try:
             regions = solution_regions(cell.source)
-            source = clear_solutions(cell.source, cell.cell_type)
+            source = clear_hidden_tests(clear_solutions(cell.source, cell.cell_type))
         except SolutionError as err:
             raise SolutionError(f"{where}: {err}") from None
         if regions and not is_solution_cell(cell):

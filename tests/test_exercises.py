@@ -1,10 +1,12 @@
 """The lab exercises: solution notebooks (nbgrader style) and the generated student versions.
 
 nbval runs on the solution notebooks only (CI: ``pytest --nbval notebooks/exercises/solutions
---nbval-sanitize-with tests/nbval_sanitize.cfg``); the student versions have no outputs and
-raise ``NotImplementedError`` by design. These tests check what nbval cannot: that the
-student versions are current, hold no solution code and fail in the right way, and that
-the solution notebooks are committed executed, so that nbval has outputs to compare.
+--nbval-sanitize-with tests/nbval_sanitize.cfg``); the student versions have no outputs.
+These tests check what nbval cannot: that the student versions are current, hold no
+solution code and no hidden test, and run to their end unanswered (every self-check says
+"not answered yet" and nothing raises), and that the solution notebooks are committed
+executed, so that nbval has outputs to compare. The nbgrader round trip itself
+(scripts/grade_exercises.py) runs in ``bash run.sh test``.
 """
 
 from __future__ import annotations
@@ -23,9 +25,9 @@ SCRIPT = ROOT / "scripts" / "make_student_notebooks.py"
 SOLUTIONS = ROOT / "notebooks" / "exercises" / "solutions"
 STUDENT = ROOT / "notebooks" / "exercises" / "student"
 KERNELSPEC = {"name": "python3", "display_name": "Python 3 (ipykernel)", "language": "python"}
-#: The student notebook executed end to end (one keeps the suite fast; it has both a
-#: top-level answer stub and a stub inside a function).
-EXECUTED = ["ex01-at-and-lt-by-hand.ipynb"]
+#: The student notebooks executed end to end (two keep the suite fast; they have top-level
+#: answer stubs and stubs inside functions).
+EXECUTED = ["ex01-at-and-lt-by-hand.ipynb", "ex02-correction-and-normalisation.ipynb"]
 FIGURE_MIMES = {"application/vnd.jupyter.widget-view+json", "image/png", "image/svg+xml"}
 
 
@@ -122,27 +124,34 @@ def test_student_notebook_has_no_solution_left(path):
     assert [c.get("id") for c in student.cells] == [c.get("id") for c in solution.cells]
     for sol_cell, stu_cell in zip(solution.cells, student.cells):
         assert gen.BEGIN not in stu_cell.source and gen.END not in stu_cell.source
+        assert gen.BEGIN_HIDDEN not in stu_cell.source and gen.END_HIDDEN not in stu_cell.source
+        assert "NotImplementedError" not in stu_cell.source  # the stub never raises
         if stu_cell.cell_type == "code":
             assert stu_cell.outputs == [] and stu_cell.execution_count is None
         if gen.is_solution_cell(sol_cell):
-            assert "raise NotImplementedError()" in stu_cell.source
+            assert "# YOUR CODE HERE" in stu_cell.source
             student_lines = {line.strip() for line in stu_cell.source.split("\n")}
             left = _solution_lines(sol_cell) & student_lines
             assert not left, f"{path.name} cell {sol_cell.id}: solution code left: {sorted(left)}"
         else:
-            assert stu_cell.source == sol_cell.source
+            assert stu_cell.source == gen.clear_hidden_tests(sol_cell.source)
 
 
 def test_clear_solutions_follows_nbgrader():
     source = "def f(x):\n    ### BEGIN SOLUTION\n    return x\n    ### END SOLUTION\ny = 1"
-    assert gen.clear_solutions(source) == (
-        "def f(x):\n    # YOUR CODE HERE\n    raise NotImplementedError()\ny = 1")
+    assert gen.clear_solutions(source) == "def f(x):\n    # YOUR CODE HERE\n    ...\ny = 1"
     assert gen.clear_solutions("### BEGIN SOLUTION\nIt is 4.\n### END SOLUTION", "markdown") == \
         "YOUR ANSWER HERE"
     for bad in ("### BEGIN SOLUTION\nx = 1", "x = 1\n### END SOLUTION",
                 "### BEGIN SOLUTION\n### BEGIN SOLUTION\n### END SOLUTION"):
         with pytest.raises(gen.SolutionError):
             gen.solution_regions(bad)
+    assert gen.clear_hidden_tests("a\n    ### BEGIN HIDDEN TESTS\n    b\n    ### END HIDDEN TESTS\nc") \
+        == "a\nc"
+    for bad in ("### BEGIN HIDDEN TESTS\nx", "x\n### END HIDDEN TESTS",
+                "### BEGIN HIDDEN TESTS\n### BEGIN HIDDEN TESTS\n### END HIDDEN TESTS"):
+        with pytest.raises(gen.SolutionError):
+            gen.clear_hidden_tests(bad)
     nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("### BEGIN SOLUTION\nx = 1\n"
                                                                    "### END SOLUTION")])
     with pytest.raises(gen.SolutionError, match="not mark it as an nbgrader solution cell"):
@@ -165,38 +174,34 @@ def _assigned_names(source: str) -> set[str]:
 
 
 @pytest.mark.parametrize("name", EXECUTED)
-def test_student_answers_raise_not_implemented(name):
+def test_unanswered_student_notebook_runs_to_its_end(name, monkeypatch):
     from nbclient import NotebookClient
 
+    monkeypatch.delenv("NBGRADER_EXECUTION", raising=False)
     solution, student = _read(SOLUTIONS / name), _read(STUDENT / name)
-    NotebookClient(student, timeout=120, kernel_name="python3", allow_errors=True,
+    # allow_errors=False: the first error would stop the run, as Run All stops in JupyterLab
+    NotebookClient(student, timeout=180, kernel_name="python3", allow_errors=False,
                    resources={"metadata": {"path": str(STUDENT)}}).execute()
-    errors = {}
-    for index, cell in enumerate(student.cells):
-        for out in cell.get("outputs", []):
-            if out.output_type == "error":
-                errors[index] = (out.ename, out.evalue)
-    answers = [i for i, _ in _answer_cells(solution)]
+    checks = [i for i, c in enumerate(solution.cells) if c.metadata.get("nbgrader", {}).get("grade")]
+    for i in checks:
+        text = "".join(o.get("text", "") for o in student.cells[i].outputs if o.output_type == "stream")
+        assert "not answered yet" in text or "not right yet" in text or "raised" in text, \
+            f"{name} cell {i}: the self-check of an unanswered question printed {text!r}"
+        assert "correct" not in text, f"{name} cell {i}: an unanswered question passes: {text!r}"
+    # the cells that set up the later questions ran (their printed lines are the solution's)
+    for sol_cell, stu_cell in zip(solution.cells, student.cells):
+        if sol_cell.cell_type == "code" and "nbgrader" not in sol_cell.metadata \
+                and "# NBVAL_IGNORE_OUTPUT" not in sol_cell.source and sol_cell.outputs:
+            text = lambda c: "".join(o.get("text", "") for o in c.outputs if o.output_type == "stream")
+            if text(sol_cell) and not any(n in sol_cell.source for n in _answer_names(solution)):
+                assert text(stu_cell) == text(sol_cell), f"{name} {sol_cell.id}: set-up output differs"
 
-    # the setup before the first answer runs cleanly
-    early = {i: e for i, e in errors.items() if i < answers[0]}
-    assert not early, f"{name}: cells before the first answer fail: {early}"
-    # every answer stub raises NotImplementedError: in its own cell, or (a stub inside a
-    # function) in a cell after it and before the next answer
-    for k, i in enumerate(answers):
-        stop = answers[k + 1] if k + 1 < len(answers) else len(student.cells)
-        raised = [j for j in range(i, stop) if errors.get(j, ("",))[0] == "NotImplementedError"]
-        assert raised, f"{name} cell {i} ({student.cells[i].id}): no NotImplementedError up to cell {stop}"
-    # anything else is a NameError for something an unanswered (or failed) cell would define
-    definable = set()
-    for i in set(answers) | set(errors):
-        definable |= _assigned_names(solution.cells[i].source)
-    for i, (ename, evalue) in errors.items():
-        if ename == "NotImplementedError":
-            continue
-        assert ename == "NameError", f"{name} cell {i}: {ename}: {evalue}"
-        missing = re.search(r"name '(\w+)' is not defined", evalue).group(1)
-        assert missing in definable, f"{name} cell {i}: NameError for {missing!r}, which no answer defines"
+
+def _answer_names(nb) -> set[str]:
+    names = set()
+    for _, cell in _answer_cells(nb):
+        names |= _assigned_names(cell.source)
+    return names
 
 
 # --------------------------------------------------------------------------- (d) committed
