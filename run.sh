@@ -48,6 +48,8 @@ run_tests() {
         tests/test_simulator.py tests/test_scoring.py tests/test_paper_cases.py tests/test_world.py
     echo "== the book: built offline, warnings as errors, internal links checked"
     "$py" scripts/build_book.py
+    echo "== the exercises through a real nbgrader (generate, autograde four students)"
+    "$py" scripts/grade_exercises.py
     echo "== benchmark, quick mode (proves it runs; figures are rough)"
     "$VENV/bin/lmcore" bench --quick
 }
