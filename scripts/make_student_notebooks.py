@@ -65,20 +65,26 @@ def solution_regions(source: str) -> list[tuple[int, int]]:
     SolutionError
         On a nested ``BEGIN``, an ``END`` without ``BEGIN`` or a ``BEGIN`` never closed.
     """
+    return _marked_regions(source, BEGIN, END)
+
+
+def _marked_regions(source: str, begin_marker: str, end_marker: str) -> list[tuple[int, int]]:
+    """Line spans of the regions between two marker lines (see :func:`solution_regions`)."""
     regions, begin = [], None
     for i, line in enumerate(source.split("\n")):
         marker = line.strip()
-        if marker == BEGIN:
+        if marker == begin_marker:
             if begin is not None:
-                raise SolutionError(f"line {i + 1}: nested {BEGIN!r} (the one on line {begin + 1} is open)")
+                raise SolutionError(f"line {i + 1}: nested {begin_marker!r} (the one on line "
+                                    f"{begin + 1} is open)")
             begin = i
-        elif marker == END:
+        elif marker == end_marker:
             if begin is None:
-                raise SolutionError(f"line {i + 1}: {END!r} without {BEGIN!r}")
+                raise SolutionError(f"line {i + 1}: {end_marker!r} without {begin_marker!r}")
             regions.append((begin, i))
             begin = None
     if begin is not None:
-        raise SolutionError(f"line {begin + 1}: {BEGIN!r} never closed by {END!r}")
+        raise SolutionError(f"line {begin + 1}: {begin_marker!r} never closed by {end_marker!r}")
     return regions
 
 
@@ -104,22 +110,10 @@ def clear_hidden_tests(source: str) -> str:
     SolutionError
         On unmatched or nested hidden-test markers.
     """
-    out, hidden = [], None
-    for i, line in enumerate(source.split("\n")):
-        marker = line.strip()
-        if marker == BEGIN_HIDDEN:
-            if hidden is not None:
-                raise SolutionError(f"line {i + 1}: nested {BEGIN_HIDDEN!r}")
-            hidden = i
-        elif marker == END_HIDDEN:
-            if hidden is None:
-                raise SolutionError(f"line {i + 1}: {END_HIDDEN!r} without {BEGIN_HIDDEN!r}")
-            hidden = None
-        elif hidden is None:
-            out.append(line)
-    if hidden is not None:
-        raise SolutionError(f"line {hidden + 1}: {BEGIN_HIDDEN!r} never closed")
-    return "\n".join(out)
+    hidden = set()
+    for begin, end in _marked_regions(source, BEGIN_HIDDEN, END_HIDDEN):
+        hidden.update(range(begin, end + 1))
+    return "\n".join(line for i, line in enumerate(source.split("\n")) if i not in hidden)
 
 
 def is_solution_cell(cell) -> bool:
