@@ -750,3 +750,44 @@ def png(fig, dpi: int = 72) -> bytes:
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=dpi)
     return buffer.getvalue()
+
+
+#: What each colour of :data:`COLORS` stands for, in the legends of artists drawn without a
+#: label (the force arrows of one quiver, the shaded areas of one image).
+LEGEND_LABELS = {
+    "f_att": "F_att (attraction)",
+    "f_rep": "F_rep (repulsion)",
+    "f_tot": "F_tot (total)",
+    "ra": "RA ∩ AOI (recognised)",
+    "ua": "UA (unknown)",
+    "aoi": "AOI outline",
+}
+
+
+def legend(ax, keys=(), **kwargs):
+    """A legend of the axes' labelled artists plus one entry per colour key in ``keys``.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+    keys : sequence of str
+        Keys of :data:`LEGEND_LABELS`: lines for the forces and the AOI outline, patches
+        for the shaded areas ``ra`` and ``ua``.
+    **kwargs
+        Passed to ``ax.legend``.
+
+    Returns
+    -------
+    matplotlib.legend.Legend
+    """
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    handles, labels = ax.get_legend_handles_labels()
+    for key in keys:
+        if key in ("ra", "ua"):
+            handles.append(Patch(facecolor=COLORS[key], alpha=0.6))
+        else:
+            handles.append(Line2D([], [], color=COLORS[key], lw=2))
+        labels.append(LEGEND_LABELS[key])
+    return ax.legend(handles, labels, **kwargs)

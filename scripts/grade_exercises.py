@@ -135,10 +135,10 @@ def table(marks: dict) -> str:
     lines = [f"{'notebook':{width}s}  " + "  ".join(f"{s:>10s}" for s in students)]
     for nb in notebooks:
         lines.append(f"{nb:{width}s}  " + "  ".join(
-            f"{sum(marks[s][nb].values()):>6g} / {len(marks[s][nb]):<1d}" for s in students))
+            f"{sum(marks[s][nb].values()):>5g} / {len(marks[s][nb]):<2d}" for s in students))
     lines.append(f"{'total':{width}s}  " + "  ".join(
-        f"{sum(sum(v.values()) for v in marks[s].values()):>6g} / "
-        f"{sum(len(v) for v in marks[s].values()):<1d}" for s in students))
+        f"{sum(sum(v.values()) for v in marks[s].values()):>5g} / "
+        f"{sum(len(v) for v in marks[s].values()):<2d}" for s in students))
     return "\n".join(lines)
 
 
