@@ -1191,3 +1191,70 @@ def paper_figures(scenarios: dict, episodes: dict, reference: dict, obstacle_ii=
                  fontsize=10)
     figs["fig6_belief.png"] = fig
     return figs
+
+
+# --------------------------------------------------------------------------- static pictures
+def png(fig, dpi: int = 72) -> bytes:
+    """A figure made with :func:`new_figure` as PNG data, for a static picture of a widget.
+
+    A notebook shows it with ``IPython.display.Image(png(fig))``: a plain image that an HTML
+    export, the book and GitHub's notebook viewer keep, where a live canvas is lost.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        A figure not shown by a widget (its canvas is not an ipympl one).
+    dpi : int
+        Resolution in dots per inch.
+
+    Returns
+    -------
+    bytes
+        The PNG file's contents.
+    """
+    import io
+
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=dpi)
+    return buffer.getvalue()
+
+
+#: What each colour of :data:`COLORS` stands for, in the legends of artists drawn without a
+#: label (the force arrows of one quiver, the shaded areas of one image).
+LEGEND_LABELS = {
+    "f_att": "F_att (attraction)",
+    "f_rep": "F_rep (repulsion)",
+    "f_tot": "F_tot (total)",
+    "ra": "RA ∩ AOI (recognised)",
+    "ua": "UA (unknown)",
+    "aoi": "AOI outline",
+}
+
+
+def legend(ax, keys=(), **kwargs):
+    """A legend of the axes' labelled artists plus one entry per colour key in ``keys``.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+    keys : sequence of str
+        Keys of :data:`LEGEND_LABELS`: lines for the forces and the AOI outline, patches
+        for the shaded areas ``ra`` and ``ua``.
+    **kwargs
+        Passed to ``ax.legend``.
+
+    Returns
+    -------
+    matplotlib.legend.Legend
+    """
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    handles, labels = ax.get_legend_handles_labels()
+    for key in keys:
+        if key in ("ra", "ua"):
+            handles.append(Patch(facecolor=COLORS[key], alpha=0.6))
+        else:
+            handles.append(Line2D([], [], color=COLORS[key], lw=2))
+        labels.append(LEGEND_LABELS[key])
+    return ax.legend(handles, labels, **kwargs)

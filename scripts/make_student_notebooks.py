@@ -4,9 +4,15 @@ For every ``notebooks/exercises/solutions/*.ipynb`` this writes
 ``notebooks/exercises/student/<same name>`` in which
 
 * every region between a ``### BEGIN SOLUTION`` and a ``### END SOLUTION`` line is replaced
-  by nbgrader's stub, indented like the ``BEGIN`` line: ``# YOUR CODE HERE`` and
-  ``raise NotImplementedError()`` in code cells, ``YOUR ANSWER HERE`` in markdown cells
-  (what ``nbgrader generate_assignment`` does with its default settings);
+  by the stub, indented like the ``BEGIN`` line: ``# YOUR CODE HERE`` and ``...`` in code
+  cells, ``YOUR ANSWER HERE`` in markdown cells. That is what ``nbgrader
+  generate_assignment`` does with notebooks/exercises/nbgrader_config.py, whose code stub
+  is ``...`` instead of nbgrader's default ``raise NotImplementedError()``: an unanswered
+  cell then raises nothing, its self-check (``lmcore.selfcheck.self_check``) says "not
+  answered yet", and Run All goes on;
+* every region between ``### BEGIN HIDDEN TESTS`` and ``### END HIDDEN TESTS`` is removed,
+  markers included (nbgrader's ClearHiddenTests: the grader keeps them, the student does
+  not see them);
 * outputs and execution counts are stripped;
 * the notebook metadata is reduced to the kernelspec and each cell's metadata to its
   ``nbgrader`` entry (solution / grade cells, so the student version still grades).
@@ -39,7 +45,10 @@ STUDENT = ROOT / "notebooks" / "exercises" / "student"
 
 BEGIN = "### BEGIN SOLUTION"
 END = "### END SOLUTION"
-CODE_STUB = ("# YOUR CODE HERE", "raise NotImplementedError()")
+#: the code stub; notebooks/exercises/nbgrader_config.py gives nbgrader the same one
+CODE_STUB = ("# YOUR CODE HERE", "...")
+BEGIN_HIDDEN = "### BEGIN HIDDEN TESTS"
+END_HIDDEN = "### END HIDDEN TESTS"
 TEXT_STUB = ("YOUR ANSWER HERE",)
 KERNELSPEC = {"name": "python3", "display_name": "Python 3 (ipykernel)", "language": "python"}
 
@@ -56,20 +65,26 @@ def solution_regions(source: str) -> list[tuple[int, int]]:
     SolutionError
         On a nested ``BEGIN``, an ``END`` without ``BEGIN`` or a ``BEGIN`` never closed.
     """
+    return _marked_regions(source, BEGIN, END)
+
+
+def _marked_regions(source: str, begin_marker: str, end_marker: str) -> list[tuple[int, int]]:
+    """Line spans of the regions between two marker lines (see :func:`solution_regions`)."""
     regions, begin = [], None
     for i, line in enumerate(source.split("\n")):
         marker = line.strip()
-        if marker == BEGIN:
+        if marker == begin_marker:
             if begin is not None:
-                raise SolutionError(f"line {i + 1}: nested {BEGIN!r} (the one on line {begin + 1} is open)")
+                raise SolutionError(f"line {i + 1}: nested {begin_marker!r} (the one on line "
+                                    f"{begin + 1} is open)")
             begin = i
-        elif marker == END:
+        elif marker == end_marker:
             if begin is None:
-                raise SolutionError(f"line {i + 1}: {END!r} without {BEGIN!r}")
+                raise SolutionError(f"line {i + 1}: {end_marker!r} without {begin_marker!r}")
             regions.append((begin, i))
             begin = None
     if begin is not None:
-        raise SolutionError(f"line {begin + 1}: {BEGIN!r} never closed by {END!r}")
+        raise SolutionError(f"line {begin + 1}: {begin_marker!r} never closed by {end_marker!r}")
     return regions
 
 
@@ -85,6 +100,20 @@ def clear_solutions(source: str, cell_type: str = "code") -> str:
         last = end + 1
     out.extend(lines[last:])
     return "\n".join(out)
+
+
+def clear_hidden_tests(source: str) -> str:
+    """The source without its hidden-test regions (the marker lines included).
+
+    Raises
+    ------
+    SolutionError
+        On unmatched or nested hidden-test markers.
+    """
+    hidden = set()
+    for begin, end in _marked_regions(source, BEGIN_HIDDEN, END_HIDDEN):
+        hidden.update(range(begin, end + 1))
+    return "\n".join(line for i, line in enumerate(source.split("\n")) if i not in hidden)
 
 
 def is_solution_cell(cell) -> bool:
@@ -106,7 +135,7 @@ def student_notebook(solution) -> nbformat.NotebookNode:
         where = f"cell {index} (id {cell.get('id', '?')})"
         try:
             regions = solution_regions(cell.source)
-            source = clear_solutions(cell.source, cell.cell_type)
+            source = clear_hidden_tests(clear_solutions(cell.source, cell.cell_type))
         except SolutionError as err:
             raise SolutionError(f"{where}: {err}") from None
         if regions and not is_solution_cell(cell):
