@@ -1,16 +1,23 @@
 """Command line: ``lmcore run``, ``lmcore reproduce`` and ``lmcore bench`` (contracts.md).
 
 Bad input (a missing file, invalid JSON, a schema or semantic error, an out-of-range
-option) exits with status 2 and one clear message on stderr, never a traceback.
+option) exits with status 2 and one clear message on stderr, never a traceback; a scenario
+with several problems prints one line per problem (at most
+:data:`lmcore.limits.MAX_REPORTED_PROBLEMS`, then a count). A standard output that cannot be
+written (a closed pipe, a full disk) ends with status 1 and one line, Ctrl-C with status 130
+and one line. No warning reaches stderr (the stated limits keep the numbers in range).
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import math
+import os
 import sys
 from pathlib import Path
+import warnings
 
 __all__ = ["main"]
 
@@ -29,8 +36,15 @@ def _gamma(text: str) -> float:
     return value
 
 
+class _OneLineParser(argparse.ArgumentParser):
+    """argparse, with a usage error in one line (no usage block above it)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _OneLineParser(
         prog="lmcore",
         description="Local-minimum prediction for APF navigation (Lee et al. 2025).")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -55,18 +69,25 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _load(path: str):
+    from .limits import MAX_REPORTED_PROBLEMS
     from .scenario import ScenarioError, load_scenario
 
     try:
         return load_scenario(path)
     except ScenarioError as err:
-        raise UsageError(str(err)) from None
+        lines = err.problems[:MAX_REPORTED_PROBLEMS]
+        if len(err.problems) > len(lines):
+            lines.append(f"... and {len(err.problems) - len(lines):,} more problems")
+        raise UsageError("\n".join(lines)) from None
 
 
 def _save_png(fig, path: Path) -> None:
+    """Write ``fig`` as a PNG through a temporary file: the old file survives any failure."""
+    from .files import write_atomically
+
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=110)
+        write_atomically(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110))
     except OSError as err:
         raise UsageError(f"{path}: cannot write the figure ({err.strerror or err})") from None
 
@@ -147,15 +168,60 @@ def cmd_bench(args) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``python -m lmcore`` and the ``lmcore`` console script."""
-    args = _parser().parse_args(argv)
+    try:
+        args = _parser().parse_args(argv)
+    except KeyboardInterrupt:
+        return _interrupted("lmcore")
     commands = {"run": cmd_run, "reproduce": cmd_reproduce, "bench": cmd_bench}
     try:
-        return commands[args.command](args)
+        with warnings.catch_warnings():
+            # the stated limits keep NumPy's numbers finite; no stray warning may break the
+            # promise of one line on stderr
+            warnings.simplefilter("ignore")
+            status = commands[args.command](args)
+            if sys.stdout is not None:  # None when the shell closed it (>&-)
+                sys.stdout.flush()  # a full disk or closed pipe shows here, not at exit
+        return status
     except UsageError as err:
         print(f"lmcore {args.command}: error: {err}", file=sys.stderr)
         return 2
-    except BrokenPipeError:  # e.g. `lmcore run ... | head`
-        return 0
+    except KeyboardInterrupt:
+        return _interrupted(f"lmcore {args.command}")
+    except OSError as err:
+        if not _is_stdout_error(err):
+            raise
+        _silence_stdout()
+        print(f"lmcore {args.command}: error: cannot write to standard output "
+              f"({err.strerror or err})", file=sys.stderr)
+        return 1
+
+
+_STREAM_ERRNOS = {errno.ENOSPC, errno.EIO, errno.EDQUOT, errno.EFBIG, errno.EBADF, errno.EPIPE}
+
+
+def _interrupted(prog: str) -> int:
+    """Ctrl-C: one line and status 130 (128 + SIGINT), as shells report it."""
+    _silence_stdout()
+    print(f"{prog}: interrupted", file=sys.stderr)
+    return 130
+
+
+def _is_stdout_error(err: OSError) -> bool:
+    """Whether ``err`` is a failed write to standard output: a closed pipe, or a stream
+    error with no file name (every file lmcore opens names itself in its errors)."""
+    return isinstance(err, BrokenPipeError) or (
+        err.filename is None and err.errno in _STREAM_ERRNOS)
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null so that the interpreter's final flush of the unwritable
+    buffer raises nothing ("Exception ignored ... BrokenPipeError") after our one line."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):
+        pass
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -383,7 +383,7 @@ def episode_figure(scenario, episode, title: str | None = None, zoom: float | No
             ax_bel.set_xlim(max(0, active[0] - 10), episode.steps + 3)
     ax_bel.set_title("Dynamic Bayesian filter", fontsize=9)
     if title:
-        fig.suptitle(title)
+        fig.suptitle(title, parse_math=False)  # a scenario name is text, never mathtext
     return fig
 
 

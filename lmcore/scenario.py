@@ -41,6 +41,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 import lmcore
+from lmcore import limits
 from lmcore.config import (
     ApfParams,
     DbfParams,
@@ -59,6 +60,7 @@ from lmcore.world import (
     obstacle_to_dict,
     rasterize,
 )
+from lmcore.files import FileRefused, read_regular_text, write_atomically
 
 
 def _import_validator_class():
@@ -101,7 +103,7 @@ __all__ = [
 SCENARIO_VERSION = 1
 DEFAULT_RESOLUTION = 0.05  # m per cell (method.md section 1)
 DEFAULT_MAX_STEPS = 1000
-MAX_CELLS = 100_000_000  # a larger blank map is almost surely a unit mistake (and ~100 MB)
+MAX_CELLS = limits.MAX_MAP_CELLS  # a larger blank map is almost surely a unit mistake
 _ROOT = "(root)"
 _GOT_MAX_CHARS = 60
 
@@ -423,12 +425,16 @@ def load_scenario(path: str | os.PathLike) -> Scenario:
     """
     source = os.fspath(path)
     file = Path(path)
+    if file.is_dir():
+        raise ScenarioError(f"{source}: {_ROOT}: is a folder, not a scenario file")
     try:
-        text = file.read_text(encoding="utf-8")
+        text = read_regular_text(file, limits.MAX_SCENARIO_BYTES)
     except FileNotFoundError:
         raise ScenarioError(f"{source}: {_ROOT}: file not found") from None
     except IsADirectoryError:
         raise ScenarioError(f"{source}: {_ROOT}: is a folder, not a scenario file") from None
+    except FileRefused as exc:  # a FIFO, a device, a folder, a file too large
+        raise ScenarioError(f"{source}: {_ROOT}: {exc}") from None
     except UnicodeDecodeError as exc:
         raise ScenarioError(
             f"{source}: {_ROOT}: not UTF-8 text (bad byte at offset {exc.start})"
@@ -444,6 +450,8 @@ def load_scenario(path: str | os.PathLike) -> Scenario:
         ) from None
     except RecursionError:
         raise ScenarioError(f"{source}: {_ROOT}: invalid JSON: nested too deeply") from None
+    except ValueError as exc:  # e.g. an integer of more than 4300 digits (int_max_str_digits)
+        raise ScenarioError(f"{source}: {_ROOT}: invalid JSON: {_got(str(exc))}") from None
     return _build(data, source=source, base_dir=file.parent, path=file, default_name=file.stem)
 
 
@@ -560,22 +568,33 @@ def scenario_to_dict(scenario: Scenario) -> dict:
     return out
 
 
-def save_scenario(scenario: Scenario, path: str | os.PathLike) -> Path:
-    """Write a scenario as pretty JSON (indent 2, newline at the end).
+def save_scenario(scenario: Scenario, path: str | os.PathLike, *, overwrite: bool = False) -> Path:
+    """Write a scenario as pretty JSON (indent 2, newline at the end), atomically.
 
     A relative ``ros_map`` is kept as written when it still resolves from the new folder to
-    the same map; otherwise it is rewritten relative to the new file's folder.
+    the same map; otherwise it is rewritten relative to the new file's folder. The file is
+    written to a temporary file beside it and renamed into place
+    (:func:`lmcore.files.write_atomically`), so a failed save leaves no half file.
 
     Parameters
     ----------
     scenario : Scenario
     path : str or path-like
         Destination file (its folder must exist).
+    overwrite : bool
+        Replace an existing file (default False: an existing file is an error).
 
     Returns
     -------
     pathlib.Path
         ``path``.
+
+    Raises
+    ------
+    FileExistsError
+        When ``path`` exists and ``overwrite`` is False.
+    OSError
+        When the file cannot be written (the destination is then unchanged).
     """
     path = Path(path)
     data = scenario_to_dict(scenario)
@@ -588,7 +607,9 @@ def save_scenario(scenario: Scenario, path: str | os.PathLike) -> Path:
                 data["map"]["ros_map"] = Path(os.path.relpath(target, folder)).as_posix()
             except ValueError:  # another drive (Windows): no relative path exists
                 data["map"]["ros_map"] = str(target)
-    path.write_text(_pretty_json(data), encoding="utf-8")
+    text = _pretty_json(data)
+    write_atomically(path, lambda tmp: tmp.write_text(text, encoding="utf-8"),
+                     overwrite=overwrite)
     return path
 
 
@@ -608,13 +629,16 @@ def _build(
     ros_map_path: Path | None = None,
     grid: OccupancyGrid | None = None,
 ) -> Scenario:
+    deep = _too_deep(data, limits.MAX_JSON_DEPTH)
+    if deep is not None:
+        raise ScenarioError(_format(source, [deep]))
     data = _plain(data)
     found = _structural_problems(data)
     if found:
         raise ScenarioError(_format(source, found))
 
     map_d = data["map"]
-    problems: list[tuple[JsonPath, str]] = []
+    problems: list[tuple[JsonPath, str]] = _limit_problems(data)
 
     # The base grid: a ROS map or a blank grid.
     ros_map = map_d.get("ros_map")
@@ -712,11 +736,16 @@ def _load_ros_map(written: str, yaml_path: Path, problems: list) -> OccupancyGri
         problems.append((where, f"ROS map not found: {written!r} (looked for {yaml_path})"))
         return None
     try:
-        return load_ros_map(yaml_path)
+        grid = load_ros_map(yaml_path)
     except MapError as exc:
         problems.append((where, f"invalid ROS map: {exc}"))
     except OSError as exc:
         problems.append((where, f"cannot read the ROS map {yaml_path}: {exc.strerror or exc}"))
+    else:
+        unusable = _ros_map_limits(grid)
+        if unusable is None:
+            return grid
+        problems.append((where, f"invalid ROS map: {yaml_path}: {unusable}"))
     return None
 
 
@@ -754,6 +783,85 @@ def _blank_grid(map_d: Mapping, problems: list) -> OccupancyGrid | None:
         )
         return None
     return empty_grid(float(map_d["width"]), float(map_d["height"]), res)
+
+
+def _too_deep(value: Any, max_depth: int) -> tuple[JsonPath, str] | None:
+    """The first place where arrays and objects nest deeper than ``max_depth``, if any.
+
+    Iterative, so a file nested 100,000 deep costs no recursion (the checks after it recurse).
+    """
+    stack: list[tuple[Any, JsonPath]] = [(value, ())]
+    while stack:
+        item, where = stack.pop()
+        if len(where) > max_depth:
+            return where[:max_depth], f"nested more than {max_depth} arrays or objects deep"
+        if isinstance(item, Mapping):
+            stack.extend((v, where + (str(k),)) for k, v in item.items())
+        elif isinstance(item, (list, tuple)):
+            stack.extend((v, where + (i,)) for i, v in enumerate(item))
+    return None
+
+
+def _limit_problems(data: Mapping) -> list[tuple[JsonPath, str]]:
+    """The stated limits (:mod:`lmcore.limits`) that combine several values, each with its
+    own message; the single-value limits are the schema's bounds."""
+    found: list[tuple[JsonPath, str]] = []
+    name = data.get("name")
+    if name is not None and not name.isprintable():
+        found.append((("name",), f"must be printable text on one line (got {_got(name)})"))
+    eta = float(data.get("apf", {}).get("eta", ApfParams.eta))
+    if 0.0 < eta < limits.MIN_GAIN:
+        found.append(
+            (("apf", "eta"), f"must be 0 (no repulsion) or at least {_got(limits.MIN_GAIN)} "
+                             f"(got {_got(eta)}): smaller forces underflow")
+        )
+    rho0 = float(data.get("sensor", {}).get("range", Lidar.range))
+    step = float(data.get("apf", {}).get("step", ApfParams.step))
+    rays = int(data.get("sensor", {}).get("rays", Lidar.n_rays))
+    max_steps = int(data.get("max_steps", DEFAULT_MAX_STEPS))
+    area_res = float(data.get("predictor", {}).get("area_resolution", DbfParams.area_resolution))
+    if rho0 / step > limits.MAX_RANGE_STEPS:
+        found.append(
+            (("apf", "step"), f"must be at least sensor.range / {limits.MAX_RANGE_STEPS} = "
+                              f"{_num(rho0 / limits.MAX_RANGE_STEPS)} m (got {_num(step)}): the "
+                              "predictor builds one sensing sector per step within the range")
+        )
+    cells = limits.area_cells(rho0, area_res)
+    if cells > limits.MAX_AREA_CELLS:
+        finest = 3.0 * rho0 / math.isqrt(limits.MAX_AREA_CELLS)
+        found.append(
+            (("predictor", "area_resolution"),
+             f"must be at least {_num(finest)} m for a {_num(rho0)} m sensor range (got "
+             f"{_num(area_res)}): the area raster would have {cells:,} cells, more than "
+             f"{limits.MAX_AREA_CELLS:,}")
+        )
+    elif max_steps * cells > limits.MAX_AREA_SNAPSHOT_CELLS:
+        found.append(
+            (("max_steps",),
+             f"must be at most {limits.MAX_AREA_SNAPSHOT_CELLS // cells:,} with an area raster "
+             f"of {cells:,} cells (got {max_steps:,}): the per-step area copies would take "
+             f"more than {limits.MAX_AREA_SNAPSHOT_CELLS / 1e9:g} GB; use a coarser "
+             "predictor.area_resolution or a shorter sensor.range")
+        )
+    if max_steps * rays > limits.MAX_RAY_READINGS:
+        found.append(
+            (("max_steps",),
+             f"must be at most {limits.MAX_RAY_READINGS // rays:,} with {rays} rays (got "
+             f"{max_steps:,}): max_steps x sensor.rays is limited to "
+             f"{limits.MAX_RAY_READINGS:,} recorded ray readings")
+        )
+    return found
+
+
+def _ros_map_limits(grid: OccupancyGrid) -> str | None:
+    """What makes a loaded ROS map unusable under the stated limits, or None."""
+    if not limits.MIN_RESOLUTION <= grid.resolution <= limits.MAX_COORDINATE:
+        return (f"resolution must be in [{_got(limits.MIN_RESOLUTION)}, "
+                f"{_got(limits.MAX_COORDINATE)}] m (got {_got(grid.resolution)})")
+    if max(abs(float(v)) for v in grid.origin) > limits.MAX_COORDINATE:
+        return (f"origin must be within {_got(limits.MAX_COORDINATE)} m of (0, 0) "
+                f"(got {_point(grid.origin)})")
+    return None
 
 
 def _obstacle_problems(d: Mapping, where: JsonPath) -> list[tuple[JsonPath, str]]:
@@ -869,14 +977,18 @@ def _raw_problems(value: Any, path: JsonPath = ()) -> list[tuple[JsonPath, str]]
     found: list[tuple[JsonPath, str]] = []
     if isinstance(value, dict):
         for key in getattr(value, "duplicates", []):
-            found.append((path, f"key '{key}' is given more than once"))
+            found.append((path, f"key {_key(key)} is given more than once"))
         for key, v in value.items():
+            if _SURROGATE.search(key):
+                found.append((path, f"key {_key(key)} must be valid Unicode text"))
             found.extend(_raw_problems(v, path + (key,)))
     elif isinstance(value, list):
         for i, v in enumerate(value):
             found.extend(_raw_problems(v, path + (i,)))
     elif isinstance(value, float) and not math.isfinite(value):
         found.append((path, f"must be a finite number (got {_got(value)})"))
+    elif isinstance(value, str) and _SURROGATE.search(value):
+        found.append((path, f"must be valid Unicode text (got {_got(value)}, a lone surrogate)"))
     elif isinstance(value, int) and not isinstance(value, bool) and abs(value) > 1e300:
         found.append((path, f"number too large (got {_got(value)})"))
     return found
@@ -927,7 +1039,7 @@ def _translate(error) -> list[tuple[JsonPath, str]]:
                 continue
             close = difflib.get_close_matches(key, allowed, n=1, cutoff=0.6)
             suggestion = f" (did you mean '{close[0]}'?)" if close else ""
-            messages.append((where, f"unknown key '{key}'{suggestion}"))
+            messages.append((where, f"unknown key {_key(key)}{suggestion}"))
         return messages
     if validator == "required":
         return [(where, f"missing required key '{k}'{hint}") for k in value if k not in instance]
@@ -939,7 +1051,7 @@ def _translate(error) -> list[tuple[JsonPath, str]]:
         kinds = [value] if isinstance(value, str) else list(value)
         message = "must be " + " or ".join(_TYPE_PHRASES.get(k, k) for k in kinds) + got
     elif validator in _BOUNDS:
-        message = _bounds_message(schema) + got
+        message = _bounds_message(schema, validator) + got
     elif validator == "enum":
         choices = ", ".join(v if isinstance(v, str) else json.dumps(v) for v in value)
         message = f"must be one of {choices}{got}"
@@ -958,8 +1070,18 @@ def _translate(error) -> list[tuple[JsonPath, str]]:
     return [(where, message + hint)]
 
 
-def _bounds_message(schema: Mapping) -> str:
-    """``must be > 0`` or, with both bounds, ``must be in (0, 360]``."""
+def _bounds_message(schema: Mapping, violated: str) -> str:
+    """``must be > 0`` or, with both bounds, ``must be in (0, 360]``; a bound that is a
+    stated limit (``x-limit``, naming its constant in :mod:`lmcore.limits`) is reported alone,
+    with the limit's name."""
+    limit = schema.get("x-limit", {}).get(violated)
+    if limit is not None:
+        op = {"minimum": ">=", "exclusiveMinimum": ">", "maximum": "<=",
+              "exclusiveMaximum": "<"}[violated]
+        return (f"must be {op} {_num(schema[violated])}, the stated limit "
+                f"lmcore.limits.{limit.lstrip('-')}")
+    if violated in ("minimum", "exclusiveMinimum") and "x-limit" in schema:
+        schema = {violated: schema[violated]}  # the other bound is a limit: not this problem
     low = ("(", schema["exclusiveMinimum"]) if "exclusiveMinimum" in schema else (
         ("[", schema["minimum"]) if "minimum" in schema else None
     )
@@ -1003,9 +1125,11 @@ def _sort_key(item: tuple[JsonPath, str]) -> tuple:
 def _format(source: str, problems: list[tuple[JsonPath, str]]) -> list[str]:
     """Sorted by path, deduplicated, each ``"{source}: {json.path}: {message}"``."""
     lines: list[str] = []
+    seen: set[str] = set()  # a set, not the list: 100,000 problems must not take minutes
     for where, message in sorted(problems, key=_sort_key):
         line = f"{source}: {_format_path(where)}: {message}"
-        if line not in lines:
+        if line not in seen:
+            seen.add(line)
             lines.append(line)
     return lines
 
@@ -1017,6 +1141,17 @@ def _got(value: Any) -> str:
     except (TypeError, ValueError):
         text = repr(value)
     return text if len(text) <= _GOT_MAX_CHARS else text[: _GOT_MAX_CHARS - 3] + "..."
+
+
+_SURROGATE = re.compile("[\ud800-\udfff]")
+
+
+def _key(key: str) -> str:
+    """A key for a message: ``'gama'``, or JSON-escaped and shortened when it is not plain
+    printable text (a newline, a lone surrogate, 10 MB of it)."""
+    if key.isprintable() and not _SURROGATE.search(key) and len(key) <= _GOT_MAX_CHARS:
+        return f"'{key}'"
+    return _got(key)
 
 
 def _num(x: float) -> str:

@@ -27,6 +27,9 @@ import numpy as np
 from PIL import Image, UnidentifiedImageError
 import yaml
 
+from .files import read_regular_text, write_atomically
+from .limits import MAX_MAP_YAML_BYTES
+
 __all__ = [
     "Rectangle",
     "Circle",
@@ -608,12 +611,38 @@ def _centre_line(start, end, res: float) -> np.ndarray:
     return start + np.linspace(0.0, 1.0, n)[:, np.newaxis] * (end - start)
 
 
+def _clip_segment(start, end, grid: OccupancyGrid):
+    """The part of ``start -> end`` within the map grown by one cell (Liang-Barsky), as
+    ``(start, end)``, or None when the segment misses it."""
+    (x0, y0), (x1, y1) = np.asarray(start, dtype=float), np.asarray(end, dtype=float)
+    xmin, xmax, ymin, ymax = grid.extent
+    pad = grid.resolution
+    t0, t1 = 0.0, 1.0
+    for p, q in ((-(x1 - x0), x0 - (xmin - pad)), (x1 - x0, (xmax + pad) - x0),
+                 (-(y1 - y0), y0 - (ymin - pad)), (y1 - y0, (ymax + pad) - y0)):
+        if p == 0.0:
+            if q < 0.0:
+                return None  # parallel to this edge and outside it
+            continue
+        t = q / p
+        if p < 0.0:
+            t0 = max(t0, t)
+        else:
+            t1 = min(t1, t)
+    if t0 > t1:
+        return None
+    d = np.array([x1 - x0, y1 - y0])
+    return np.array([x0, y0]) + t0 * d, np.array([x0, y0]) + t1 * d
+
+
 def _mark_rectangle_skeleton(occupied: np.ndarray, grid: OccupancyGrid, rect: Rectangle) -> None:
     """Mark a rectangle's corner cells and, when it is thinner than a cell, its centre line."""
     res, (ox, oy) = grid.resolution, grid.origin
     (x0, y0), (x1, y1) = rect.min, rect.max
-    c_first, c_last = _cell_span(x0, x1, ox, res)
-    r_first, r_last = _cell_span(y0, y1, oy, res)
+    rows, cols = occupied.shape
+    # spans clipped to one cell beyond the map: a 1e15 m thin wall marks only the map's cells
+    c_first, c_last = (min(max(i, -1), cols) for i in _cell_span(x0, x1, ox, res))
+    r_first, r_last = (min(max(i, -1), rows) for i in _cell_span(y0, y1, oy, res))
     # Corners clipped inside: the extreme cells of the span, never the empty cell beyond max.
     _mark_cells(occupied, [r_first, r_first, r_last, r_last], [c_first, c_last, c_first, c_last])
 
@@ -668,7 +697,9 @@ def rasterize(grid: OccupancyGrid, obstacles: Iterable[Obstacle]) -> OccupancyGr
             continue
         points = shape.defining_points()
         if isinstance(shape, Segment):
-            points = _centre_line(shape.start, shape.end, grid.resolution)
+            # only the part on the map is sampled: a 1000 km wall costs no more than the map
+            on_map = _clip_segment(shape.start, shape.end, grid)
+            points = points if on_map is None else _centre_line(*on_map, grid.resolution)
         _mark_cells(occupied, *grid.cell_of(points))
     return OccupancyGrid(occupied, grid.resolution, grid.origin)
 
@@ -683,8 +714,46 @@ class MapError(ValueError):
     e.g. ``"office.yaml: resolution: must be > 0 (got 0)"``."""
 
 
+_MAX_YAML_VALUES = 10_000
+_MAX_YAML_DEPTH = 50
 _REQUIRED_MAP_KEYS = ("image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh")
 _ACCEPTED_MODES = ("trinary", "scale")
+
+
+def _yaml_problem(exc: Exception) -> str:
+    """One line for a YAML error: its position and problem, never a snippet of the file
+    (``ros_map`` may point at any file; the message must not reveal its content)."""
+    mark = getattr(exc, "problem_mark", None)
+    at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+    problem = getattr(exc, "problem", None) or type(exc).__name__
+    return f"invalid YAML{at}: {problem}".replace("\n", " ")
+
+
+def _expanded_size(value, where: str, depth: int = 0, sizes: dict | None = None) -> int:
+    """How many values ``value`` holds once YAML aliases are expanded (a 600-byte alias bomb
+    holds billions: its repr in a message would take gigabytes and a minute).
+
+    Each shared node is counted once per use but visited once (memoised by identity).
+    """
+    sizes = {} if sizes is None else sizes
+    if id(value) in sizes:
+        return sizes[id(value)]
+    if depth > _MAX_YAML_DEPTH:
+        raise MapError(f"{where}: nested more than {_MAX_YAML_DEPTH} levels deep")
+    size = 1
+    if isinstance(value, dict):
+        children = [*value.keys(), *value.values()]
+    elif isinstance(value, list):
+        children = value
+    else:
+        children = ()
+    sizes[id(value)] = _MAX_YAML_VALUES + 1  # a node inside itself (&a [*a]) is too large
+    for child in children:
+        size += _expanded_size(child, where, depth + 1, sizes)
+        if size > _MAX_YAML_VALUES:
+            break
+    sizes[id(value)] = size
+    return size
 
 
 def _map_number(value, key: str, where: str) -> float:
@@ -745,13 +814,18 @@ def load_ros_map(yaml_path) -> OccupancyGrid:
     path = Path(yaml_path)
     where = str(yaml_path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_regular_text(path, MAX_MAP_YAML_BYTES)
+    except UnicodeDecodeError as exc:
+        raise MapError(f"{where}: not UTF-8 text (bad byte at offset {exc.start})") from None
     except OSError as exc:
         raise MapError(f"{where}: cannot read map file: {exc.strerror or exc}") from None
     try:
         meta = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise MapError(f"{where}: invalid YAML: {exc}") from None
+        raise MapError(f"{where}: {_yaml_problem(exc)}") from None
+    if _expanded_size(meta, where) > _MAX_YAML_VALUES:
+        raise MapError(f"{where}: more than {_MAX_YAML_VALUES:,} values once its aliases are "
+                       "expanded (a map YAML holds a dozen)")
     if not isinstance(meta, dict):
         raise MapError(f"{where}: expected a YAML mapping with keys {', '.join(_REQUIRED_MAP_KEYS)}")
     for key in _REQUIRED_MAP_KEYS:
@@ -836,7 +910,7 @@ def save_ros_map(grid: OccupancyGrid, yaml_path, image: str | None = None) -> Pa
 
     # Grid row 0 is the bottom; the image's first row is the top.
     pixels = np.where(np.flipud(grid.occupied), PGM_OCCUPIED, PGM_FREE).astype(np.uint8)
-    Image.fromarray(pixels).save(image_path, format="PPM")  # mode "L" -> binary P5 PGM
+    write_atomically(image_path, lambda tmp: Image.fromarray(pixels).save(tmp, format="PPM"))
 
     meta = {
         "image": image,
@@ -847,5 +921,6 @@ def save_ros_map(grid: OccupancyGrid, yaml_path, image: str | None = None) -> Pa
         "free_thresh": 0.196,
     }
     # safe_dump writes floats with repr(), so they read back bit for bit.
-    yaml_path.write_text(yaml.safe_dump(meta, sort_keys=False, default_flow_style=None), encoding="utf-8")
+    text = yaml.safe_dump(meta, sort_keys=False, default_flow_style=None)
+    write_atomically(yaml_path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
     return yaml_path

@@ -22,6 +22,7 @@ import yaml
 
 import lmcore
 from lmcore.config import ApfParams, DbfParams, Lidar, Method1Params, Method2Params, StuckParams
+from lmcore.limits import MAX_AREA_SNAPSHOT_CELLS, MAX_RAY_READINGS, MAX_STEPS, area_cells
 from lmcore.scenario import (
     Scenario,
     ScenarioError,
@@ -279,7 +280,7 @@ REJECTED = {
     "height negative": (changed(map={"width": 40.0, "height": -4}), ["map.height: must be > 0 (got -4)"]),
     "resolution 0": (
         changed(map={"width": 40.0, "height": 40.0, "resolution": 0.0}),
-        ["map.resolution: must be > 0 (got 0.0)"],
+        ["map.resolution: must be >= 0.001, the stated limit lmcore.limits.MIN_RESOLUTION (got 0.0)"],
     ),
     "width a string": (
         changed(map={"width": "40", "height": 40.0}),
@@ -373,9 +374,9 @@ REJECTED = {
     "fov_deg 361": (with_section("sensor", fov_deg=361), ["sensor.fov_deg: must be in (0, 360] (got 361)"]),
     "range 0": (with_section("sensor", range=0), ["sensor.range: must be > 0 (got 0)"]),
     "range -5": (with_section("sensor", range=-5.0), ["sensor.range: must be > 0 (got -5.0)"]),
-    "step 0": (with_section("apf", step=0), ["apf.step: must be > 0 (got 0)"]),
-    "step -0.1": (with_section("apf", step=-0.1), ["apf.step: must be > 0 (got -0.1)"]),
-    "xi 0": (with_section("apf", xi=0), ["apf.xi: must be > 0 (got 0)"]),
+    "step 0": (with_section("apf", step=0), ["apf.step: must be >= 0.0001, the stated limit lmcore.limits.MIN_STEP (got 0)"]),
+    "step -0.1": (with_section("apf", step=-0.1), ["apf.step: must be >= 0.0001, the stated limit lmcore.limits.MIN_STEP (got -0.1)"]),
+    "xi 0": (with_section("apf", xi=0), ["apf.xi: must be >= 1e-06, the stated limit lmcore.limits.MIN_GAIN (got 0)"]),
     "eta -1": (with_section("apf", eta=-1), ["apf.eta: must be >= 0 (got -1)"]),
     "xi a string": (with_section("apf", xi="abc"), ['apf.xi: must be a number (got "abc")']),
     "xi a boolean": (with_section("apf", xi=True), ["apf.xi: must be a number (got true)"]),
@@ -496,7 +497,7 @@ REJECTED = {
         changed(map={"width": 10000.0, "height": 5000.0}),
         [
             "map: a 10000 x 5000 m map at 0.05 m has 20,000,000,000 cells (more than "
-            "100,000,000): use a coarser resolution (or check the units are metres)"
+            "50,000,000): use a coarser resolution (or check the units are metres)"
         ],
     ),
 }
@@ -870,7 +871,7 @@ def test_with_changes_replaces_and_revalidates():
     ]
     with pytest.raises(ScenarioError) as info:
         s.with_changes(apf=ApfParams(step=-1.0))
-    assert info.value.problems == ["<wall>: apf.step: must be > 0 (got -1.0)"]
+    assert info.value.problems == ["<wall>: apf.step: must be >= 0.0001, the stated limit lmcore.limits.MIN_STEP (got -1.0)"]
     with pytest.raises(TypeError):
         s.with_changes(grid=s.grid)
     with pytest.raises(TypeError):
@@ -969,15 +970,18 @@ def valid_scenario_dicts(draw) -> dict:
         "goal": [x(), draw(_floats(0.85 * h, 0.99 * h))],
     }
     if draw(st.booleans()):
-        data["name"] = draw(st.text(min_size=1, max_size=20))
+        data["name"] = draw(st.text(min_size=1, max_size=20).filter(str.isprintable))
     if draw(st.booleans()):
         data["description"] = draw(st.text(max_size=40))
     optional = {
-        "apf": {"xi": _floats(0.0, 100.0, True), "eta": _floats(0.0, 100.0), "step": _floats(0.0, 0.5, True)},
+        # within the stated limits (lmcore.limits): gains >= 1e-6, range / step <= 1000,
+        # (3 range / area_resolution)^2 <= 1e6 cells
+        "apf": {"xi": _floats(1e-6, 100.0), "eta": st.just(0.0) | _floats(1e-6, 100.0),
+                "step": _floats(0.02, 0.5)},
         "sensor": {"fov_deg": _floats(0.0, 360.0, True), "rays": st.integers(2, 720),
                    "range": _floats(0.0, 20.0, True)},
         "predictor": {"gamma": _floats(0.0, 1.0, True), "parallel_tol_deg": _floats(0.0, 180.0),
-                      "recheck_parallel": st.booleans(), "area_resolution": _floats(0.0, 1.0, True),
+                      "recheck_parallel": st.booleans(), "area_resolution": _floats(0.06, 1.0),
                       "occlusion": st.booleans()},
         "stuck": {"reverse_deg": _floats(0.0, 180.0, True), "window": st.integers(1, 100),
                   "min_progress_fraction": _floats(0.0, 1.0)},
@@ -993,7 +997,12 @@ def valid_scenario_dicts(draw) -> dict:
     if draw(st.booleans()):
         data["halt_on_prediction"] = draw(st.booleans())
     if draw(st.booleans()):
-        data["max_steps"] = draw(st.integers(1, 100_000))
+        # at most what the limits on recorded ray readings and area copies allow
+        rays = data.get("sensor", {}).get("rays", 181)
+        cells = area_cells(data.get("sensor", {}).get("range", 5.0),
+                           data.get("predictor", {}).get("area_resolution", 0.1))
+        most = min(MAX_STEPS, MAX_RAY_READINGS // rays, MAX_AREA_SNAPSHOT_CELLS // cells)
+        data["max_steps"] = min(draw(st.integers(1, 100_000)), most)
     return data
 
 

@@ -1,0 +1,148 @@
+"""Reading and writing files safely: only regular files are read, and no file is ever lost.
+
+Every file lmcore writes (saved scenarios, ROS maps, figures, benchmark results) goes through
+:func:`write_atomically`: the content is written to a temporary file in the destination's
+folder and renamed over the destination (``os.replace``), so an interrupted or failed write
+(Ctrl-C, a full disk, a bug while drawing) leaves the old file as it was and no half-written
+file behind. Every file lmcore reads from a user's path goes through :func:`read_regular_text`,
+which refuses a FIFO, a device or a folder before opening it (``lmcore run some.fifo`` would
+otherwise block forever, ``/dev/zero`` read without end) and a file larger than its limit.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+import stat
+import tempfile
+from typing import Callable
+
+__all__ = ["FileRefused", "read_regular_text", "write_atomically"]
+
+
+class FileRefused(OSError):
+    """A path lmcore will not read or write; ``str(error)`` is one line for the user."""
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else "file refused"
+
+
+def _kind(mode: int) -> str:
+    """What a non-regular file is, in words."""
+    if stat.S_ISDIR(mode):
+        return "a folder"
+    if stat.S_ISFIFO(mode):
+        return "a FIFO (named pipe)"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "a device"
+    if stat.S_ISSOCK(mode):
+        return "a socket"
+    return "not a regular file"
+
+
+def read_regular_text(path: str | os.PathLike, max_bytes: int) -> str:
+    """The UTF-8 text of a regular file of at most ``max_bytes`` bytes.
+
+    The file's kind and size are checked with ``os.stat`` before it is opened, so a FIFO is
+    never opened (opening one blocks until a writer appears) and a device is never read.
+
+    Parameters
+    ----------
+    path : str or path-like
+    max_bytes : int
+        Largest accepted size in bytes.
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    FileNotFoundError, PermissionError, OSError
+        As ``os.stat`` and ``open`` raise them.
+    FileRefused
+        For a folder, FIFO, device or socket, or a file larger than ``max_bytes``.
+    UnicodeDecodeError
+        When the file is not UTF-8.
+    """
+    info = os.stat(path)
+    if not stat.S_ISREG(info.st_mode):
+        raise FileRefused(f"is {_kind(info.st_mode)}, not a regular file")
+    if info.st_size > max_bytes:
+        raise FileRefused(f"is {info.st_size:,} bytes, more than the {max_bytes:,} accepted")
+    with open(path, "rb") as f:
+        data = f.read(max_bytes + 1)  # the file may have grown since the stat
+    if len(data) > max_bytes:
+        raise FileRefused(f"is more than the {max_bytes:,} bytes accepted")
+    return data.decode("utf-8")
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def write_atomically(path: str | os.PathLike, write: Callable[[Path], object], *,
+                     overwrite: bool = True) -> Path:
+    """Write a file through a temporary file in its folder, then rename it into place.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The destination. Its folder must exist.
+    write : callable
+        ``write(temporary_path)`` writes the whole content to ``temporary_path`` (a fresh,
+        empty file in the destination's folder whose name ends in ``.tmp``), e.g.
+        ``lambda p: p.write_text(text)`` or ``lambda p: fig.savefig(p, format="png")``:
+        give the format explicitly, the suffix is not the destination's.
+    overwrite : bool
+        When False, an existing destination is an error and is left untouched (the rename
+        then uses ``os.link``, which never replaces a file, so a file appearing meanwhile is
+        kept too).
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Raises
+    ------
+    FileExistsError
+        When ``overwrite`` is False and the destination exists.
+    FileRefused
+        When the destination exists and is not a regular file (a folder, a device, a FIFO:
+        replacing ``/dev/null`` by a PNG would be a disaster when running as root).
+    OSError
+        From the folder, the writing or the rename; the temporary file is removed and the
+        destination is as it was.
+    """
+    path = Path(path)
+    try:
+        info = os.stat(path)
+    except FileNotFoundError:
+        pass
+    else:
+        if not stat.S_ISREG(info.st_mode):
+            raise FileRefused(f"{path}: is {_kind(info.st_mode)}, not a regular file")
+        if not overwrite:
+            raise FileExistsError(17, "file exists (pass overwrite=True to replace it)", str(path))
+    fd, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    temporary = Path(temporary)
+    os.chmod(temporary, 0o666 & ~_umask())  # mkstemp makes it 0600; a new file's usual mode
+    try:
+        write(temporary)
+        with open(temporary, "rb+") as f:  # the content is on disk before the name points at it
+            os.fsync(f.fileno())
+        if overwrite:
+            os.replace(temporary, path)
+        else:
+            os.link(temporary, path)  # fails with FileExistsError rather than replacing
+    finally:
+        # BaseException included: Ctrl-C while writing leaves neither a half file nor a temp
+        try:
+            os.unlink(temporary)
+        except FileNotFoundError:
+            pass
+    return path
