@@ -67,7 +67,7 @@ MAX_NAME_CHARS = 200
 MAX_DESCRIPTION_CHARS = 10_000
 
 #: Most obstacles in one scenario.
-MAX_OBSTACLES = 100_000
+MAX_OBSTACLES = 10_000
 
 #: Most vertices of one polygon.
 MAX_POLYGON_POINTS = 10_000

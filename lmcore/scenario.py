@@ -629,6 +629,10 @@ def _build(
     ros_map_path: Path | None = None,
     grid: OccupancyGrid | None = None,
 ) -> Scenario:
+    map_d = data.get("map") if isinstance(data, Mapping) else None
+    obstacles = map_d.get("obstacles") if isinstance(map_d, Mapping) else None
+    if isinstance(obstacles, (list, tuple)) and len(obstacles) > limits.MAX_OBSTACLES:
+        raise ScenarioError(_format(source, [_too_many_obstacles(len(obstacles))]))
     deep = _too_deep(data, limits.MAX_JSON_DEPTH)
     if deep is not None:
         raise ScenarioError(_format(source, [deep]))
@@ -795,11 +799,15 @@ def _too_deep(value: Any, max_depth: int) -> tuple[JsonPath, str] | None:
         item, where = stack.pop()
         if len(where) > max_depth:
             return where[:max_depth], f"nested more than {max_depth} arrays or objects deep"
-        if isinstance(item, Mapping):
-            stack.extend((v, where + (str(k),)) for k, v in item.items())
-        elif isinstance(item, (list, tuple)):
+        if isinstance(item, (list, tuple)):
             stack.extend((v, where + (i,)) for i, v in enumerate(item))
+        elif isinstance(item, dict) or (not isinstance(item, _SCALARS)
+                                        and isinstance(item, Mapping)):  # Mapping is slow
+            stack.extend((v, where + (str(k),)) for k, v in item.items())
     return None
+
+
+_SCALARS = (str, int, float, type(None))
 
 
 def _limit_problems(data: Mapping) -> list[tuple[JsonPath, str]]:
@@ -994,12 +1002,67 @@ def _raw_problems(value: Any, path: JsonPath = ()) -> list[tuple[JsonPath, str]]
     return found
 
 
+def _inline_refs(node: Any, defs: Mapping) -> Any:
+    """``node`` with every ``{"$ref": "#/$defs/x", ...}`` replaced by ``x`` (and its sibling
+    keys): the obstacle subschemas hold no cycle, and resolving refs is half of jsonschema's
+    time per obstacle."""
+    if isinstance(node, dict):
+        if "$ref" in node:
+            target = _inline_refs(defs[node["$ref"].rsplit("/", 1)[-1]], defs)
+            return {**target, **{k: _inline_refs(v, defs) for k, v in node.items() if k != "$ref"}}
+        return {k: _inline_refs(v, defs) for k, v in node.items()}
+    if isinstance(node, list):
+        return [_inline_refs(v, defs) for v in node]
+    return node
+
+
+@functools.lru_cache(maxsize=None)
+def _obstacle_validator(kind: str | None) -> Draft202012Validator:
+    """A validator of one obstacle: of its ``type``'s own branch when the type is known
+    (the errors are the full schema's, without evaluating the other three ``if``s)."""
+    defs = scenario_schema()["$defs"]
+    for branch in defs["obstacle"]["allOf"]:
+        if branch["if"]["properties"]["type"]["const"] == kind:
+            return Draft202012Validator(_inline_refs(branch["then"], defs))
+    return Draft202012Validator(_inline_refs(defs["obstacle"], defs))
+
+
+def _schema_problems(data: Any) -> list[tuple[JsonPath, str, str]]:
+    """``(path, message, keyword)`` of every schema error.
+
+    The obstacles are validated one by one, each distinct obstacle once (jsonschema takes
+    ~0.5 ms per obstacle, so 10,000 copies of one bad obstacle cost one validation), and not
+    at all beyond :data:`lmcore.limits.MAX_OBSTACLES`: that one problem is reported instead.
+    """
+    map_d = data.get("map") if isinstance(data, dict) else None
+    obstacles = map_d.get("obstacles") if isinstance(map_d, dict) else None
+    if not isinstance(obstacles, list):
+        return [(w, m, e.validator) for e in _validator().iter_errors(data) for w, m in _translate(e)]
+    rest = {**data, "map": {**map_d, "obstacles": []}}
+    found = [(w, m, e.validator) for e in _validator().iter_errors(rest) for w, m in _translate(e)]
+    where = ("map", "obstacles")
+    if len(obstacles) > limits.MAX_OBSTACLES:
+        return [*found, (*_too_many_obstacles(len(obstacles)), "maxItems")]
+    known: dict[str, list[tuple[JsonPath, str, str]]] = {}
+    for i, obstacle in enumerate(obstacles):
+        key = json.dumps(obstacle, sort_keys=True, default=repr)
+        if key not in known:
+            kind = obstacle.get("type") if isinstance(obstacle, dict) else None
+            validator = _obstacle_validator(kind if isinstance(kind, str) else None)
+            known[key] = [(w, m, e.validator) for e in validator.iter_errors(obstacle)
+                          for w, m in _translate(e)]
+        found.extend((where + (i,) + w, m, v) for w, m, v in known[key])
+    return found
+
+
+def _too_many_obstacles(count: int) -> tuple[JsonPath, str]:
+    return (("map", "obstacles"), f"must have at most {limits.MAX_OBSTACLES:,} obstacles, the "
+                                  f"stated limit lmcore.limits.MAX_OBSTACLES (got {count:,})")
+
+
 def _structural_problems(data: Any) -> list[tuple[JsonPath, str]]:
     raw = _raw_problems(data)
-    schema_found: list[tuple[JsonPath, str, str]] = []
-    for error in _validator().iter_errors(data):
-        for where, message in _translate(error):
-            schema_found.append((where, message, error.validator))
+    schema_found = _schema_problems(data)
     typed = {where for where, _m, validator in schema_found if validator == "type"}
     nonfinite = {where for where, m in raw if m.startswith("must be a finite")}
     found = [(w, m) for w, m in raw if not (w in typed and m.startswith("must be a finite"))]
