@@ -1124,12 +1124,14 @@ def _translate(error) -> list[tuple[JsonPath, str]]:
         message = f"must have at least {value} items (got {len(instance)})"
     elif validator == "maxItems":
         message = f"must have at most {value} items (got {len(instance)})"
+    elif validator == "maxLength":  # the value itself may be megabytes: only its length
+        message = f"must have at most {value} characters (got {len(instance):,})"
     elif validator == "minLength":
         message = "must not be empty" if value == 1 else f"must have at least {value} characters"
     elif validator is None:  # a `false` subschema
         message = "is not allowed here"
-    else:  # a keyword this translator does not know yet: jsonschema's own words
-        message = error.message
+    else:  # a keyword this translator does not know yet: jsonschema's own words, shortened
+        message = error.message if len(error.message) <= 200 else error.message[:197] + "..."
     return [(where, message + hint)]
 
 
