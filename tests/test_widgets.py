@@ -387,7 +387,7 @@ def test_save_refuses_the_bundled_folder(explorer, name):
     before = target.read_bytes() if target.exists() else None
     explorer.move_obstacle(0, 18.0, 0.0)
     assert explorer.save(target) is None
-    assert "bundled" in explorer.message and explorer.message_level == "error"
+    assert "data folder" in explorer.message and explorer.message_level == "error"
     assert (target.read_bytes() if target.exists() else None) == before
 
 

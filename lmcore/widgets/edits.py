@@ -6,6 +6,8 @@ off the map) raises :class:`~lmcore.widgets.lab.Refused` with the reason.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from ..scenario import Scenario, ScenarioError
@@ -13,7 +15,39 @@ from .geometry import clean_coordinate, obstacle_kind, translate_obstacle
 from .lab import Refused
 from .readout import format_point
 
-__all__ = ["moved_obstacle", "moved_point", "param_notes"]
+__all__ = ["moved_obstacle", "moved_point", "param_notes", "with_param"]
+
+#: Slider name -> (Scenario attribute, its dataclass field, converter).
+_PARAMS = {
+    "gamma": ("dbf", "gamma", float),
+    "xi": ("apf", "xi", float),
+    "eta": ("apf", "eta", float),
+    "rho0": ("lidar", "range", float),
+    "fov_deg": ("lidar", "fov_deg", float),
+    "rays": ("lidar", "n_rays", int),
+}
+
+
+def with_param(scenario: Scenario, name: str, value) -> Scenario:
+    """The scenario with the one parameter a lab's slider ``name`` sets changed to ``value``
+    (every other value as the scene has it), re-validated.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    name : str
+        ``"gamma"``, ``"xi"``, ``"eta"``, ``"rho0"`` (the sensor range, metres),
+        ``"fov_deg"`` or ``"rays"``.
+    value : float or int
+
+    Raises
+    ------
+    ScenarioError
+        When the changed scenario is invalid (e.g. beyond a stated limit).
+    """
+    attr, field_name, convert = _PARAMS[name]
+    section = getattr(scenario, attr)
+    return scenario.with_changes(**{attr: replace(section, **{field_name: convert(value)})})
 
 
 def _extent_text(grid) -> str:

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
-import math
 from pathlib import Path
 
 import ipywidgets as widgets
+
+import lmcore
 
 from ..experiment import run_scenario
 from ..scenario import (
@@ -19,8 +19,8 @@ from ..scenario import (
 )
 from .blit import FigureBlitter
 from .drag import DragController
-from .edits import moved_obstacle, moved_point, param_notes
-from .lab import LabBase, Refused, guarded, make_slider
+from .edits import moved_obstacle, moved_point, param_notes, with_param
+from .lab import LabBase, Refused, guarded, make_slider, weak_callback, widen_to
 from .readout import key_step, outcome_text, readout_html, summary_text
 from .scene import SceneView
 
@@ -79,8 +79,8 @@ class Explorer(LabBase):
         # drawn once, the scene, the step and the belief over them (FigureBlitter).
         self.frame = FigureBlitter(self.fig, [self.ax, self.ax_belief],
                                    refit=[self.ax_belief.xaxis])
-        self.drag = DragController(self.ax, self._on_drop, on_error=self._on_drag_error,
-                                   frame=self.frame)
+        self.drag = DragController(self.ax, weak_callback(self._on_drop),
+                                   on_error=weak_callback(self._on_drag_error), frame=self.frame)
 
         names = list(bundled_scenarios())
         self.dropdown = widgets.Dropdown(options=names, description="scenario",
@@ -89,6 +89,9 @@ class Explorer(LabBase):
                                      layout=widgets.Layout(width="300px"))
         self.save_button = widgets.Button(description="save", icon="save",
                                           tooltip="write the edited scene as a scenario file")
+        self.overwrite = widgets.Checkbox(value=False, description="overwrite",
+                                          indent=False, layout=widgets.Layout(width="100px"),
+                                          tooltip="let save replace an existing file")
         self.sliders = {
             "gamma": make_slider(widgets.FloatSlider, "gamma", 0.85, 0.05, 1.0, 0.01),
             "xi": make_slider(widgets.FloatSlider, "xi", 1.0, 0.1, 5.0, 0.05),
@@ -104,33 +107,36 @@ class Explorer(LabBase):
         self.readout = widgets.HTML()
         self.readout.add_class("lmcore-readout")  # how a browser test finds it
 
-        first = self._open(name_or_path)
-        if first is None:  # the requested file does not load: say so, and show the wall
-            problem = self.message
-            first = load_scenario(bundled_scenarios()["wall"])
-        else:
-            problem = None
         self.fig.legend(handles=self.view.legend_handles(), loc="outside lower center",
                         ncols=7, fontsize=8, frameon=False)
-        self._set_scenario(first)
-        if problem:
+        # Whatever the file does (a scenario that fails to load, to simulate or to draw), the
+        # constructor shows the wall and says why: docs/lab_api.md promises that fallback.
+        first, problem = self._open(name_or_path), None
+        if first is None:
+            problem = self.message
+        elif not self.load(first):
+            problem = self.message
+            first = None
+        if first is None:
+            self._set_scenario(load_scenario(bundled_scenarios()["wall"]))
             self._say(f"{problem} (showing 'wall' instead)", "error")
 
         for name in ("gamma", "xi", "eta", "rho0", "fov_deg", "rays"):
-            self.sliders[name].observe(self._on_param, names="value")
-        self.step_slider.observe(self._on_step, names="value")
-        self.dropdown.observe(self._on_dropdown, names="value")
-        self.save_button.on_click(self._on_save_clicked)
+            self.sliders[name].observe(weak_callback(self._on_param), names="value")
+        self.step_slider.observe(weak_callback(self._on_step), names="value")
+        self.dropdown.observe(weak_callback(self._on_dropdown), names="value")
+        self.save_button.on_click(weak_callback(self._on_save_clicked))
 
         params = [self.sliders[k] for k in ("gamma", "xi", "eta", "rho0", "fov_deg", "rays")]
         self.widget = widgets.VBox([
-            widgets.HBox([self.dropdown, self.filename, self.save_button]),
+            widgets.HBox([self.dropdown, self.filename, self.save_button, self.overwrite]),
             *self._canvas_children(self.fig),
             self.step_slider,
             widgets.HBox(params[:3]), widgets.HBox(params[3:]),
             self.readout, self.status,
         ])
         self._finish()
+        self._free_figure_with_lab()
 
     # -- the scene --------------------------------------------------------------------------
     def to_scenario(self) -> Scenario:
@@ -171,11 +177,11 @@ class Explorer(LabBase):
         view.set_episode(self.scenario, self.episode)
         t = view.show(self.step_slider.value)
         ax.set_title(f"{self.scenario.name}, step {t} of {self.episode.steps} "
-                     f"({outcome_text(self.episode)})", fontsize=9)
+                     f"({outcome_text(self.episode)})", fontsize=9, parse_math=False)
         fig.legend(handles=view.legend_handles(), loc="outside lower center", ncols=7,
                    fontsize=8, frameon=False)
         if title:
-            fig.suptitle(title)
+            fig.suptitle(title, parse_math=False)
         buffer = io.BytesIO()
         fig.savefig(buffer, format="png", dpi=dpi)
         return buffer.getvalue()
@@ -192,47 +198,70 @@ class Explorer(LabBase):
         try:
             return load_scenario(path)
         except ScenarioError as exc:
-            self._say("could not load the scenario: " + "; ".join(exc.problems), "error")
-            return None
+            self._say("could not load the scenario: " + "; ".join(exc.problems[:5])
+                      + (f"; and {len(exc.problems) - 5} more" if len(exc.problems) > 5 else ""),
+                      "error")
+        except Exception as exc:  # noqa: BLE001 - e.g. Pillow's DecompressionBombError
+            first = (str(exc).strip().splitlines() or [""])[0][:300]
+            self._say(f"could not load the scenario: {type(exc).__name__}: {first}", "error")
+        return None
 
     @guarded(default=False)
     def load(self, name_or_path) -> bool:
-        """Open a bundled scenario or a file; on failure keep the current scene.
+        """Open a bundled scenario or a file (or adopt a Scenario); on failure keep the
+        current scene, controls and figure as they were.
 
         Returns
         -------
         bool
-            False when it did not load (``status`` shows the ScenarioError text).
+            False when it did not load, simulate or draw (``status`` says why).
         """
-        scenario = self._open(name_or_path)
+        scenario = name_or_path if isinstance(name_or_path, Scenario) else self._open(name_or_path)
         if scenario is None:
             return False
         self._set_scenario(scenario)
         return True
 
+    def _controls(self) -> dict:
+        """What :meth:`_set_scenario` changes in the controls, to put it back on a failure."""
+        state = {name: (sl.min, sl.max, sl.value) for name, sl in self.sliders.items()}
+        state["dropdown"] = (self.dropdown.options, self.dropdown.value)
+        state["filename"] = self.filename.value
+        return state
+
+    def _restore_controls(self, state: dict) -> None:
+        self._syncing = True
+        try:
+            for name, sl in self.sliders.items():
+                lo, hi, value = state[name]
+                sl.min, sl.max = min(lo, sl.min), max(hi, sl.max)  # widen, set, then narrow
+                sl.value = value
+                sl.min, sl.max = lo, hi
+            self.dropdown.options, self.dropdown.value = state["dropdown"]
+            self.filename.value = state["filename"]
+        finally:
+            self._syncing = False
+
     def _set_scenario(self, scenario: Scenario) -> None:
-        """Adopt a freshly loaded scenario: controls follow it, then simulate."""
+        """Adopt a freshly loaded scenario: controls follow it, then simulate; when anything
+        fails, the controls are put back and the old scene stays (see :meth:`_simulate`)."""
+        before = self._controls()
         self._syncing = True
         try:
             self._sync_dropdown(scenario)
-            s = self.sliders
             values = {"gamma": scenario.dbf.gamma, "xi": scenario.apf.xi,
                       "eta": scenario.apf.eta, "rho0": scenario.lidar.range,
                       "fov_deg": scenario.lidar.fov_deg, "rays": scenario.lidar.n_rays}
             for name, value in values.items():
-                sl = s[name]
-                if isinstance(sl, widgets.FloatLogSlider):
-                    # widen the exponent range to hold the file's value (never clip it)
-                    if value > 0:
-                        e = math.log10(value)
-                        sl.min, sl.max = min(sl.min, math.floor(e)), max(sl.max, math.ceil(e))
-                else:
-                    sl.min, sl.max = min(sl.min, value), max(sl.max, value)
-                sl.value = value
+                widen_to(self.sliders[name], value)  # never clip the file's value
             self.filename.value = f"{scenario.name}_edited.json"  # in the current directory
         finally:
             self._syncing = False
-        self._simulate(scenario, reset_step=True)
+        try:
+            self._simulate(scenario, reset_step=True)
+        except BaseException:
+            self._restore_controls(before)
+            raise
 
     def _sync_dropdown(self, scenario: Scenario) -> None:
         bundled = bundled_scenarios()
@@ -247,8 +276,20 @@ class Explorer(LabBase):
             self.dropdown.value = str(path)
 
     def _simulate(self, scenario: Scenario, reset_step: bool = True) -> None:
-        """Simulate ``scenario``; only then adopt it (a failure keeps the old state)."""
+        """Simulate ``scenario``; only then adopt it. A failure while simulating changes
+        nothing; one while drawing puts the last valid scene back before it propagates."""
         episode = run_scenario(scenario)
+        old = (getattr(self, "scenario", None), getattr(self, "episode", None),
+               self.step_slider.value)
+        try:
+            self._adopt(scenario, episode, reset_step)
+        except BaseException:
+            if old[0] is not None:
+                self._adopt(old[0], old[1], reset_step=False, show_t=old[2])
+            raise
+
+    def _adopt(self, scenario: Scenario, episode, reset_step: bool, show_t: int | None = None):
+        """Show ``scenario`` and its ``episode``: the view, the drag targets, the controls."""
         self.scenario, self.episode = scenario, episode
         new_map = self.view.set_scene(scenario)
         self.view.set_episode(scenario, episode)
@@ -257,7 +298,9 @@ class Explorer(LabBase):
         self._syncing = True
         try:
             step.max = max(len(episode.records) - 1, 1)
-            if reset_step or step.value >= len(episode.records):
+            if show_t is not None:
+                step.value = min(show_t, step.max)
+            elif reset_step or step.value >= len(episode.records):
                 step.value = min(key_step(episode), step.max)
         finally:
             self._syncing = False
@@ -275,7 +318,7 @@ class Explorer(LabBase):
     def _show(self, t: int) -> None:
         t = self.view.show(t)
         self.ax.set_title(f"{self.scenario.name}, step {t} of {self.episode.steps} "
-                          f"({outcome_text(self.episode)})", fontsize=9)
+                          f"({outcome_text(self.episode)})", fontsize=9, parse_math=False)
 
     def _vehicle(self):
         t = min(self.step_slider.value, len(self.episode.records) - 1)
@@ -314,15 +357,19 @@ class Explorer(LabBase):
         return t
 
     @guarded(default=None)
-    def save(self, path) -> Path | None:
+    def save(self, path, overwrite: bool | None = None) -> Path | None:
         """Write the edited scene as a scenario file (``lmcore.scenario.save_scenario``).
 
         Parameters
         ----------
         path : str or path-like
             Relative paths are relative to the current directory; ``.json`` is added when
-            the name has no extension. Files in the bundled ``data/scenarios`` folder are
-            never written.
+            the name has no extension, and any other extension is refused (a scenario file
+            is JSON: a notebook, a map or a module is never written over). Nothing is
+            written inside the lmcore package or the repository's ``data`` folder.
+        overwrite : bool, optional
+            Replace an existing file (default: the ``overwrite`` checkbox, unticked: an
+            existing file is refused).
 
         Returns
         -------
@@ -333,18 +380,33 @@ class Explorer(LabBase):
         if not text:
             raise Refused("give a file name to save to, e.g. my_scene.json")
         target = Path(text).expanduser()
+        if target.is_dir():
+            raise Refused(f"{target} is a folder; give a file name, e.g. {target / 'scene.json'}")
         if not target.suffix:
             target = target.with_suffix(".json")
+        if target.suffix.lower() != ".json":
+            raise Refused(f"{target.name}: a scenario file ends in .json (got "
+                          f"{target.suffix!r}); choose a name like my_scene.json")
         target = (Path.cwd() / target) if not target.is_absolute() else target
-        bundled_dir = (data_dir() / "scenarios").resolve()
-        if target.resolve().parent == bundled_dir:
-            raise Refused(f"{target.name} would go into the bundled scenarios folder "
-                          f"({bundled_dir}); choose a file of your own, e.g. in the current "
-                          "directory")
+        where = target.resolve()
+        for protected, what in ((data_dir().resolve(), "the repository's data folder"),
+                                (Path(lmcore.__file__).resolve().parent, "the lmcore package")):
+            if where == protected or protected in where.parents:
+                raise Refused(f"{target.name} would go into {what} ({protected}); choose a "
+                              "file of your own, e.g. in the current directory")
+        if target.is_dir():  # e.g. a folder named "x.json"
+            raise Refused(f"{target} is a folder; give a file name, e.g. {target / 'scene.json'}")
         if not target.parent.is_dir():
             raise Refused(f"the folder {target.parent} does not exist")
+        overwrite = self.overwrite.value if overwrite is None else bool(overwrite)
+        if target.exists() and not overwrite:
+            raise Refused(f"{target} exists; tick 'overwrite' (or pass overwrite=True) to "
+                          "replace it")
         try:
-            save_scenario(self.scenario, target)
+            save_scenario(self.scenario, target, overwrite=overwrite)
+        except FileExistsError:
+            raise Refused(f"{target} exists; tick 'overwrite' (or pass overwrite=True) to "
+                          "replace it") from None
         except OSError as exc:
             raise Refused(f"cannot write {target}: {exc.strerror or exc}") from None
         self._say(f"saved {self.scenario.name!r} to {target}")
@@ -355,14 +417,18 @@ class Explorer(LabBase):
     def _on_param(self, change) -> None:
         if self._syncing:
             return
-        s, v = self.scenario, {k: sl.value for k, sl in self.sliders.items()}
-        changed = s.with_changes(
-            apf=replace(s.apf, xi=float(v["xi"]), eta=float(v["eta"])),
-            lidar=replace(s.lidar, range=float(v["rho0"]), fov_deg=float(v["fov_deg"]),
-                          n_rays=int(v["rays"])),
-            dbf=replace(s.dbf, gamma=float(v["gamma"])),
-        )
-        self._simulate(changed, reset_step=True)
+        # only the slider the user moved: the others may show a value the file does not
+        # hold exactly (a log slider cannot show eta = 0), which must not be written back
+        name = next(k for k, sl in self.sliders.items() if sl is change["owner"])
+        try:
+            self._simulate(with_param(self.scenario, name, change["new"]), reset_step=True)
+        except BaseException:
+            self._syncing = True  # the slider goes back to the scene's value
+            try:
+                change["owner"].value = change["old"]
+            finally:
+                self._syncing = False
+            raise
 
     @guarded()
     def _on_step(self, change) -> None:

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import ipywidgets as widgets
 from matplotlib.lines import Line2D
 import numpy as np
@@ -12,8 +10,8 @@ from ..experiment import run_scenario
 from ..plotting import force_field_data
 from ..scenario import Scenario
 from .drag import DragController
-from .edits import moved_obstacle, moved_point, param_notes
-from .lab import LabBase, Refused, guarded, make_slider
+from .edits import moved_obstacle, moved_point, param_notes, with_param
+from .lab import LabBase, Refused, guarded, make_slider, weak_callback, widen_to
 from .readout import key_step, outcome_text
 from .scene import SceneView
 
@@ -33,7 +31,8 @@ class ForceFieldLab(LabBase):
     scenario : Scenario
     obstacle : int
         Index of the obstacle the mouse may drag (outlined in orange); ``move_obstacle``
-        moves any.
+        moves any. An index the scene does not have (e.g. -1) leaves none draggable, and
+        the status says so.
     spacing : float, optional
         Lattice spacing of the field in metres (default: 1/20 of the map's larger side).
 
@@ -57,6 +56,10 @@ class ForceFieldLab(LabBase):
         self._init_status()
         self.scenario = scenario
         self.obstacle = int(obstacle)
+        n = len(scenario.obstacles)
+        bad_index = not 0 <= self.obstacle < n  # -1 would be Python's "the last one"
+        if bad_index:
+            self.obstacle = None
         xmin, xmax, ymin, ymax = scenario.grid.extent
         self.spacing = spacing or max(xmax - xmin, ymax - ymin) / 20
         gx = np.arange(xmin + self.spacing / 2, xmax, self.spacing)
@@ -77,24 +80,34 @@ class ForceFieldLab(LabBase):
                        loc="lower left", fontsize=7, ncols=2, framealpha=0.85)
 
         self.sliders = {
-            "xi": make_slider(widgets.FloatSlider, "xi", scenario.apf.xi, 0.1, 5.0, 0.05),
-            "eta": make_slider(widgets.FloatLogSlider, "eta", max(scenario.apf.eta, 1e-2), -2, 3,
+            "xi": make_slider(widgets.FloatSlider, "xi", 1.0, 0.1, 5.0, 0.05),
+            "eta": make_slider(widgets.FloatLogSlider, "eta", 10.0, -2, 3,
                            0.05, readout_format=".3g", base=10),
-            "rho0": make_slider(widgets.FloatSlider, "rho0 (m)", scenario.lidar.range, 0.5,
-                            max(20.0, scenario.lidar.range), 0.5),
+            "rho0": make_slider(widgets.FloatSlider, "rho0 (m)", 5.0, 0.5, 20.0, 0.5),
             "step": make_slider(widgets.IntSlider, "step t", 0, 0, 1, 1),
         }
+        # the file's values as they are: the ranges widen to hold them (never clipped)
+        for name, value in (("xi", scenario.apf.xi), ("eta", scenario.apf.eta),
+                            ("rho0", scenario.lidar.range)):
+            widen_to(self.sliders[name], value)
+        self._syncing = False
         for name in ("xi", "eta", "rho0"):
-            self.sliders[name].observe(self._on_param, names="value")
-        self.sliders["step"].observe(self._on_step, names="value")
-        self.drag = DragController(self.ax, self._on_drop, on_error=self._on_drag_error)
+            self.sliders[name].observe(weak_callback(self._on_param), names="value")
+        self._step_observer = weak_callback(self._on_step)
+        self.sliders["step"].observe(self._step_observer, names="value")
+        self.drag = DragController(self.ax, weak_callback(self._on_drop),
+                                   on_error=weak_callback(self._on_drag_error))
         self._simulate(scenario)
+        if bad_index:
+            self._say(f"obstacle={obstacle}: the scene has no such obstacle (it has {n}, "
+                      f"numbered 0 to {n - 1}); none is draggable", "warning")
         self.widget = widgets.VBox([
             *self._canvas_children(self.fig),
             widgets.HBox([self.sliders[k] for k in ("xi", "eta", "rho0")]),
             self.sliders["step"], self.status,
         ])
         self._finish()
+        self._free_figure_with_lab()
 
     def to_scenario(self) -> Scenario:
         """The edited scene."""
@@ -103,25 +116,40 @@ class ForceFieldLab(LabBase):
     def _simulate(self, scenario: Scenario) -> None:
         """Re-run the episode and the field for a new scene, then redraw once."""
         episode = run_scenario(scenario)
+        u, v = self._field_directions(scenario)
+        old = getattr(self, "scenario", None), getattr(self, "episode", None)
+        try:
+            self._adopt(scenario, episode, u, v)
+        except BaseException:
+            if old[1] is not None:  # put the last valid scene back, then say what failed
+                self._adopt(old[0], old[1], *self._field_directions(old[0]))
+            raise
+
+    def _field_directions(self, scenario: Scenario):
         xs, ys = self._lattice
         f = force_field_data(scenario.grid, scenario.goal, scenario.apf, scenario.lidar, xs, ys)
         norm = np.hypot(f[..., 0], f[..., 1])
         with np.errstate(invalid="ignore", divide="ignore"):
-            u = np.ma.masked_invalid(f[..., 0] / norm)
-            v = np.ma.masked_invalid(f[..., 1] / norm)
+            return (np.ma.masked_invalid(f[..., 0] / norm),
+                    np.ma.masked_invalid(f[..., 1] / norm))
+
+    def _adopt(self, scenario: Scenario, episode, u, v) -> None:
+        """Show ``scenario``, its ``episode`` and its field directions ``u``, ``v``."""
         self.scenario, self.episode = scenario, episode
         self.field.set_UVC(u, v)
         self.view.set_scene(scenario, highlight=self.obstacle)
         self.view.set_episode(scenario, episode)
         self.drag.set_targets(self.view.drag_targets(
-            [self.obstacle] if self.obstacle < len(scenario.obstacles) else []))
+            [self.obstacle] if self.obstacle is not None
+            and self.obstacle < len(scenario.obstacles) else []))
         step = self.sliders["step"]
-        step.unobserve(self._on_step, names="value")
+        step.unobserve(self._step_observer, names="value")
         step.max = max(len(episode.records) - 1, 1)
         step.value = min(key_step(episode), step.max)
-        step.observe(self._on_step, names="value")
+        step.observe(self._step_observer, names="value")
         self.view.show(step.value)
-        self.ax.set_title(f"{scenario.name}: {outcome_text(episode)}", fontsize=10)
+        self.ax.set_title(f"{scenario.name}: {outcome_text(episode)}", fontsize=10,
+                          parse_math=False)
         notes = param_notes(scenario)
         self._say("; ".join(notes) if notes else outcome_text(episode),
                   "warning" if notes else "info")
@@ -153,11 +181,19 @@ class ForceFieldLab(LabBase):
 
     @guarded()
     def _on_param(self, change) -> None:
-        s = self.scenario
-        self._simulate(s.with_changes(
-            apf=replace(s.apf, xi=float(self.sliders["xi"].value),
-                        eta=float(self.sliders["eta"].value)),
-            lidar=replace(s.lidar, range=float(self.sliders["rho0"].value))))
+        if self._syncing:
+            return
+        # only the slider the user moved: never write back a value the user did not touch
+        name = next(k for k, sl in self.sliders.items() if sl is change["owner"])
+        try:
+            self._simulate(with_param(self.scenario, name, change["new"]))
+        except BaseException:
+            self._syncing = True  # the slider goes back to the scene's value
+            try:
+                change["owner"].value = change["old"]
+            finally:
+                self._syncing = False
+            raise
 
     @guarded()
     def _on_step(self, change) -> None:

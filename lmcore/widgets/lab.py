@@ -10,13 +10,15 @@ from __future__ import annotations
 import contextlib
 import functools
 import html
+import math
+import weakref
 
 import ipywidgets as widgets
 import matplotlib.pyplot as plt
 
 from ..scenario import ScenarioError
 
-__all__ = ["Refused", "guarded", "LabBase", "make_slider"]
+__all__ = ["Refused", "guarded", "LabBase", "make_slider", "weak_callback", "widen_to"]
 
 #: Colours of the status line, by level.
 _LEVEL_COLOURS = {"error": "#c62828", "warning": "#a15c00", "info": "#37474f"}
@@ -43,7 +45,7 @@ def guarded(default=None):
                 self._say("; ".join(exc.problems), "error")
             except Exception as exc:  # noqa: BLE001 - a callback must never fail silently
                 self.last_error = exc
-                first = (str(exc).strip().splitlines() or [""])[0]
+                first = (str(exc).strip().splitlines() or [""])[0][:300]
                 self._say(f"{type(exc).__name__}: {first} (the lab kept its last valid state)",
                           "error")
             return default
@@ -160,6 +162,15 @@ class LabBase:
         self._ready = True
         self._redraw()
 
+    def _free_figure_with_lab(self) -> None:
+        """Close the figure when the lab is garbage (``del lab``), as :meth:`close` does.
+
+        Only weak references lead from the widgets and the canvas back to the lab
+        (:func:`weak_callback`), so a lab nobody holds is freed, and pyplot's reference to
+        its figure with it.
+        """
+        self._finalizer = weakref.finalize(self, plt.close, self.fig)
+
     def close(self) -> None:
         """Close the figure (and free pyplot's reference to it)."""
         for helper in (getattr(self, "drag", None), getattr(self, "frame", None)):
@@ -171,6 +182,41 @@ class LabBase:
         from IPython.display import display
 
         display(self.widget)
+
+
+def weak_callback(method):
+    """A function calling the bound ``method`` while its object lives, doing nothing after.
+
+    Widget observers and matplotlib's wrapped handlers hold their callbacks strongly, and
+    ipywidgets keeps every widget in a registry: a bound method given to them directly
+    would keep the lab (and so its figure) alive forever.
+    """
+    ref = weakref.WeakMethod(method)
+
+    def call(*args, **kwargs):  # no functools.wraps: its __wrapped__ would hold the method
+        bound = ref()
+        return None if bound is None else bound(*args, **kwargs)
+    call.__name__ = call.__qualname__ = method.__name__
+    return call
+
+
+def widen_to(slider, value) -> None:
+    """Set ``slider`` to ``value``, widening its range first so that it holds the value as
+    it is (a slider clips to its range: a file's ``eta = 5000`` would become 1000).
+
+    A :class:`ipywidgets.FloatLogSlider`'s ``min`` and ``max`` are exponents; it cannot show
+    0 (or less), which it leaves at its lowest value: the labs read a slider only when the
+    user moves it, so the scene's own value is kept.
+    """
+    if isinstance(slider, widgets.FloatLogSlider):
+        if not value > 0:
+            slider.value = slider.base ** slider.min
+            return
+        e = math.log(value, slider.base)
+        slider.min, slider.max = min(slider.min, math.floor(e)), max(slider.max, math.ceil(e))
+    else:
+        slider.min, slider.max = min(slider.min, value), max(slider.max, value)
+    slider.value = value
 
 
 def make_slider(kind, description, value, lo, hi, step, readout_format=None, **kw):

@@ -6,7 +6,7 @@ import ipywidgets as widgets
 
 from ..experiment import run_scenario
 from ..scenario import Scenario
-from .lab import LabBase, guarded, make_slider
+from .lab import LabBase, guarded, make_slider, weak_callback
 from .readout import format_point, key_step, outcome_text
 from .scene import SceneView
 
@@ -66,13 +66,14 @@ class EpisodePlayer(LabBase):
         self.slider = make_slider(widgets.IntSlider, "step t", 0, 0, max(last, 1), 1)
         # A Python-side link: it works in tests and headless runs too (jslink needs a browser).
         self._link = widgets.link((self.play, "value"), (self.slider, "value"))
-        self.slider.observe(self._on_step, names="value")
+        self.slider.observe(weak_callback(self._on_step), names="value")
         self.show_step(key_step(self.episode))
         self.widget = widgets.VBox([
             *self._canvas_children(self.fig),
             widgets.HBox([self.play, self.slider]), self.status,
         ])
         self._finish()
+        self._free_figure_with_lab()
 
     @guarded(default=None)
     def show_step(self, t: int) -> int:
@@ -88,7 +89,7 @@ class EpisodePlayer(LabBase):
         t = self.view.show(t)
         rec = self.episode.records[t]
         self.ax.set_title(f"{self.scenario.name}, step {t} of {self.episode.steps}: X(t) = "
-                          f"{format_point(rec.position)} m", fontsize=9)
+                          f"{format_point(rec.position)} m", fontsize=9, parse_math=False)
         self._say(f"step {t}: {outcome_text(self.episode)}")
         self._redraw()
 
