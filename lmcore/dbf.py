@@ -869,6 +869,12 @@ class Hypothesis:
     _unseen: np.ndarray = field(default=None, repr=False)
     _n_unseen: int = 0
 
+    def release_work_arrays(self) -> None:
+        """Free the per-step work arrays of a dropped hypothesis (~25 bytes per AOI cell);
+        ``aoi``, ``ra`` and ``aoi_area`` stay for drawing. Every hypothesis of an episode is
+        kept, so this bounds an episode's memory (``lmcore.limits``)."""
+        self._aoi_x = self._aoi_y = self._ra_flat = self._unseen = None
+
     @property
     def aoi_area(self) -> float:
         """``|AOI|`` in square metres."""
@@ -981,6 +987,7 @@ class DbfPredictor:
             elif float(np.dot(record.position - hyp.x_lm, hyp.u)) > self.context.apf.step:
                 event = "dropped_passed"
             if event is not None:
+                hyp.release_work_arrays()  # kept for drawing: aoi, ra and the record
                 hyp = self.hypothesis = None
 
         if hyp is None and rep_norm > 0.0 and angle <= tol:

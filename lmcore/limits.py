@@ -58,9 +58,12 @@ MAX_RANGE_STEPS = 1000
 #: is checked: 1e6 cells allow ``area_resolution`` 0.024 m at the default 8 m range.
 MAX_AREA_CELLS = 1_000_000
 
-#: Most raster cells the Bayesian predictor keeps over all its per-step ``RA`` copies
-#: (``max_steps`` times :data:`MAX_AREA_CELLS`' figure, one byte each): 1 GB.
-MAX_AREA_SNAPSHOT_CELLS = 1_000_000_000
+#: Most raster cells over an episode, ``max_steps`` times :func:`area_cells`: the Bayesian
+#: predictor keeps a one-byte copy of ``RA`` per step for drawing, and every hypothesis it
+#: made (at most one per step) with its ``aoi``, ``ra`` and AOI cell indices (~10 bytes per
+#: cell), so 2e8 bound those at ~2.2 GB in the worst case; 3,472 steps at the default 8 m /
+#: 0.1 m.
+MAX_AREA_SNAPSHOT_CELLS = 200_000_000
 
 #: Longest scenario name and description, in characters.
 MAX_NAME_CHARS = 200

@@ -847,9 +847,10 @@ def _limit_problems(data: Mapping) -> list[tuple[JsonPath, str]]:
         found.append(
             (("max_steps",),
              f"must be at most {limits.MAX_AREA_SNAPSHOT_CELLS // cells:,} with an area raster "
-             f"of {cells:,} cells (got {max_steps:,}): the per-step area copies would take "
-             f"more than {limits.MAX_AREA_SNAPSHOT_CELLS / 1e9:g} GB; use a coarser "
-             "predictor.area_resolution or a shorter sensor.range")
+             f"of {cells:,} cells (got {max_steps:,}): max_steps x area raster cells is "
+             f"limited to {limits.MAX_AREA_SNAPSHOT_CELLS:,} (the predictor's per-step area "
+             "copies and hypotheses); use a coarser predictor.area_resolution or a shorter "
+             "sensor.range")
         )
     if max_steps * rays > limits.MAX_RAY_READINGS:
         found.append(

@@ -18,7 +18,7 @@ import pytest
 import lmcore
 from lmcore.scenario import bundled_scenarios, data_dir, load_scenario
 from lmcore.widgets import Explorer, ForceFieldLab
-from lmcore.widgets import explorer as explorer_module
+from lmcore.widgets import edits, explorer as explorer_module
 
 
 @pytest.fixture(autouse=True)
@@ -191,7 +191,7 @@ def test_a_refused_slider_move_puts_the_slider_back(monkeypatch):
     def refused(scenario, name, value):
         raise ScenarioError(f"<wall>: apf.eta: refused ({value})")
 
-    monkeypatch.setattr(explorer_module, "with_param", refused)
+    monkeypatch.setattr(edits, "with_param", refused)
     ex.sliders["eta"].value = 300.0
     assert ex.scenario.apf.eta == eta and ex.sliders["eta"].value == pytest.approx(eta)
     assert "refused (300.0)" in ex.message and draws(ex)

@@ -7,6 +7,7 @@ import functools
 import json
 import math
 
+import numpy as np
 import pytest
 
 from lmcore import limits
@@ -73,7 +74,7 @@ def test_the_bundled_scenarios_are_well_within_the_limits():
         sensor = data.get("sensor", {})
         cells = limits.area_cells(sensor.get("range", 5.0),
                                   data.get("predictor", {}).get("area_resolution", 0.1))
-        assert cells * data.get("max_steps", 1000) <= limits.MAX_AREA_SNAPSHOT_CELLS / 10
+        assert cells * data.get("max_steps", 1000) <= limits.MAX_AREA_SNAPSHOT_CELLS / 3
         assert sensor.get("rays", 181) * data.get("max_steps", 1000) <= limits.MAX_RAY_READINGS / 10
 
 
@@ -136,7 +137,7 @@ LIMIT_MESSAGES = {
         "max_steps: must be at most 2,777 with 3600 rays (got 100,000)"),
     "max_steps x area cells": (
         changed(max_steps=100_000, predictor__area_resolution=0.03),
-        "max_steps: must be at most 1,562 with an area raster of 640,000 cells (got 100,000)"),
+        "max_steps: must be at most 312 with an area raster of 640,000 cells (got 100,000)"),
     "10 MB name": (changed(name="n" * 10_000_000), "name: must have at most 200 characters"),
     "name with a newline": (changed(name="a\nb"), 'name: must be printable text on one line'),
     "100,001 obstacles": (
@@ -213,3 +214,81 @@ def test_copies_of_a_scenario_are_not_aliased():
     before = copy.deepcopy(data)
     scenario_from_dict(data)
     assert data == before  # validation does not change the caller's dictionary
+
+
+# ---------------------------------------------------------------------------------------------
+# No accepted scenario crashes: a property over the whole accepted range
+# ---------------------------------------------------------------------------------------------
+
+from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E402
+
+
+@st.composite
+def accepted_parameters(draw) -> dict:
+    """Sensor, APF and predictor values anywhere in the accepted range (the wall map), with
+    the combined limits applied as the checks state them."""
+    rho0 = draw(st.floats(0.05, limits.MAX_SENSOR_RANGE))
+    step = draw(st.floats(max(limits.MIN_STEP, rho0 / limits.MAX_RANGE_STEPS), 1.0))
+    finest = 3.0 * rho0 / math.isqrt(limits.MAX_AREA_CELLS)
+    area = draw(st.floats(finest * 1.001, max(finest * 1.001, 2.0 * rho0)))
+    return {
+        "apf": {"xi": draw(st.floats(limits.MIN_GAIN, limits.MAX_GAIN)),
+                "eta": draw(st.just(0.0) | st.floats(limits.MIN_GAIN, limits.MAX_GAIN)),
+                "step": step},
+        "sensor": {"fov_deg": draw(st.floats(0.0, 360.0, exclude_min=True)),
+                   "rays": draw(st.integers(2, limits.MAX_RAYS)), "range": rho0},
+        "predictor": {"area_resolution": area,
+                      "parallel_tol_deg": draw(st.floats(0.0, 180.0))},
+        "max_steps": draw(st.integers(1, 25)),  # bounded here for time; memory is per step
+    }
+
+
+@pytest.mark.xfail(raises=ZeroDivisionError, strict=False,
+                   reason="an AOI with no raster cell (fov 0.5 deg on the wall, area_resolution "
+                          "75 m) divides by zero in dbf.py; the fidelity branch fixes it")
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow],
+          derandomize=True)
+@given(params=accepted_parameters())
+def test_every_accepted_scenario_runs_to_an_outcome(params):
+    data = wall()
+    data.update(params)
+    try:
+        scenario = scenario_from_dict(data)
+    except ScenarioError:  # e.g. the goal within one step of the start: refused, fine
+        return
+    episode = run_scenario(scenario)
+    assert episode.outcome in ("goal", "stuck", "collision", "out_of_bounds", "max_steps")
+    assert all(math.isfinite(v) for v in episode.final_position)
+
+
+@pytest.mark.xfail(raises=ZeroDivisionError, strict=False,
+                   reason="the empty-AOI division in dbf.py; the fidelity branch fixes it")
+@pytest.mark.parametrize("name, changes", [
+    ("wall", {"sensor": {"fov_deg": 0.5}}),
+    ("office", {"sensor": {"fov_deg": 1.1}}),
+    ("wall", {"predictor": {"area_resolution": 75.0}}),
+])
+def test_the_reported_plausible_inputs_run(name, changes):
+    data = json.loads(bundled_scenarios()[name].read_text())
+    for section, values in changes.items():
+        data.setdefault(section, {}).update(values)
+    episode = run_scenario(scenario_from_dict(data, base_dir=bundled_scenarios()[name].parent))
+    assert episode.outcome in ("goal", "stuck", "collision", "out_of_bounds", "max_steps")
+
+
+def test_a_dropped_hypothesis_keeps_only_what_drawing_needs():
+    # every hypothesis of an episode is kept; a dropped one held ~35 bytes per AOI cell
+    # (centres, indices, RA flags, the unseen list) and the AOI 1e6-cell worst case of
+    # 1000 steps took 3.3 GB; now aoi + ra (1 byte per raster cell each) + the AOI cell
+    # indices (8 bytes per AOI cell)
+    data = changed(stuck={"reverse_deg": 180.0, "window": 100_000, "min_progress_fraction": 0.0},
+                   max_steps=400)
+    dbf = run_scenario(scenario_from_dict(data)).predictors["dbf"]
+    dropped = dbf.hypotheses[:-1]
+    assert dropped, "the wall's episode drops at least one hypothesis"
+    for hyp in dropped:
+        held = sum(v.nbytes for v in vars(hyp).values() if isinstance(v, np.ndarray))
+        cells = hyp.aoi.size
+        aoi_cells = int(hyp.aoi.sum())
+        assert held <= 2 * cells + 8 * aoi_cells + 10_000  # + group A, points, vectors
+        assert hyp.aoi_area > 0 and hyp.ua.shape == hyp.aoi.shape  # drawing still works

@@ -19,7 +19,7 @@ from ..scenario import (
 )
 from .blit import FigureBlitter
 from .drag import DragController
-from .edits import moved_obstacle, moved_point, param_notes, with_param
+from .edits import moved_obstacle, moved_point, param_notes
 from .lab import LabBase, Refused, guarded, make_slider, weak_callback, widen_to
 from .readout import key_step, outcome_text, readout_html, summary_text
 from .scene import SceneView
@@ -413,23 +413,6 @@ class Explorer(LabBase):
         return target
 
     # -- callbacks ---------------------------------------------------------------------------
-    @guarded()
-    def _on_param(self, change) -> None:
-        if self._syncing:
-            return
-        # only the slider the user moved: the others may show a value the file does not
-        # hold exactly (a log slider cannot show eta = 0), which must not be written back
-        name = next(k for k, sl in self.sliders.items() if sl is change["owner"])
-        try:
-            self._simulate(with_param(self.scenario, name, change["new"]), reset_step=True)
-        except BaseException:
-            self._syncing = True  # the slider goes back to the scene's value
-            try:
-                change["owner"].value = change["old"]
-            finally:
-                self._syncing = False
-            raise
-
     @guarded()
     def _on_step(self, change) -> None:
         if self._syncing:

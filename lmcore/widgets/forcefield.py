@@ -10,7 +10,7 @@ from ..experiment import run_scenario
 from ..plotting import force_field_data
 from ..scenario import Scenario
 from .drag import DragController
-from .edits import moved_obstacle, moved_point, param_notes, with_param
+from .edits import moved_obstacle, moved_point, param_notes
 from .lab import LabBase, Refused, guarded, make_slider, weak_callback, widen_to
 from .readout import key_step, outcome_text
 from .scene import SceneView
@@ -178,22 +178,6 @@ class ForceFieldLab(LabBase):
     def _vehicle(self):
         t = min(self.sliders["step"].value, len(self.episode.records) - 1)
         return self.episode.records[t].position
-
-    @guarded()
-    def _on_param(self, change) -> None:
-        if self._syncing:
-            return
-        # only the slider the user moved: never write back a value the user did not touch
-        name = next(k for k, sl in self.sliders.items() if sl is change["owner"])
-        try:
-            self._simulate(with_param(self.scenario, name, change["new"]))
-        except BaseException:
-            self._syncing = True  # the slider goes back to the scene's value
-            try:
-                change["owner"].value = change["old"]
-            finally:
-                self._syncing = False
-            raise
 
     @guarded()
     def _on_step(self, change) -> None:

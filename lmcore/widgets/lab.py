@@ -69,6 +69,30 @@ class LabBase:
         body = "<br>".join(html.escape(line) for line in text.splitlines())
         self.status.value = f'<span style="color:{colour}">{body}</span>'
 
+    # -- parameter sliders (ForceFieldLab, Explorer: observers of ``self.sliders``) -------------
+    @guarded()
+    def _on_param(self, change) -> None:
+        """A parameter slider moved: re-simulate with that one parameter changed.
+
+        Only the slider the user moved is read: the others may show a value the scene does
+        not hold exactly (a log slider cannot show ``eta = 0``), which must never be written
+        back. When the change is refused, the slider goes back to the scene's value.
+        """
+        from .edits import with_param  # edits needs Refused from here
+
+        if self._syncing:
+            return
+        name = next(k for k, sl in self.sliders.items() if sl is change["owner"])
+        try:
+            self._simulate(with_param(self.scenario, name, change["new"]))
+        except BaseException:
+            self._syncing = True
+            try:
+                change["owner"].value = change["old"]
+            finally:
+                self._syncing = False
+            raise
+
     # -- drops (ForceFieldLab, Explorer: a DragController's on_drop and on_error) -------------
     def _apply_drop(self, key, dx: float, dy: float) -> None:
         """Move the dropped artist ``key`` (``("obstacle", i)``, ``"start"`` or ``"goal"``) by
