@@ -497,8 +497,12 @@ def _worker_main(conn, barriers: dict, next_task) -> None:
     the list is done, and sends ``(work, start, end, cpu)`` (its ``time.perf_counter()``
     readings and the CPU seconds it got meanwhile) or ``("error", traceback)``.
     """
+    import signal
     import traceback
 
+    # Ctrl-C in a terminal reaches the whole process group: the parent handles it (one line,
+    # status 130) and ends the workers, which must not print tracebacks of their own
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         _worker_init()
         conn.send(("ready", os.getpid()))

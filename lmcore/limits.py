@@ -6,8 +6,8 @@ for ROS map images, read from the image header before decoding). The README's sc
 lists them. The single-value limits are also the schema's ``maximum`` / ``minimum`` keywords
 (``lmcore/schema/scenario.schema.json``); ``tests/test_limits.py`` checks the two agree.
 
-With every limit at its worst at once, one ``lmcore run`` stays below about 2 GB of memory
-(:data:`MEMORY_BOUND_BYTES`, the figure the README states): the map (at most
+With every limit at its worst, one ``lmcore run`` stayed below 1.6 GB of memory in every case
+measured (:data:`MEMORY_BOUND_BYTES` is the figure the README states): the map (at most
 :data:`MAX_MAP_CELLS` bytes, plus the sensor's free-space map), the per-step records (at most
 :data:`MAX_RAY_READINGS` ray readings of 32 bytes) and the Bayesian predictor's area rasters
 (at most :data:`MAX_AREA_CELLS` cells per hypothesis, and :data:`MAX_AREA_SNAPSHOT_CELLS`
@@ -59,11 +59,11 @@ MAX_RANGE_STEPS = 1000
 MAX_AREA_CELLS = 1_000_000
 
 #: Most raster cells over an episode, ``max_steps`` times :func:`area_cells`: the Bayesian
-#: predictor keeps a one-byte copy of ``RA`` per step for drawing, and every hypothesis it
-#: made (at most one per step) with its ``aoi``, ``ra`` and AOI cell indices (~10 bytes per
-#: cell), so 2e8 bound those at ~2.2 GB in the worst case; 3,472 steps at the default 8 m /
-#: 0.1 m.
-MAX_AREA_SNAPSHOT_CELLS = 200_000_000
+#: predictor keeps a one-byte copy of ``RA`` per step for drawing (1 GB at this limit), and
+#: every hypothesis it made with its ``aoi``, ``ra`` and AOI cell indices (~10 bytes per
+#: cell). 17,361 steps at the default 8 m / 0.1 m. Measured worst case: a 1e6-cell raster for
+#: 1000 steps with the stuck detector off, 1.6 GB peak (README).
+MAX_AREA_SNAPSHOT_CELLS = 1_000_000_000
 
 #: Longest scenario name and description, in characters.
 MAX_NAME_CHARS = 200

@@ -617,6 +617,9 @@ def _clip_segment(start, end, grid: OccupancyGrid):
     (x0, y0), (x1, y1) = np.asarray(start, dtype=float), np.asarray(end, dtype=float)
     xmin, xmax, ymin, ymax = grid.extent
     pad = grid.resolution
+    if xmin - pad <= min(x0, x1) and max(x0, x1) <= xmax + pad \
+            and ymin - pad <= min(y0, y1) and max(y0, y1) <= ymax + pad:
+        return np.array([x0, y0]), np.array([x1, y1])  # on the map already: kept exactly
     t0, t1 = 0.0, 1.0
     for p, q in ((-(x1 - x0), x0 - (xmin - pad)), (x1 - x0, (xmax + pad) - x0),
                  (-(y1 - y0), y0 - (ymin - pad)), (y1 - y0, (ymax + pad) - y0)):
@@ -624,7 +627,8 @@ def _clip_segment(start, end, grid: OccupancyGrid):
             if q < 0.0:
                 return None  # parallel to this edge and outside it
             continue
-        t = q / p
+        with np.errstate(over="ignore"):  # a subnormal p gives +-inf, which orders right
+            t = q / p
         if p < 0.0:
             t0 = max(t0, t)
         else:

@@ -242,3 +242,16 @@ def test_save_scenario_refuses_to_overwrite_unless_asked(tmp_path):
     assert path.read_text() == first
     save_scenario(scenario.with_changes(max_steps=5), path, overwrite=True)
     assert load_scenario(path).max_steps == 5
+
+
+def test_ctrl_c_in_a_terminal_ends_bench_with_one_line():
+    # a terminal's Ctrl-C signals the whole process group: the batch workers too
+    with subprocess.Popen([sys.executable, "-m", "lmcore", "bench", "--quick"],
+                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                          start_new_session=True) as proc:
+        first = proc.stderr.readline()  # the first progress line: the benchmark is running
+        time.sleep(3.0)
+        os.killpg(proc.pid, signal.SIGINT)
+        rest = proc.stderr.read()
+    assert proc.returncode == 130, first + rest
+    assert "Traceback" not in rest and rest.endswith("lmcore bench: interrupted\n"), rest

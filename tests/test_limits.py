@@ -74,7 +74,7 @@ def test_the_bundled_scenarios_are_well_within_the_limits():
         sensor = data.get("sensor", {})
         cells = limits.area_cells(sensor.get("range", 5.0),
                                   data.get("predictor", {}).get("area_resolution", 0.1))
-        assert cells * data.get("max_steps", 1000) <= limits.MAX_AREA_SNAPSHOT_CELLS / 3
+        assert cells * data.get("max_steps", 1000) <= limits.MAX_AREA_SNAPSHOT_CELLS / 10
         assert sensor.get("rays", 181) * data.get("max_steps", 1000) <= limits.MAX_RAY_READINGS / 10
 
 
@@ -137,7 +137,7 @@ LIMIT_MESSAGES = {
         "max_steps: must be at most 2,777 with 3600 rays (got 100,000)"),
     "max_steps x area cells": (
         changed(max_steps=100_000, predictor__area_resolution=0.03),
-        "max_steps: must be at most 312 with an area raster of 640,000 cells (got 100,000)"),
+        "max_steps: must be at most 1,562 with an area raster of 640,000 cells (got 100,000)"),
     "10 MB name": (changed(name="n" * 10_000_000), "name: must have at most 200 characters"),
     "name with a newline": (changed(name="a\nb"), 'name: must be printable text on one line'),
     "100,001 obstacles": (
@@ -292,3 +292,12 @@ def test_a_dropped_hypothesis_keeps_only_what_drawing_needs():
         aoi_cells = int(hyp.aoi.sum())
         assert held <= 2 * cells + 8 * aoi_cells + 10_000  # + group A, points, vectors
         assert hyp.aoi_area > 0 and hyp.ua.shape == hyp.aoi.shape  # drawing still works
+
+
+def test_a_segment_of_subnormal_length_rasterises_without_overflow():
+    # found by test_random_valid_scenarios_round_trip: q / p with p = 2.2e-308 overflowed
+    grid = empty_grid(4.0, 4.0, 0.2)
+    with np.errstate(all="raise"):
+        out = rasterize(grid, [Segment((-1.0, 2.0), (-1.0 + 2.2250738585072014e-308, 2.0), 0.25),
+                               Segment((0.0, 2.0), (2.2250738585072014e-308, 2.0), 0.25)])
+    assert out.occupied[10, 0]
