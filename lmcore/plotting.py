@@ -518,7 +518,7 @@ def episode_figure(scenario, episode, title: str | None = None, zoom: float | No
         ax_bel.set_xlim(first, max(episode.steps + 3, first + BELIEF_MIN_STEPS))
     ax_bel.set_title("Dynamic Bayesian filter", fontsize=9)
     if title:
-        fig.suptitle(title)
+        fig.suptitle(title, parse_math=False)  # a scenario name is text, never mathtext
     return fig
 
 

@@ -38,7 +38,8 @@ import numpy as np
 from PIL import Image, UnidentifiedImageError
 import yaml
 
-from .limits import MAX_MAP_CELLS
+from .files import read_regular_bytes, write_atomically
+from .limits import MAX_MAP_CELLS, MAX_MAP_YAML_BYTES
 
 __all__ = [
     "Rectangle",
@@ -684,12 +685,42 @@ def _centre_line(start, end, res: float) -> np.ndarray:
     return start + np.linspace(0.0, 1.0, n)[:, np.newaxis] * (end - start)
 
 
+def _clip_segment(start, end, grid: OccupancyGrid):
+    """The part of ``start -> end`` within the map grown by one cell (Liang-Barsky), as
+    ``(start, end)``, or None when the segment misses it."""
+    (x0, y0), (x1, y1) = np.asarray(start, dtype=float), np.asarray(end, dtype=float)
+    xmin, xmax, ymin, ymax = grid.extent
+    pad = grid.resolution
+    if xmin - pad <= min(x0, x1) and max(x0, x1) <= xmax + pad \
+            and ymin - pad <= min(y0, y1) and max(y0, y1) <= ymax + pad:
+        return np.array([x0, y0]), np.array([x1, y1])  # on the map already: kept exactly
+    t0, t1 = 0.0, 1.0
+    for p, q in ((-(x1 - x0), x0 - (xmin - pad)), (x1 - x0, (xmax + pad) - x0),
+                 (-(y1 - y0), y0 - (ymin - pad)), (y1 - y0, (ymax + pad) - y0)):
+        if p == 0.0:
+            if q < 0.0:
+                return None  # parallel to this edge and outside it
+            continue
+        with np.errstate(over="ignore"):  # a subnormal p gives +-inf, which orders right
+            t = q / p
+        if p < 0.0:
+            t0 = max(t0, t)
+        else:
+            t1 = min(t1, t)
+    if t0 > t1:
+        return None
+    d = np.array([x1 - x0, y1 - y0])
+    return np.array([x0, y0]) + t0 * d, np.array([x0, y0]) + t1 * d
+
+
 def _mark_rectangle_skeleton(occupied: np.ndarray, grid: OccupancyGrid, rect: Rectangle) -> None:
     """Mark a rectangle's corner cells and, when it is thinner than a cell, its centre line."""
     res, (ox, oy) = grid.resolution, grid.origin
     (x0, y0), (x1, y1) = rect.min, rect.max
-    c_first, c_last = _cell_span(x0, x1, ox, res)
-    r_first, r_last = _cell_span(y0, y1, oy, res)
+    rows, cols = occupied.shape
+    # spans clipped to one cell beyond the map: a 1e15 m thin wall marks only the map's cells
+    c_first, c_last = (min(max(i, -1), cols) for i in _cell_span(x0, x1, ox, res))
+    r_first, r_last = (min(max(i, -1), rows) for i in _cell_span(y0, y1, oy, res))
     # Corners clipped inside: the extreme cells of the span, never the empty cell beyond max.
     _mark_cells(occupied, [r_first, r_first, r_last, r_last], [c_first, c_last, c_first, c_last])
 
@@ -745,7 +776,9 @@ def rasterize(grid: OccupancyGrid, obstacles: Iterable[Obstacle]) -> OccupancyGr
             continue
         points = shape.defining_points()
         if isinstance(shape, Segment):
-            points = _centre_line(shape.start, shape.end, grid.resolution)
+            # only the part on the map is sampled: a 1000 km wall costs no more than the map
+            on_map = _clip_segment(shape.start, shape.end, grid)
+            points = points if on_map is None else _centre_line(*on_map, grid.resolution)
         _mark_cells(occupied, *grid.cell_of(points))
     unknown = None if grid.unknown is None else grid.unknown.copy()
     return OccupancyGrid(occupied, grid.resolution, grid.origin, unknown)
@@ -767,6 +800,8 @@ class MapWarning(UserWarning):
     line prints each as one line on stderr."""
 
 
+_MAX_YAML_VALUES = 10_000
+_MAX_YAML_DEPTH = 50
 _REQUIRED_MAP_KEYS = ("image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh")
 _MAP_MODES = ("trinary", "scale", "raw")
 
@@ -815,6 +850,42 @@ class RosMapMeta:
     mode: str = "trinary"
 
 
+def _yaml_problem(exc: Exception) -> str:
+    """One line for a YAML error: its position and problem, never a snippet of the file
+    (``ros_map`` may point at any file; the message must not reveal its content)."""
+    mark = getattr(exc, "problem_mark", None)
+    at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+    problem = getattr(exc, "problem", None) or type(exc).__name__
+    return f"invalid YAML{at}: {problem}".replace("\n", " ")
+
+
+def _expanded_size(value, where: str, depth: int = 0, sizes: dict | None = None) -> int:
+    """How many values ``value`` holds once YAML aliases are expanded (a 600-byte alias bomb
+    holds billions: its repr in a message would take gigabytes and a minute).
+
+    Each shared node is counted once per use but visited once (memoised by identity).
+    """
+    sizes = {} if sizes is None else sizes
+    if id(value) in sizes:
+        return sizes[id(value)]
+    if depth > _MAX_YAML_DEPTH:
+        raise MapError(f"{where}: nested more than {_MAX_YAML_DEPTH} levels deep")
+    size = 1
+    if isinstance(value, dict):
+        children = [*value.keys(), *value.values()]
+    elif isinstance(value, list):
+        children = value
+    else:
+        children = ()
+    sizes[id(value)] = _MAX_YAML_VALUES + 1  # a node inside itself (&a [*a]) is too large
+    for child in children:
+        size += _expanded_size(child, where, depth + 1, sizes)
+        if size > _MAX_YAML_VALUES:
+            break
+    sizes[id(value)] = size
+    return size
+
+
 def _map_number(value, key: str, where: str) -> float:
     """``value`` of ``key`` in the map YAML as a float; booleans are not numbers here."""
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
@@ -831,7 +902,7 @@ def _read_map_text(path: Path, where: str) -> str:
     if path.is_dir():
         raise MapError(f"{where}: is a folder, not a map YAML file")
     try:
-        raw = path.read_bytes()
+        raw = read_regular_bytes(path, MAX_MAP_YAML_BYTES)
     except OSError as exc:
         raise MapError(f"{where}: cannot read map file: {exc.strerror or exc}") from None
     if raw[:8] == b"\x89PNG\r\n\x1a\n" or raw[:2] in (b"P2", b"P5") or raw[:2] == b"BM":
@@ -896,10 +967,10 @@ def read_map_yaml(yaml_path) -> RosMapMeta:
     try:
         meta = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
-        problem = getattr(exc, "problem", None) or type(exc).__name__
-        raise MapError(f"{where}: invalid YAML{at}: {_one_line(problem)}") from None
+        raise MapError(f"{where}: {_yaml_problem(exc)}") from None
+    if _expanded_size(meta, where) > _MAX_YAML_VALUES:
+        raise MapError(f"{where}: more than {_MAX_YAML_VALUES:,} values once its aliases are "
+                       "expanded (a map YAML holds a dozen)")
     if not isinstance(meta, dict):
         raise MapError(f"{where}: expected a YAML mapping with keys {', '.join(_REQUIRED_MAP_KEYS)}")
     for key in _REQUIRED_MAP_KEYS:
@@ -1240,7 +1311,8 @@ def save_ros_map(grid: OccupancyGrid, yaml_path, image: str | None = None) -> Pa
     if grid.unknown is not None:
         pixels[grid.unknown & ~grid.occupied] = PGM_UNKNOWN
     pixels = np.flipud(pixels)
-    Image.fromarray(pixels).save(image_path, format="PPM")  # mode "L" -> binary P5 PGM
+    # mode "L" -> binary P5 PGM, written to a temporary file and renamed into place
+    write_atomically(image_path, lambda tmp: Image.fromarray(pixels).save(tmp, format="PPM"))
 
     meta = {
         "image": image,
@@ -1251,5 +1323,6 @@ def save_ros_map(grid: OccupancyGrid, yaml_path, image: str | None = None) -> Pa
         "free_thresh": 0.196,
     }
     # safe_dump writes floats with repr(), so they read back bit for bit.
-    yaml_path.write_text(yaml.safe_dump(meta, sort_keys=False, default_flow_style=None), encoding="utf-8")
+    text = yaml.safe_dump(meta, sort_keys=False, default_flow_style=None)
+    write_atomically(yaml_path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
     return yaml_path

@@ -10,13 +10,15 @@ from __future__ import annotations
 import contextlib
 import functools
 import html
+import math
+import weakref
 
 import ipywidgets as widgets
 import matplotlib.pyplot as plt
 
 from ..scenario import ScenarioError
 
-__all__ = ["Refused", "guarded", "LabBase", "make_slider"]
+__all__ = ["Refused", "guarded", "LabBase", "make_slider", "weak_callback", "widen_to"]
 
 #: Colours of the status line, by level.
 _LEVEL_COLOURS = {"error": "#c62828", "warning": "#a15c00", "info": "#37474f"}
@@ -43,7 +45,7 @@ def guarded(default=None):
                 self._say("; ".join(exc.problems), "error")
             except Exception as exc:  # noqa: BLE001 - a callback must never fail silently
                 self.last_error = exc
-                first = (str(exc).strip().splitlines() or [""])[0]
+                first = (str(exc).strip().splitlines() or [""])[0][:300]
                 self._say(f"{type(exc).__name__}: {first} (the lab kept its last valid state)",
                           "error")
             return default
@@ -66,6 +68,30 @@ class LabBase:
         colour = _LEVEL_COLOURS[level]
         body = "<br>".join(html.escape(line) for line in text.splitlines())
         self.status.value = f'<span style="color:{colour}">{body}</span>'
+
+    # -- parameter sliders (ForceFieldLab, Explorer: observers of ``self.sliders``) -------------
+    @guarded()
+    def _on_param(self, change) -> None:
+        """A parameter slider moved: re-simulate with that one parameter changed.
+
+        Only the slider the user moved is read: the others may show a value the scene does
+        not hold exactly (a log slider cannot show ``eta = 0``), which must never be written
+        back. When the change is refused, the slider goes back to the scene's value.
+        """
+        from .edits import with_param  # edits needs Refused from here
+
+        if self._syncing:
+            return
+        name = next(k for k, sl in self.sliders.items() if sl is change["owner"])
+        try:
+            self._simulate(with_param(self.scenario, name, change["new"]))
+        except BaseException:
+            self._syncing = True
+            try:
+                change["owner"].value = change["old"]
+            finally:
+                self._syncing = False
+            raise
 
     # -- drops (ForceFieldLab, Explorer: a DragController's on_drop and on_error) -------------
     def _apply_drop(self, key, dx: float, dy: float) -> None:
@@ -160,6 +186,15 @@ class LabBase:
         self._ready = True
         self._redraw()
 
+    def _free_figure_with_lab(self) -> None:
+        """Close the figure when the lab is garbage (``del lab``), as :meth:`close` does.
+
+        Only weak references lead from the widgets and the canvas back to the lab
+        (:func:`weak_callback`), so a lab nobody holds is freed, and pyplot's reference to
+        its figure with it.
+        """
+        self._finalizer = weakref.finalize(self, plt.close, self.fig)
+
     def close(self) -> None:
         """Close the figure (and free pyplot's reference to it)."""
         for helper in (getattr(self, "drag", None), getattr(self, "frame", None)):
@@ -171,6 +206,41 @@ class LabBase:
         from IPython.display import display
 
         display(self.widget)
+
+
+def weak_callback(method):
+    """A function calling the bound ``method`` while its object lives, doing nothing after.
+
+    Widget observers and matplotlib's wrapped handlers hold their callbacks strongly, and
+    ipywidgets keeps every widget in a registry: a bound method given to them directly
+    would keep the lab (and so its figure) alive forever.
+    """
+    ref = weakref.WeakMethod(method)
+
+    def call(*args, **kwargs):  # no functools.wraps: its __wrapped__ would hold the method
+        bound = ref()
+        return None if bound is None else bound(*args, **kwargs)
+    call.__name__ = call.__qualname__ = method.__name__
+    return call
+
+
+def widen_to(slider, value) -> None:
+    """Set ``slider`` to ``value``, widening its range first so that it holds the value as
+    it is (a slider clips to its range: a file's ``eta = 5000`` would become 1000).
+
+    A :class:`ipywidgets.FloatLogSlider`'s ``min`` and ``max`` are exponents; it cannot show
+    0 (or less), which it leaves at its lowest value: the labs read a slider only when the
+    user moves it, so the scene's own value is kept.
+    """
+    if isinstance(slider, widgets.FloatLogSlider):
+        if not value > 0:
+            slider.value = slider.base ** slider.min
+            return
+        e = math.log(value, slider.base)
+        slider.min, slider.max = min(slider.min, math.floor(e)), max(slider.max, math.ceil(e))
+    else:
+        slider.min, slider.max = min(slider.min, value), max(slider.max, value)
+    slider.value = value
 
 
 def make_slider(kind, description, value, lo, hi, step, readout_format=None, **kw):
