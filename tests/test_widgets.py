@@ -726,3 +726,73 @@ def test_episode_player_layers(wall):
     player.show_step(3)
     with pytest.raises(ValueError, match="unknown layers"):
         EpisodePlayer(wall, layers=("scan", "sound"))
+
+
+# ---------------------------------------------------------------------------------------------
+# No redraw loop: a figure shown as drawn is not stale (pyplot's post-execute hook, which
+# ipykernel runs after every comm message, redraws every stale figure of an interactive session)
+# ---------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("make", [
+    lambda: Explorer("wall"),
+    lambda: EpisodePlayer(load_scenario(bundled_scenarios()["wall"])),
+    lambda: ForceFieldLab(load_scenario(bundled_scenarios()["open_field"])),
+], ids=["explorer", "player", "forcefield"])
+def test_a_drawn_figure_is_not_stale(make):
+    # In JupyterLab the front end answers each draw_idle with a draw request, a comm
+    # message; after it the hook asks again for every stale figure: a figure stale after
+    # its own draw is drawn forever (the explorer did, ~5 times a second).
+    lab = make()
+    lab.fig.canvas.draw()
+    assert not lab.fig.stale
+    lab.fig.canvas.draw()  # the second draw takes the blitter's saved copy path
+    assert not lab.fig.stale
+
+
+def test_a_drag_and_its_drop_leave_the_figure_not_stale(explorer, idle_draws):
+    fig, ax = explorer.fig, explorer.ax
+    fig.canvas.draw()
+    process = fig.canvas.callbacks.process
+    process("button_press_event", _event("button_press_event", fig, ax, WALL_CENTRE))
+    assert not fig.stale  # the background for the drag was made without a new draw request
+    process("motion_notify_event", _event("motion_notify_event", fig, ax, (22.0, 25.25)))
+    assert not fig.stale  # a motion is answered by a blit; no full draw is asked for
+    process("button_release_event", _event("button_release_event", fig, ax, (22.0, 25.25)))
+    assert explorer.to_scenario().obstacles[0] != load_scenario(
+        bundled_scenarios()["wall"]).obstacles[0]
+    assert not fig.stale and idle_draws == []  # the drop was blitted, nothing more is asked
+
+
+def test_motions_during_a_slow_paint_are_not_painted_but_the_drop_is_exact(explorer):
+    # Fake clock: each paint (blit) costs 0.1 s. A motion 0.05 s after a paint ended is not
+    # painted (it would queue behind it in a notebook's kernel); one 0.15 s after is.
+    fig, ax, drag = explorer.fig, explorer.ax, explorer.drag
+    fig.canvas.draw()
+    now = [100.0]
+    drag.clock = lambda: now[0]
+    blits = []
+    real_blit = fig.canvas.blit
+
+    def slow_blit(bbox=None):
+        blits.append(now[0])
+        now[0] += 0.1
+        real_blit(bbox)
+    fig.canvas.blit = slow_blit
+    process = fig.canvas.callbacks.process
+    process("button_press_event", _event("button_press_event", fig, ax, WALL_CENTRE))
+    process("motion_notify_event", _event("motion_notify_event", fig, ax, (21.0, 25.25)))
+    assert len(blits) == 1  # painted; it ended at 100.1, so nothing before 100.2 is painted
+    now[0] += 0.05  # 100.15
+    process("motion_notify_event", _event("motion_notify_event", fig, ax, (22.0, 25.25)))
+    assert len(blits) == 1
+    now[0] += 0.1  # 100.25
+    process("motion_notify_event", _event("motion_notify_event", fig, ax, (23.0, 25.25)))
+    assert len(blits) == 2
+    release = _event("button_release_event", fig, ax, (24.0, 25.25))
+    press_x = ax.transData.inverted().transform(ax.transData.transform(WALL_CENTRE))[0]
+    process("button_release_event", release)
+    dx = ax.transData.inverted().transform((release.x, release.y))[0] - press_x
+    # the drop moved the wall by the whole drag (about 4 m, to the centimetre and the pixel)
+    wall0 = load_scenario(bundled_scenarios()["wall"]).obstacles[0]
+    assert explorer.to_scenario().obstacles[0].min[0] - wall0.min[0] == pytest.approx(dx, abs=0.1)

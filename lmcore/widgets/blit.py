@@ -170,6 +170,18 @@ class FigureBlitter:
                         a.draw(renderer)
         if stray:
             self.sync()
+        self._shown()
+
+    def _shown(self) -> None:
+        """The canvas now shows the figure as it is: say so (``fig.stale = False``).
+
+        Drawing the changing artists after ``Figure.draw`` has cleared the flag marks the
+        figure stale again (a spine's extent updates its axis' ticks, and ticks are not
+        animated, so they report it). pyplot's post-execute hook, which ipykernel runs after
+        every comm message (the front end's draw request is one), asks for a draw of every
+        stale figure: a figure stale after its own draw was drawn again and again, forever.
+        """
+        self.fig.stale = False
 
     def valid(self) -> bool:
         """Whether the saved copy fits the figure as it is (else :meth:`blit` refits it or
@@ -229,6 +241,7 @@ class FigureBlitter:
             for a in self.changing(ax):
                 self._draw(a, renderer)
         self.canvas.blit(self.fig.bbox)
+        self._shown()  # every changing artist drawn over current fixed parts
         return True
 
     def axes_background(self, ax, exclude=None):
@@ -242,12 +255,14 @@ class FigureBlitter:
         self.sync()
         if not self.valid():
             return None
+        stale = self.fig.stale  # drawing into the buffer changes nothing the user sees
         self.canvas.restore_region(self._boxes[ax])
         renderer = self.canvas.get_renderer()
         outside = (ax.title, getattr(ax, "_left_title", None), getattr(ax, "_right_title", None))
         for a in self.changing(ax):
             if a is not exclude and not any(a is t for t in outside):
                 a.draw(renderer)
+        self.fig.stale = stale
         return self.canvas.copy_from_bbox(blit_box(ax))
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import functools
+import time
 from typing import Callable
 
 from matplotlib import transforms as mtransforms
@@ -96,6 +97,9 @@ class DragController:
         self._was_animated = False  # the dragged artist's own setting, given back on release
         self._background = None
         self._frame_is_ours = False  # the canvas' buffer holds its own last full draw
+        #: The clock of the motion pacing (seconds; a test may give its own).
+        self.clock = time.perf_counter
+        self._next_paint = 0.0  # no motion is painted before this time (clock's seconds)
         self._cids = [
             self.canvas.mpl_connect("draw_event", self._on_draw),
             self.canvas.mpl_connect("button_press_event", self._guard(self.on_press)),
@@ -231,11 +235,25 @@ class DragController:
         x, y = self.to_data(event)
         dx, dy = x - self._press_xy[0], y - self._press_xy[1]
         artist = self.active.artist
+        stale = self.ax.figure.stale
         artist.set_transform(mtransforms.Affine2D().translate(dx, dy) + self.ax.transData)
         if self._background is not None:
+            start = self.clock()
+            if start < self._next_paint:
+                return  # the last paint is still being sent: the next motion shows this one
             self.canvas.restore_region(self._background)
             self.ax.draw_artist(artist)
             self.canvas.blit(self._blit_box())
+            # Pacing: in a notebook a paint (blit, and the PNG ipympl makes of it) can cost
+            # more than the ~33 ms between mouse moves, which then queue up in the kernel
+            # and hold the release back. After a paint that took T, motions for the next T
+            # only move the artist; the release is never held back by more than one paint.
+            end = self.clock()
+            self._next_paint = end + (end - start)
+            # The blit shows the move: the figure is no staler than before it (a stale
+            # figure is redrawn in full after every comm message of a notebook, and each
+            # mouse move is one)
+            self.ax.figure.stale = stale
         else:
             self.canvas.draw_idle()
 
