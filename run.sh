@@ -2,7 +2,9 @@
 # One entry point for a fresh machine. Every command first sets up what it needs:
 #   bash run.sh reproduce   set up, then reproduce the paper's Table 1 and figures (results/)
 #   bash run.sh test        set up, then run the whole suite (pytest, nbval, benchmark smoke)
-#   bash run.sh lab         set up, then open the lab in JupyterLab
+#   bash run.sh lab [ARGS]  set up, then serve the lab in JupyterLab on 127.0.0.1 (ARGS go to
+#                           jupyter lab; --allow-root only as root, no browser without a display)
+#   bash run.sh refresh     re-execute the committed notebooks and normalise them
 #   bash run.sh setup       only set up
 set -euo pipefail
 cd "$(dirname "$0")"
@@ -33,16 +35,43 @@ setup() {
     fi
 }
 
+# The browser suite's system packages: Debian's Chromium (Playwright drives it through
+# executable_path; its own browser download is never used). Installed once, as root (CI).
+setup_browser() {
+    if [ ! -x /usr/bin/chromium ]; then
+        echo "== installing chromium and chromium-driver (apt)"
+        apt-get update -qq && apt-get install -y -qq chromium chromium-driver
+    fi
+}
+
 run_tests() {
     local py=$VENV/bin/python
     echo "== unit, property and end-to-end tests"
-    "$py" -m pytest -n 2 -q tests
+    "$py" -m pytest -n 2 -q --ignore=tests/browser tests
     echo "== notebooks under strict nbval (outputs compared)"
     "$py" -m pytest -n 2 --dist loadfile -q -p no:cacheprovider --nbval \
         --nbval-cell-timeout=600 --nbval-sanitize-with tests/nbval_sanitize.cfg \
         notebooks/*.ipynb notebooks/exercises/solutions/*.ipynb
+    echo "== the lab in JupyterLab in headless Chromium (tests/browser)"
+    setup_browser
+    local t0=$SECONDS
+    LMCORE_BROWSER_REQUIRED=1 "$py" -m pytest -q -p no:cacheprovider tests/browser
+    echo "   browser suite: $((SECONDS - t0)) s"
     echo "== benchmark, quick mode (proves it runs; figures are rough)"
     "$VENV/bin/lmcore" bench --quick
+}
+
+# jupyter lab on 127.0.0.1: as root it needs --allow-root; with no display to open a
+# browser on (a server, a container) it opens none and prints the URL with its token.
+run_lab() {
+    local args=(--ServerApp.ip=127.0.0.1)
+    if [ "$(id -u)" = 0 ]; then
+        args+=(--allow-root)
+    fi
+    if [ -z "${DISPLAY:-}" ] && [ -z "${WAYLAND_DISPLAY:-}" ] && [ "$(uname)" != Darwin ]; then
+        args+=(--no-browser)
+    fi
+    exec "$VENV/bin/jupyter" lab "${args[@]}" "$@" notebooks/
 }
 
 cmd=${1:-}
@@ -50,6 +79,7 @@ case "$cmd" in
     setup) setup ;;
     reproduce) setup; shift; "$VENV/bin/lmcore" reproduce "$@" ;;
     test) setup; run_tests ;;
-    lab) setup; exec "$VENV/bin/jupyter" lab notebooks/ ;;
-    *) echo "usage: bash run.sh {reproduce|test|lab|setup}" >&2; exit 2 ;;
+    lab) setup; shift; run_lab "$@" ;;
+    refresh) setup; shift; "$VENV/bin/python" scripts/refresh_notebooks.py "$@" ;;
+    *) echo "usage: bash run.sh {reproduce|test|lab|refresh|setup}" >&2; exit 2 ;;
 esac

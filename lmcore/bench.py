@@ -49,7 +49,7 @@ The benchmark is not a test: CI runs ``lmcore bench --quick`` once to prove that
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import gc
 import json
 import math
@@ -85,7 +85,16 @@ TARGETS = {
     "steps_per_s_1core": (">=", 20_000.0, "steps/s"),
     "steps_per_s_2cores": (">=", 1.7, "x one core"),  # relative to steps_per_s_1core
     "first_call_s": ("<=", 5.0, "s"),
+    # The explorer as a student gets it: JupyterLab in headless Chromium (time_browser)
+    "browser_drag_ms_median": ("<=", 150.0, "ms"),
+    "browser_drag_ms_p95": ("<=", 300.0, "ms"),
+    "browser_drag_trend": ("<=", 1.0, "last 5 / first 5"),
+    "browser_gamma_ms": ("<=", 150.0, "ms"),
+    "kernel_idle_s": ("<=", 1.0, "s"),
 }
+#: The browser figures, in the order of the table.
+BROWSER_KEYS = ("browser_drag_ms_median", "browser_drag_ms_p95", "browser_drag_trend",
+                "browser_gamma_ms", "kernel_idle_s")
 
 #: The case of the episode and drag figures.
 CASE = "wall"
@@ -260,13 +269,18 @@ class Figures:
     first_call_s: float            # numba's cache empty: compilation included
     first_call_warm_s: float       # numba's cache filled by the cold run
     detail: dict
+    #: The browser figures (:data:`BROWSER_KEYS`), empty when no Chromium is here.
+    browser: dict = field(default_factory=dict)
 
     def to_json(self) -> dict:
-        """The object ``lmcore bench --json`` prints."""
+        """The object ``lmcore bench --json`` prints (with the browser figures when
+        Chromium was there)."""
         keys = ("scan_us", "episode_ms", "drag_ms_median", "drag_ms_p95", "steps_per_s_1core",
                 "steps_per_s_2cores", "first_call_s", "reference_scan_us",
                 "reference_episode_ms", "first_call_warm_s")
-        return {k: float(getattr(self, k)) for k in keys}
+        out = {k: float(getattr(self, k)) for k in keys}
+        out.update({k: float(self.browser[k]) for k in BROWSER_KEYS if k in self.browser})
+        return out
 
 
 def _scenarios() -> dict:
@@ -879,10 +893,59 @@ def measure(quick: bool = False) -> Figures:
                   first_import_warm_s=float(np.median([w[1] for w in warm])),
                   first_episode_warm_s=float(np.median([w[2] for w in warm])))
 
+    _progress("[+] the explorer in JupyterLab in headless Chromium ...")
+    browser, reason = time_browser(drags=5 if quick else 20)
+    detail.update(browser_skipped=reason or "", **browser.pop("series", {}))
+
     return Figures(scan_us=scan_us, reference_scan_us=ref_scan_us, episode_ms=episode_ms,
                    reference_episode_ms=ref_episode_ms, drag_ms_median=drag_median,
                    drag_ms_p95=drag_p95, steps_per_s_1core=one, steps_per_s_2cores=two,
-                   first_call_s=cold_total, first_call_warm_s=warm_total, detail=detail)
+                   first_call_s=cold_total, first_call_warm_s=warm_total, detail=detail,
+                   browser=browser)
+
+
+def time_browser(drags: int = 20, keys: int = 4) -> tuple[dict, str | None]:
+    """The explorer as a student gets it: notebook 06 in JupyterLab in headless Chromium.
+
+    Run All, then ``drags`` drags (obstacle 0 and the start in turn) and ``keys`` presses of
+    the right arrow on the gamma slider (:func:`lmcore.browser.drive_explorer`). A drag is
+    timed from the mouse's release to the last change of the canvas' pixels; a key press to
+    the readout's change; ``kernel_idle_s`` from the last key press to the kernel's last
+    "idle", once it stayed idle for a second. ``browser_drag_trend`` is the median of the
+    last five drags over the median of the first five (no upward trend: <= 1).
+
+    Returns
+    -------
+    figures : dict
+        :data:`BROWSER_KEYS`, and ``series`` (the per-drag milliseconds); empty when skipped.
+    reason : str or None
+        Why it was skipped (no Chromium, no playwright, no notebooks here), or None.
+    """
+    from . import browser as lb
+
+    notebooks = Path(__file__).resolve().parents[1] / "notebooks"
+    reason = lb.available()
+    if os.environ.get("LMCORE_BENCH_BROWSER") == "0":
+        reason = "LMCORE_BENCH_BROWSER=0"
+
+    if reason is None and not (notebooks / "06-explorer.ipynb").is_file():
+        reason = f"no notebooks at {notebooks}"
+    if reason is not None:
+        return {}, reason
+    with lb.LabServer(notebooks) as server, lb.Browser() as chromium:
+        page = lb.NotebookPage(chromium, server, "notebooks/06-explorer.ipynb")
+        try:
+            page.run_all()
+            run = lb.drive_explorer(page, drags=drags, keys=keys)
+            t_key = page.page.evaluate("() => __lm.keys.at(-1)")
+            figures = run.figures()
+            figures["kernel_idle_s"] = page.seconds_to_rest(t_key)
+        finally:
+            page.close()
+    figures["series"] = {"browser_drag_ms": [round(v, 1) for v in run.canvas_ms()],
+                         "browser_readout_ms": [round(d.readout_ms, 1) for d in run.drags],
+                         "browser_gamma_series_ms": [round(g.readout_ms, 1) for g in run.gamma]}
+    return figures, None
 
 
 def _met(key: str, value: float, one_core: float) -> str:
@@ -921,6 +984,16 @@ def format_table(f: Figures) -> str:
     rows.append(("first call, cold cache (s)", f"{f.first_call_s:.2f}", "", "",
                  target("first_call_s"), _met("first_call_s", f.first_call_s, 0)))
     rows.append(("first call, warm cache (s)", f"{f.first_call_warm_s:.2f}", "", "", "", ""))
+    browser_labels = {"browser_drag_ms_median": "browser drag, median (ms)",
+                      "browser_drag_ms_p95": "browser drag, p95 (ms)",
+                      "browser_drag_trend": "browser drag, trend",
+                      "browser_gamma_ms": "browser gamma key (ms)",
+                      "kernel_idle_s": "kernel idle after (s)"}
+    for key in BROWSER_KEYS:
+        if key in f.browser:
+            value = f.browser[key]
+            rows.append((browser_labels[key], f"{value:.2f}" if value < 10 else f"{value:.0f}",
+                         "", "", target(key), _met(key, value, 0)))
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     lines = ["  ".join(v.rjust(w) if i in (1, 2, 3) else v.ljust(w)
                        for i, (v, w) in enumerate(zip(r, widths))).rstrip() for r in rows]
@@ -951,6 +1024,12 @@ def format_table(f: Figures) -> str:
                  f"(re-rasterise, re-simulate, update artists, blit) {d['release_ms']:.1f}, "
                  f"full draw when asked for {d['draw_ms']:.1f} "
                  f"({d['drag_full_draws']} of the timed drags)")
+    if d.get("browser_skipped"):
+        lines.append(f"browser figures: skipped ({d['browser_skipped']})")
+    elif "browser_drag_ms" in d:
+        lines.append("browser (notebook 06 in JupyterLab, headless Chromium): release -> canvas "
+                     f"settled per drag (ms) {d['browser_drag_ms']}; gamma key -> readout (ms) "
+                     f"{d['browser_gamma_series_ms']}")
     lines.append(f"first call, cold: import {d['first_import_cold_s']:.2f} s + episode "
                  f"{d['first_episode_cold_s']:.2f} s (numba compiles) + interpreter start and "
                  f"exit {d['first_rest_cold_s']:.2f} s; warm: import "

@@ -3,10 +3,16 @@ widgets can update them in place (``set_data``, ``set_offsets``) instead of redr
 
 Nothing here imports pyplot: :func:`new_figure` builds a :class:`matplotlib.figure.Figure`
 directly, which works the same under the Agg backend of the command line and under ipympl.
+
+In a notebook (ipympl's backend loaded, ``%matplotlib widget``) importing this module sizes
+pyplot's figures for the output area (:func:`fit_notebook_figures`).
 """
 
 from __future__ import annotations
 
+import sys
+
+import matplotlib
 import numpy as np
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
@@ -34,7 +40,37 @@ __all__ = [
     "draw_method2",
     "obstacle_patch",
     "draw_obstacles",
+    "NOTEBOOK_DPI",
+    "NOTEBOOK_WIDTH_PX",
+    "fit_notebook_figures",
 ]
+
+#: The width, in screen pixels, a notebook figure must fit: JupyterLab's output area beside
+#: the open file browser in a 1400 px window is about 968 px.
+NOTEBOOK_WIDTH_PX = 960
+#: Pixels per inch of a figure in a notebook. The lab's widest figures are 13 in (three
+#: panels side by side): 13 x 72 = 936 px fits :data:`NOTEBOOK_WIDTH_PX` with ipympl's
+#: margins; matplotlib's default of 100 made them 1100-1300 px, cut off at the right. Text
+#: and lines scale with it (sizes are in points), so a figure reads the same, only smaller.
+NOTEBOOK_DPI = 72
+
+
+def fit_notebook_figures() -> bool:
+    """Size pyplot's new figures for a notebook's output area, when in a notebook.
+
+    Sets ``matplotlib.rcParams["figure.dpi"]`` to :data:`NOTEBOOK_DPI` when ipympl's backend
+    is loaded (``%matplotlib widget`` ran); under any other backend (the command line, the
+    tests, saved files) nothing changes. Called once when this module is imported.
+
+    Returns
+    -------
+    bool
+        Whether the figures were sized for a notebook.
+    """
+    if "ipympl.backend_nbagg" not in sys.modules:
+        return False
+    matplotlib.rcParams["figure.dpi"] = NOTEBOOK_DPI
+    return True
 
 #: One colour per concept, used by every figure and widget.
 COLORS = {
@@ -724,3 +760,6 @@ def draw_obstacles(ax, obstacles, **kwargs):
     for obstacle in obstacles:
         out.append(ax.add_patch(obstacle_patch(obstacle, **kwargs)))
     return out
+
+
+fit_notebook_figures()  # a notebook's `from lmcore import plotting`

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import subprocess
 import sys
 
@@ -19,8 +20,10 @@ KEYS = {"scan_us", "episode_ms", "drag_ms_median", "drag_ms_p95", "steps_per_s_1
 
 
 def test_quick_bench_prints_every_figure_as_json():
+    # the browser figures have their own suite (tests/browser); not timed here
     done = subprocess.run([sys.executable, "-m", "lmcore", "bench", "--json", "--quick"],
-                          capture_output=True, text=True, timeout=900)
+                          capture_output=True, text=True, timeout=900,
+                          env=dict(os.environ, LMCORE_BENCH_BROWSER="0"))
     assert done.returncode == 0, done.stderr
     figures = json.loads(done.stdout)  # stdout holds the one object, progress goes to stderr
     assert KEYS <= set(figures)

@@ -49,6 +49,11 @@ class FigureBlitter:
         Axes' axes (``ax.xaxis``) whose limits change often, e.g. the belief's time axis
         that follows the episode's length. Only a bottom x axis or a left y axis, ticks
         pointing out, no grid, the axes' colour the figure's (else a full draw).
+    fixed : list of matplotlib.artist.Artist, optional
+        Children of the axes that do not change either (drawn once, with the ticks): e.g.
+        the titles of a player, which outside the axes' box would otherwise be put back
+        from the text cache or drawn again at every blit. A change to one of them needs a
+        full draw.
 
     Notes
     -----
@@ -60,11 +65,12 @@ class FigureBlitter:
     ``restore_region`` / ``draw`` / ``canvas.blit`` work and send the changed pixels.
     """
 
-    def __init__(self, fig, axes, refit=()):
+    def __init__(self, fig, axes, refit=(), fixed=()):
         self.fig = fig
         self.canvas = fig.canvas
         self.axes = list(axes)
         self.refit = list(refit)
+        self.fixed = tuple(fixed)
         self._background = None  # the whole figure's fixed parts
         self._boxes: dict = {}    # the same, per axes box (dragging restores one axes only)
         self._regions: dict = {}  # where each refit axis drew (display pixels), or None
@@ -79,7 +85,7 @@ class FigureBlitter:
 
     def changing(self, ax) -> list:
         """The changing artists of ``ax``, in the order ``Axes.draw`` draws them."""
-        fixed = (ax.patch, ax.xaxis, ax.yaxis)
+        fixed = (ax.patch, ax.xaxis, ax.yaxis, *self.fixed)
         if not (ax.axison and ax.get_frame_on()):
             fixed += tuple(ax.spines.values())  # Axes.draw leaves them out then
         return sorted((a for a in ax.get_children() if not any(a is f for f in fixed)),

@@ -383,7 +383,7 @@ class Explorer(LabBase):
 
     @guarded()
     def _on_drop(self, key, dx, dy) -> None:
-        with self._dropping():  # answered by a blit (FigureBlitter)
+        with self._blitting():  # answered by a blit (FigureBlitter)
             self._apply_drop(key, dx, dy)
 
     def _move_named(self, which: str, x: float, y: float) -> bool:

@@ -56,6 +56,7 @@ class LabBase:
 
     def _init_status(self) -> None:
         self.status = widgets.HTML(value="")
+        self.status.add_class("lmcore-status")  # how a browser test finds it
         self.message = ""            # the status line as plain text
         self.message_level = "info"
         self.last_error: Exception | None = None  # the last unexpected exception (a bug)
@@ -123,22 +124,23 @@ class LabBase:
     def _redraw(self) -> None:
         """Ask for one redraw; ipympl coalesces, Agg draws at once (not before _finish).
 
-        A lab with a :class:`FigureBlitter` (``self.frame``) answers a mouse drop with a
-        blit instead (see :meth:`_dropping`); anything else asks for a full draw, which
-        is what a notebook cell must do (ipympl #556).
+        A lab with a :class:`FigureBlitter` (``self.frame``) answers a mouse drop or a
+        step of its player with a blit instead (see :meth:`_blitting`); anything else asks
+        for a full draw, which is what a notebook cell must do (ipympl #556).
         """
         if not getattr(self, "_ready", False):
             return
         frame = getattr(self, "frame", None)
         if frame is not None:
             frame.sync()  # new artists join the changing ones before any draw
-            if getattr(self, "_blit_drop", False) and frame.blit():
+            if getattr(self, "_blit_now", False) and frame.blit():
                 return
         self.fig.canvas.draw_idle()
 
     @contextlib.contextmanager
-    def _dropping(self):
-        """The handling of a mouse drop: the canvas is on screen and the user waits.
+    def _blitting(self):
+        """The handling of a mouse drop or of a step of a player (the slider, Play): the
+        canvas is on screen and the user waits.
 
         Its redraw is a blit (the fixed parts put back, the changing artists drawn), and
         pyplot's redraw-when-stale is held off meanwhile: in an interactive session
@@ -147,11 +149,11 @@ class LabBase:
         """
         fig = self.fig
         callback, fig.stale_callback = fig.stale_callback, None
-        self._blit_drop = True
+        self._blit_now = True
         try:
             yield
         finally:
-            self._blit_drop = False
+            self._blit_now = False
             fig.stale_callback = callback
 
     def _finish(self) -> None:

@@ -6,6 +6,7 @@ import ipywidgets as widgets
 
 from ..experiment import run_scenario
 from ..scenario import Scenario
+from .blit import FigureBlitter
 from .lab import LabBase, guarded, make_slider
 from .readout import format_point, key_step, outcome_text
 from .scene import SceneView
@@ -42,7 +43,7 @@ class EpisodePlayer(LabBase):
     LAYERS = ("scan", "forces", "areas", "belief")
 
     def __init__(self, scenario: Scenario, episode=None,
-                 layers=("scan", "forces", "areas", "belief"), interval: int = 150):
+                 layers=("scan", "forces", "areas", "belief"), interval: int = 60):
         unknown = set(layers) - set(self.LAYERS)
         if unknown:
             raise ValueError(f"unknown layers {sorted(unknown)}; choose from {self.LAYERS}")
@@ -55,15 +56,31 @@ class EpisodePlayer(LabBase):
             self.ax, self.ax_belief = self.fig.subplots(1, 2, width_ratios=[1.1, 1.0])
         else:
             self.ax, self.ax_belief = self.fig.add_subplot(), None
-        self.view = SceneView(self.ax, self.ax_belief, layers=layers)
+        # the belief's legend in the figure's, fixed: an axes legend is redrawn at every
+        # step (two thirds of a step's blit); the status line gives the steps
+        # and titles that stay: text is what costs most to draw; the status line names the
+        # step, X(t) and bel_LM instead
+        self.view = SceneView(self.ax, self.ax_belief, layers=layers, belief_legend="figure",
+                              step_titles=False)
         self.view.set_scene(scenario)
         self.view.set_episode(scenario, self.episode)
+        self.ax.set_title(f"{scenario.name}: {outcome_text(self.episode)}", fontsize=9)
+        if self.ax_belief is not None:
+            self.ax_belief.set_title("Dynamic Bayesian filter", fontsize=9)
         self.fig.legend(handles=self.view.legend_handles(), loc="outside lower center",
                         ncols=7, fontsize=8, frameon=False)
+        # A step (the slider, Play) is answered by a blit: the axes' ticks and labels and the
+        # figure legend drawn once, the step's artists over them (FigureBlitter). Play at
+        # 60 ms a step (up to 16 steps a second) then keeps 10 or more in a browser.
+        axes = [a for a in (self.ax, self.ax_belief) if a is not None]
+        self.frame = FigureBlitter(
+            self.fig, axes, refit=[self.ax_belief.xaxis] if self.ax_belief is not None else [],
+            fixed=[a.title for a in axes])  # the titles name the episode, not the step
         last = len(self.episode.records) - 1
         self.play = widgets.Play(value=0, min=0, max=last, step=1, interval=interval,
                                  description="play")
         self.slider = make_slider(widgets.IntSlider, "step t", 0, 0, max(last, 1), 1)
+        self.slider.add_class("lmcore-step")  # how a browser test finds it
         # A Python-side link: it works in tests and headless runs too (jslink needs a browser).
         self._link = widgets.link((self.play, "value"), (self.slider, "value"))
         self.slider.observe(self._on_step, names="value")
@@ -87,11 +104,12 @@ class EpisodePlayer(LabBase):
     def _draw_step(self, t: int) -> None:
         t = self.view.show(t)
         rec = self.episode.records[t]
-        self.ax.set_title(f"{self.scenario.name}, step {t} of {self.episode.steps}: X(t) = "
-                          f"{format_point(rec.position)} m", fontsize=9)
-        self._say(f"step {t}: {outcome_text(self.episode)}")
+        belief = f"; {self.view.belief_text}" if self.ax_belief is not None else ""
+        self._say(f"step {t} of {self.episode.steps}: X(t) = {format_point(rec.position)} m"
+                  f"{belief} ({outcome_text(self.episode)})")
         self._redraw()
 
     @guarded()
     def _on_step(self, change) -> None:
-        self._draw_step(change["new"])
+        with self._blitting():  # answered by a blit once the canvas has been drawn
+            self._draw_step(change["new"])

@@ -53,6 +53,10 @@ def readout_html(episode) -> str:
     head = (f"<b>outcome:</b> {html.escape(outcome_text(episode))}; "
             f"<b>stuck step:</b> {episode.stuck_step if episode.stuck_step is not None else '-'}; "
             f"final position {format_point(episode.final_position)} m")
+    dbf = episode.predictors.get("dbf")
+    if dbf is not None:  # the threshold the DBF's alarm was judged by
+        head += f"; DBF threshold gamma = {dbf.params.gamma:.2f}"
+
     cells = "".join(
         "<tr>" + "".join(f"<td style='padding:0 10px 0 0'>{html.escape(c)}</td>" for c in row)
         + "</tr>" for row in _readout_rows(episode))

@@ -46,7 +46,8 @@ class SceneView:
     numbers, and a fixed legend is drawn once, not at every drop)."""
 
     def __init__(self, ax, ax_belief=None, layers=("scan", "forces", "areas"),
-                 ray_every: int = 4, belief_legend: str = "axes"):
+                 ray_every: int = 4, belief_legend: str = "axes", step_titles: bool = True):
+        self.step_titles = step_titles  # the belief axes' title names the step and bel_LM
         if belief_legend not in ("axes", "figure"):
             raise ValueError(f"belief_legend is 'axes' or 'figure', not {belief_legend!r}")
         self.ax, self.ax_belief = ax, ax_belief
@@ -226,8 +227,10 @@ class SceneView:
             dbf = ep.predictors.get("dbf")
             b = dbf.records[t].bel_lm if dbf is not None and t < len(dbf.records) else math.nan
             belief = "no hypothesis" if math.isnan(b) else f"bel_LM = {b:.3f}"
-            self.ax_belief.set_title(f"Dynamic Bayesian filter; step {t}: {belief}",
-                                     fontsize=9)
+            self.belief_text = f"step {t}: {belief}"
+            if self.step_titles:
+                self.ax_belief.set_title(f"Dynamic Bayesian filter; {self.belief_text}",
+                                         fontsize=9)
         return t
 
     def _show_forces(self, rec, length: float) -> None:

@@ -1,0 +1,139 @@
+"""Every notebook and student exercise as a student runs it: JupyterLab, Chromium, Run All.
+
+For each: Run All, the kernel idle afterwards (sampled, and no ipympl traffic while nothing
+happens), no error output (the student stubs' NotImplementedError excepted), no "Error
+displaying widget", every ipympl canvas drawn, no figure wider than its output area at a
+1400 x 900 window with the file browser open. Then in the explorer (06) 20 drags and gamma
+from the keyboard; in the episode players (02-04) the step slider dragged and Play.
+
+The latencies and frame rates are printed and written to ``results/browser/``. They are
+what this (shared, 2-core) machine gave; the targets are checked by ``lmcore bench``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+import time
+
+import pytest
+
+from lmcore import browser as lb
+
+ROOT = Path(__file__).resolve().parents[2]
+NOTEBOOKS = sorted(p.name for p in (ROOT / "notebooks").glob("*.ipynb"))
+STUDENT = sorted(f"exercises/student/{p.name}"
+                 for p in (ROOT / "notebooks" / "exercises" / "student").glob("*.ipynb"))
+#: The notebooks showing an episode player (02 and 03; 04 has none).
+PLAYERS = [n for n in NOTEBOOKS if "EpisodePlayer(" in (ROOT / "notebooks" / n).read_text()]
+EXPLORER = [n for n in NOTEBOOKS if n.startswith("06")]
+#: A resting lab: the kernel shows idle in at least this share of samples over 2 s.
+IDLE_SHARE = 0.95
+
+
+class Opened:
+    """A notebook after Run All, with what was seen right after it."""
+
+    def __init__(self, server, chromium, name):
+        self.name = name
+        self.page = lb.NotebookPage(chromium, server, f"notebooks/{name}")
+        t0 = time.monotonic()
+        self.page.run_all()
+        self.run_s = time.monotonic() - t0
+
+    def close(self):
+        self.page.close()
+
+
+@pytest.fixture(scope="module", params=NOTEBOOKS + STUDENT)
+def notebook(request, lab_server, chromium):
+    """One notebook opened and run; the tests of one notebook share it (module scope and
+    one parameter: pytest runs them one notebook after the other)."""
+    opened = Opened(lab_server, chromium, request.param)
+    yield opened
+    opened.close()
+
+
+def test_run_all_leaves_the_kernel_idle(notebook):
+    page = notebook.page
+    traffic = page.quiet(1.5)
+    draws = traffic.get("sent:comm_msg:draw", 0)
+    assert draws == 0, f"{notebook.name}: the page asked for {draws} draws while at rest"
+    share = page.idle_fraction(2.0)
+    assert share >= IDLE_SHARE, (
+        f"{notebook.name}: kernel idle in {share:.0%} of samples after Run All "
+        f"(traffic at rest: {traffic})")
+
+
+def test_no_error_outputs(notebook):
+    errors = notebook.page.error_outputs()
+    if notebook.name.startswith("exercises/student/"):
+        # the stubs raise NotImplementedError by design; Run All stops at the first one
+        errors = [e for e in errors if e.get("ename") != "NotImplementedError"]
+    text = [f"cell {e['cell']}: {e.get('ename') or e.get('name')}: "
+            f"{e.get('evalue') or e.get('text', '')[:300]}" for e in errors]
+    assert not errors, f"{notebook.name}: " + "; ".join(text)
+
+
+def test_widgets_display_and_figures_fit(notebook):
+    page = notebook.page
+    assert page.widget_errors() == 0, f"{notebook.name}: 'Error displaying widget'"
+    report = page.figure_report()
+    expected = len(page.widget_cells())
+    print(f"{notebook.name}: {len(report)} ipympl figures in {expected} widget cells; "
+          + ", ".join(f"{r['canvas_width']:.0f}/{r['output_width']:.0f} px" for r in report))
+    blank = [r["cell"] for r in report if r["ink"] <= 1]
+    assert not blank, f"{notebook.name}: blank ipympl canvas in cells {blank}"
+    wide = [f"cell {r['cell']}: {r['figure_right'] - r['output_right']:.0f} px past the right edge"
+            f" ({r['canvas_width']:.0f} px canvas, {r['output_width']:.0f} px output area)"
+            for r in report if r["figure_right"] > r["output_right"] + 0.5]
+    assert not wide, f"{notebook.name}: figures cut off: " + "; ".join(wide)
+
+
+@pytest.mark.parametrize("notebook", EXPLORER, indirect=True)
+def test_explorer_drags_and_gamma_answer_and_the_kernel_rests(notebook, artefact):
+    page = notebook.page
+    run = lb.drive_explorer(page, drags=20, keys=4)
+    series = [round(d.canvas_ms) for d in run.drags]
+    readout = [round(d.readout_ms) for d in run.drags]
+    gamma = [round(g.readout_ms) for g in run.gamma]
+    print(f"\nexplorer drags, release -> canvas settled (ms): {series}")
+    print(f"explorer drags, release -> readout (ms): {readout}")
+    print(f"gamma key -> readout (ms): {gamma}; values {run.gamma_values}")
+    print("figures:", json.dumps(run.figures()))
+    artefact("explorer_latency.json", {
+        "kinds": run.kinds, "canvas_ms": [d.canvas_ms for d in run.drags],
+        "readout_ms": [d.readout_ms for d in run.drags],
+        "gamma_ms": [g.readout_ms for g in run.gamma], "figures": run.figures(),
+        "note": "one run on the machine the suite ran on; a shared machine inflates them"})
+    not_moved = [i for i, m in enumerate(run.moved) if not m]
+    assert not not_moved, f"drags {not_moved} did not move the {run.kinds[not_moved[0]]}"
+    no_picture = [i for i, d in enumerate(run.drags) if not d.frames]
+    assert not no_picture, f"drags {no_picture}: the canvas did not change"
+    steps = [round(b - a, 2) for a, b in zip([0.85] + run.gamma_values, run.gamma_values)]
+    assert all(s > 0 for s in steps), f"gamma did not rise with each key press: {run.gamma_values}"
+    t_key = page.page.evaluate("() => __lm.keys.at(-1)")
+    rest = page.seconds_to_rest(t_key)  # the last interaction, to the kernel's last idle
+    print(f"kernel idle {rest:.2f} s after the last key press")
+    assert rest <= 1.0, f"the kernel went idle {rest:.2f} s after the last interaction"
+    t0 = page.now()
+    share = page.idle_fraction(2.0)
+    assert share >= IDLE_SHARE, f"kernel idle in {share:.0%} of samples after the drags"
+    assert page.traffic(t0).get("sent:comm_msg:draw", 0) == 0, "draws requested at rest"
+
+
+@pytest.mark.parametrize("notebook", PLAYERS, indirect=True)
+def test_player_slider_and_play(notebook, artefact):
+    page = notebook.page
+    result = lb.drive_player(page)
+    print(f"\n{notebook.name}: slider dragged to {result['slider_step']} (kernel "
+          f"{result['kernel_step']}); Play from {result['play_from']}: {result['fps']:.1f} "
+          f"steps/s, canvas {result['canvas_fps']:.1f} frames/s, stopped at "
+          f"{result['stopped_at']} of {result['last']}")
+    artefact(f"player_{notebook.name[:2]}.json", result)
+    assert result["kernel_step"] == result["slider_step"], "the slider and the player disagree"
+    assert result["slider_frames"] > 0, "dragging the slider did not change the picture"
+    assert result["stopped_at"] == result["last"], "Play did not stop at the last step"
+    assert result["fps"] >= 10, f"Play advanced at {result['fps']:.1f} steps/s"
+    assert result["canvas_fps"] >= 10, f"the canvas changed {result['canvas_fps']:.1f} times/s"
+    assert result["after_stop_changes"] == 0, "the step kept changing after Play stopped"
