@@ -20,6 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import json
 import os
+import re
 from pathlib import Path
 import secrets
 import shutil
@@ -500,9 +501,14 @@ class NotebookPage:
         for i in self.widget_cells():
             cell = self.show_cell(i)
             figures = cell.locator(FIGURE)
-            wait_for(lambda: figures.count() or cell.locator(".jp-OutputArea-output",
-                     has_text="Error displaying widget").count() or None, 15,
-                     f"cell {i}'s widget rendered")
+            try:
+                wait_for(lambda: figures.count() or cell.locator(".jp-OutputArea-output",
+                         has_text="Error displaying widget").count() or None, 15,
+                         f"cell {i}'s widget rendered")
+            except TimeoutError:
+                shows = cell.locator(".jp-OutputArea").first.inner_text()[:200]
+                raise TimeoutError(f"cell {i}'s widget never rendered (no ipympl figure within"
+                                   f" 15 s); its output shows: {shows!r}") from None
             for k in range(figures.count()):
                 fig = figures.nth(k)
                 fig.scroll_into_view_if_needed()
@@ -732,7 +738,11 @@ def drive_explorer(page: NotebookPage, drags: int = 20, keys: int = 4,
         else:
             kind, a = "start", before["start"]
             b = (a[0], a[1] + (0.05 if back else -0.05))
-        run.drags.append(page.timed(lambda: page.drag(box, tuple(a), b)))
+        try:
+            run.drags.append(page.timed(lambda: page.drag(box, tuple(a), b)))
+        except TimeoutError as exc:
+            raise TimeoutError(f"drag {i} (the {kind}): {exc}; the explorer's status line: "
+                               f"{state()['message']!r}") from None
         after = state()
         key = "obstacle0" if kind == "obstacle" else "start_xy"
         run.kinds.append(kind)
@@ -741,8 +751,11 @@ def drive_explorer(page: NotebookPage, drags: int = 20, keys: int = 4,
     handle.scroll_into_view_if_needed()
     handle.focus()
     for _ in range(keys):
-        run.gamma.append(page.timed(lambda: page.page.keyboard.press("ArrowRight"), key=True))
-        run.gamma_values.append(state()["gamma"])
+        answer = page.timed(lambda: page.page.keyboard.press("ArrowRight"), key=True)
+        run.gamma.append(answer)
+        # read off the readout, not asked of the kernel: a query would keep it busy
+        found = re.search(r"gamma = ([0-9.]+)", answer.readout)
+        run.gamma_values.append(float(found.group(1)) if found else float("nan"))
     return run
 
 

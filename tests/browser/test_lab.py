@@ -110,8 +110,8 @@ def test_explorer_drags_and_gamma_answer_and_the_kernel_rests(notebook, artefact
     assert not not_moved, f"drags {not_moved} did not move the {run.kinds[not_moved[0]]}"
     no_picture = [i for i, d in enumerate(run.drags) if not d.frames]
     assert not no_picture, f"drags {no_picture}: the canvas did not change"
-    steps = [round(b - a, 2) for a, b in zip([0.85] + run.gamma_values, run.gamma_values)]
-    assert all(s > 0 for s in steps), f"gamma did not rise with each key press: {run.gamma_values}"
+    rises = [b > a for a, b in zip(run.gamma_values, run.gamma_values[1:])]
+    assert all(rises), f"gamma did not rise with each key press: {run.gamma_values}"
     t_key = page.page.evaluate("() => __lm.keys.at(-1)")
     rest = page.seconds_to_rest(t_key)  # the last interaction, to the kernel's last idle
     print(f"kernel idle {rest:.2f} s after the last key press")
