@@ -796,3 +796,23 @@ def test_motions_during_a_slow_paint_are_not_painted_but_the_drop_is_exact(explo
     # the drop moved the wall by the whole drag (about 4 m, to the centimetre and the pixel)
     wall0 = load_scenario(bundled_scenarios()["wall"]).obstacles[0]
     assert explorer.to_scenario().obstacles[0].min[0] - wall0.min[0] == pytest.approx(dx, abs=0.1)
+
+
+def test_drops_do_not_accumulate_artists_or_callbacks(explorer, idle_draws):
+    # The growth a browser saw was the redraw loop; nothing else may grow with each drag
+    # either: the axes' artists, the canvas' callbacks, the blitter's text cache.
+    fig = explorer.fig
+
+    def sizes():
+        callbacks = sum(len(v) for v in fig.canvas.callbacks.callbacks.values())
+        return (len(explorer.ax.get_children()), len(explorer.ax_belief.get_children()),
+                len(fig.get_children()), callbacks)
+    drag(explorer, WALL_CENTRE, (WALL_CENTRE[0] + 1.0, WALL_CENTRE[1]))
+    before = sizes()
+    for k in range(6):
+        sign = -1 if k % 2 == 0 else 1
+        centre = (WALL_CENTRE[0] + (1.0 if k % 2 == 0 else 0.0), WALL_CENTRE[1])
+        drag(explorer, centre, (centre[0] + sign * 1.0, centre[1]))
+    assert explorer.last_error is None, explorer.message
+    assert sizes() == before
+    assert len(explorer.frame._texts) <= explorer.frame.TEXT_CACHE
