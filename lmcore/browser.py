@@ -458,6 +458,31 @@ class NotebookPage:
         """The page's clock (``performance.now()``, milliseconds)."""
         return self.page.evaluate("() => performance.now()")
 
+    def settle(self, quiet_s: float = 1.0, timeout: float = 6.0) -> float:
+        """Wait until no draw is requested for ``quiet_s`` (the last canvases of a Run All
+        may still be rendering and ask for their first draw); return the seconds waited.
+
+        Raises
+        ------
+        TimeoutError
+            Draws were still requested after ``timeout`` seconds (a redraw loop), with
+            their count.
+        """
+        t0 = self.now()
+
+        def calm():
+            sent = self.page.evaluate(
+                "(t) => __lm.sent.filter(m => m[0] >= t && m[2] === 'comm_msg:draw')"
+                ".map(m => m[0])", t0)
+            return self.now() - (sent[-1] if sent else t0) >= quiet_s * 1000
+        try:
+            wait_for(calm, timeout, "no draw requested")
+        except TimeoutError:
+            n = self.traffic(t0).get("sent:comm_msg:draw", 0)
+            raise TimeoutError(f"the page kept asking for draws: {n} in {timeout:g} s "
+                               "(a redraw loop)") from None
+        return (self.now() - t0) / 1000
+
     def quiet(self, seconds: float = 2.0) -> dict:
         """Kernel traffic over ``seconds`` of doing nothing (a resting lab sends none)."""
         t0 = self.now()

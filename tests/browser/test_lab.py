@@ -56,6 +56,7 @@ def notebook(request, lab_server, chromium):
 
 def test_run_all_leaves_the_kernel_idle(notebook):
     page = notebook.page
+    page.settle()  # the last canvases' first draws; a loop never settles (TimeoutError)
     traffic = page.quiet(1.5)
     draws = traffic.get("sent:comm_msg:draw", 0)
     assert draws == 0, f"{notebook.name}: the page asked for {draws} draws while at rest"
