@@ -49,6 +49,11 @@ class FigureBlitter:
         Axes' axes (``ax.xaxis``) whose limits change often, e.g. the belief's time axis
         that follows the episode's length. Only a bottom x axis or a left y axis, ticks
         pointing out, no grid, the axes' colour the figure's (else a full draw).
+    fixed : list of matplotlib.artist.Artist, optional
+        Children of the axes that do not change either (drawn once, with the ticks): e.g.
+        the titles of a player, which outside the axes' box would otherwise be put back
+        from the text cache or drawn again at every blit. A change to one of them needs a
+        full draw.
 
     Notes
     -----
@@ -60,11 +65,12 @@ class FigureBlitter:
     ``restore_region`` / ``draw`` / ``canvas.blit`` work and send the changed pixels.
     """
 
-    def __init__(self, fig, axes, refit=()):
+    def __init__(self, fig, axes, refit=(), fixed=()):
         self.fig = fig
         self.canvas = fig.canvas
         self.axes = list(axes)
         self.refit = list(refit)
+        self.fixed = tuple(fixed)
         self._background = None  # the whole figure's fixed parts
         self._boxes: dict = {}    # the same, per axes box (dragging restores one axes only)
         self._regions: dict = {}  # where each refit axis drew (display pixels), or None
@@ -79,7 +85,7 @@ class FigureBlitter:
 
     def changing(self, ax) -> list:
         """The changing artists of ``ax``, in the order ``Axes.draw`` draws them."""
-        fixed = (ax.patch, ax.xaxis, ax.yaxis)
+        fixed = (ax.patch, ax.xaxis, ax.yaxis, *self.fixed)
         if not (ax.axison and ax.get_frame_on()):
             fixed += tuple(ax.spines.values())  # Axes.draw leaves them out then
         return sorted((a for a in ax.get_children() if not any(a is f for f in fixed)),
@@ -170,6 +176,18 @@ class FigureBlitter:
                         a.draw(renderer)
         if stray:
             self.sync()
+        self._shown()
+
+    def _shown(self) -> None:
+        """The canvas now shows the figure as it is: say so (``fig.stale = False``).
+
+        Drawing the changing artists after ``Figure.draw`` has cleared the flag marks the
+        figure stale again (a spine's extent updates its axis' ticks, and ticks are not
+        animated, so they report it). pyplot's post-execute hook, which ipykernel runs after
+        every comm message (the front end's draw request is one), asks for a draw of every
+        stale figure: a figure stale after its own draw was drawn again and again, forever.
+        """
+        self.fig.stale = False
 
     def valid(self) -> bool:
         """Whether the saved copy fits the figure as it is (else :meth:`blit` refits it or
@@ -229,6 +247,7 @@ class FigureBlitter:
             for a in self.changing(ax):
                 self._draw(a, renderer)
         self.canvas.blit(self.fig.bbox)
+        self._shown()  # every changing artist drawn over current fixed parts
         return True
 
     def axes_background(self, ax, exclude=None):
@@ -242,12 +261,14 @@ class FigureBlitter:
         self.sync()
         if not self.valid():
             return None
+        stale = self.fig.stale  # drawing into the buffer changes nothing the user sees
         self.canvas.restore_region(self._boxes[ax])
         renderer = self.canvas.get_renderer()
         outside = (ax.title, getattr(ax, "_left_title", None), getattr(ax, "_right_title", None))
         for a in self.changing(ax):
             if a is not exclude and not any(a is t for t in outside):
                 a.draw(renderer)
+        self.fig.stale = stale
         return self.canvas.copy_from_bbox(blit_box(ax))
 
 
