@@ -102,11 +102,12 @@ def build(out: Path = OUT) -> float:
 
 
 class _Links(HTMLParser):
-    """The ids a page defines and the links (href, src) it makes."""
+    """The ids a page defines, the links (href, src) it makes, and the scripts it loads from
+    another site (the book must work offline: MathJax comes from a local copy)."""
 
     def __init__(self):
         super().__init__()
-        self.ids, self.links = set(), []
+        self.ids, self.links, self.remote_scripts = set(), [], []
 
     def handle_starttag(self, tag, attrs):
         attrs = dict(attrs)
@@ -114,6 +115,8 @@ class _Links(HTMLParser):
             self.ids.add(attrs["id"])
         if tag == "a" and attrs.get("name"):
             self.ids.add(attrs["name"])
+        if tag == "script" and urlsplit(attrs.get("src") or "").scheme:
+            self.remote_scripts.append(attrs["src"])
         for key in ("href", "src"):
             if attrs.get(key) is not None and not (tag == "link" and key == "href"
                                                    and attrs.get("rel") == ["preconnect"]):
@@ -127,11 +130,15 @@ def _parse(path: Path) -> _Links:
 
 
 def broken_links(out: Path = OUT) -> tuple[int, list[str]]:
-    """``(pages, problems)``: the number of HTML pages and every broken internal link."""
+    """``(pages, problems)``: the number of HTML pages and every broken internal link (and
+    every script loaded from another site)."""
     pages = sorted(out.rglob("*.html"))
     parsed = {p.resolve(): _parse(p) for p in pages}
     problems = []
     for page, info in parsed.items():
+        for script in info.remote_scripts:
+            problems.append(f"{page.relative_to(out.resolve())}: loads {script} from another "
+                            "site (the book must work offline)")
         for link in info.links:
             parts = urlsplit(link)
             if parts.scheme or parts.netloc or link.startswith(("mailto:", "data:", "javascript:")):

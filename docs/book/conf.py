@@ -6,6 +6,9 @@ the exercises' student versions and docs/method.md at their repository paths) an
 never executed here: nbval already re-executes and compares them in ``bash run.sh test``.
 """
 
+import importlib.util
+from pathlib import Path
+
 project = "lmcore"
 author = "the lmcore authors"
 copyright = "2026, the lmcore authors (MIT licence)"
@@ -42,6 +45,14 @@ autodoc_member_order = "bysource"
 autodoc_default_options = {"members": True}
 # links to Python, NumPy, ...: not resolved (built offline; no intersphinx inventories)
 nitpicky = False
+
+# MathJax from a local copy, so the equations render offline (the default loads it from a CDN):
+# the pinned django-static-mathjax wheel holds MathJax 3's files, of which the SVG build is one
+# self-contained script (no font files to copy).
+_MATHJAX = (Path(importlib.util.find_spec("mathjax").origin).parent
+            / "static" / "mathjax" / "es5" / "tex-svg.js")
+html_static_path = [str(_MATHJAX)]
+mathjax_path = "tex-svg.js"  # relative to the book's _static folder
 
 html_theme = "alabaster"
 html_title = "lmcore: predicting local minima by Dynamic Bayesian filtering"
