@@ -596,6 +596,23 @@ class BatchRun:
         return min(c / w for c, w in zip(self.worker_cpu_s, self.worker_s))
 
 
+def _start_ignoring_sigint(proc) -> None:
+    """``proc.start()`` with SIGINT ignored meanwhile, so that the spawned interpreter starts
+    with it ignored (Python installs its KeyboardInterrupt handler only where SIGINT is at its
+    default): a Ctrl-C while a worker still imports would otherwise print its traceback."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        proc.start()  # signal handlers can only be set from the main thread
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        proc.start()
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 class BatchWorkers:
     """Spawned, warmed batch worker processes and the timed runs over them.
 
@@ -625,7 +642,7 @@ class BatchWorkers:
                 proc = ctx.Process(target=_worker_main,
                                    args=(child_end, self._barriers, self._next_task),
                                    daemon=True)
-                proc.start()
+                _start_ignoring_sigint(proc)
                 child_end.close()  # the worker's death then shows as EOF here
                 self._conns.append(parent_end)
                 self._procs.append(proc)
