@@ -1,4 +1,5 @@
-"""Command line: ``lmcore run``, ``lmcore reproduce`` and ``lmcore bench`` (contracts.md).
+"""Command line: ``lmcore run``, ``lmcore reproduce``, ``lmcore bench`` and ``lmcore benchmark``
+(contracts.md).
 
 Bad input (a missing file, invalid JSON, a schema or semantic error, an out-of-range
 option) exits with status 2 and one clear message on stderr, never a traceback.
@@ -9,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -51,6 +53,7 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     bench.add_argument("--quick", action="store_true",
                        help="few repetitions: proves the benchmark works, figures are rough")
+    _add_benchmark_parser(sub)
     return parser
 
 
@@ -169,10 +172,88 @@ def cmd_bench(args) -> int:
     return bench_main(json_output=args.json, quick=args.quick)
 
 
+def _add_benchmark_parser(sub) -> None:
+    """``lmcore benchmark``: the predictors scored on random worlds (:mod:`lmcore.benchmark`)."""
+    from .worlds import FAMILIES
+
+    def positive(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a whole number (got {text!r})")
+        if value < 1:
+            raise argparse.ArgumentTypeError(f"must be at least 1 (got {value})")
+        return value
+
+    def seed(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a whole number (got {text!r})")
+        if value < 0:
+            raise argparse.ArgumentTypeError(f"must be >= 0 (got {value})")
+        return value
+
+    b = sub.add_parser("benchmark", help="score the predictors on seeded random worlds")
+    b.add_argument("--episodes", type=positive, default=1000, help="random episodes (1000)")
+    b.add_argument("--seed", type=seed, default=0, help="run seed (0)")
+    b.add_argument("--jobs", type=positive, default=os.cpu_count() or 1,
+                   help="local worker processes (default: the core count)")
+    b.add_argument("--families", nargs="+", choices=FAMILIES, default=list(FAMILIES),
+                   metavar="FAMILY", help=f"world families ({', '.join(FAMILIES)})")
+    b.add_argument("--out", metavar="DIR", default="results/benchmark",
+                   help="folder of episodes.csv, summary.json and the figures")
+    b.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
+                   help="run on this Dask distributed scheduler instead of local processes")
+    b.add_argument("--resume", action="store_true",
+                   help="keep the finished episodes in --out and run only the others")
+    b.add_argument("--no-cases", action="store_true",
+                   help="leave out the paper's wall and hallway over the sensitivity grid")
+    b.add_argument("--compare-dask", action="store_true",
+                   help="then time the same episodes on --jobs local processes and on a "
+                        "Dask LocalCluster of as many workers, and print both")
+
+
+def cmd_benchmark(args) -> int:
+    """``lmcore benchmark``: run, print the headline table and the speed footer."""
+    from .benchmark import BenchmarkError, RunConfig, compare_schedulers, format_table
+    from .benchmark import run_benchmark
+
+    config = RunConfig(episodes=args.episodes, seed=args.seed, families=tuple(args.families),
+                       cases=not args.no_cases)
+    try:
+        result = run_benchmark(config, Path(args.out), jobs=args.jobs,
+                               scheduler=args.scheduler, resume=args.resume)
+    except BenchmarkError as err:
+        raise UsageError(str(err)) from None
+    except OSError as err:
+        raise UsageError(f"{args.out}: {err.strerror or err}") from None
+    s = result.summary
+    print(f"lmcore benchmark --episodes {args.episodes} --seed {args.seed}: "
+          f"{s['episodes']['random']} random episodes ({', '.join(config.families)}), "
+          f"{s['episodes']['case']} paper-case episodes, {s['episodes']['errors']} errors; "
+          f"gamma {config.gamma}, H {config.horizon}")
+    print(format_table(s))
+    print(f"files in {args.out}/: episodes.csv, summary.json, " + ", ".join(result.figures))
+    rate = result.ran / result.seconds if result.seconds > 0 else float("nan")
+    where = (f"Dask scheduler {args.scheduler}" if args.scheduler
+             else f"{args.jobs} local process{'es' if args.jobs > 1 else ''}")
+    print(f"speed: {result.ran} episodes in {result.seconds:.1f} s = {rate:.1f} episodes/s on "
+          f"{result.workers} workers ({where}), {os.cpu_count()} cores")
+    if args.compare_dask:
+        c = compare_schedulers(config, jobs=args.jobs)
+        print(f"scheduler comparison on the same {c['episodes']} episodes: "
+              f"{args.jobs} local processes {c['local_s']:.1f} s, Dask LocalCluster of "
+              f"{args.jobs} workers {c['dask_s']:.1f} s (of which {c['dask_startup_s']:.1f} s "
+              f"cluster start) = {c['ratio']:.2f} x; summaries identical: {c['identical']}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``python -m lmcore`` and the ``lmcore`` console script."""
     args = _parser().parse_args(argv)
-    commands = {"run": cmd_run, "reproduce": cmd_reproduce, "bench": cmd_bench}
+    commands = {"run": cmd_run, "reproduce": cmd_reproduce, "bench": cmd_bench,
+                "benchmark": cmd_benchmark}
     try:
         return commands[args.command](args)
     except UsageError as err:
