@@ -43,6 +43,9 @@ run_tests() {
         notebooks/*.ipynb notebooks/exercises/solutions/*.ipynb
     echo "== benchmark, quick mode (proves it runs; figures are rough)"
     "$VENV/bin/lmcore" bench --quick
+    echo "== random-world benchmark, quick: 40 episodes, then the same on a Dask LocalCluster"
+    "$VENV/bin/lmcore" benchmark --episodes 40 --seed 7 --jobs 2 --out results/benchmark-quick \
+        --compare-dask 40
 }
 
 cmd=${1:-}

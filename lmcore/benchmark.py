@@ -51,7 +51,7 @@ from .worlds import (FAMILIES, OFFICE_ETA_SCALE, WorldRanges, episode_seed, gene
                      world_scenario)
 
 __all__ = ["METHODS", "GAMMAS", "CASE_RANGES", "CASE_ETAS", "COLUMNS", "RunConfig", "Task",
-           "run_task", "run_chunk", "gamma_alarm_steps", "calibration", "bootstrap_summary",
+           "simulate_task", "run_task", "run_chunk", "gamma_alarm_steps", "calibration", "bootstrap_summary",
            "summarize_rows", "read_rows", "run_benchmark", "BenchmarkError", "format_table",
            "compare_schedulers"]
 
@@ -237,6 +237,26 @@ def _predictors(scenario, gamma: float) -> dict:
             "dbf_literal": DbfPredictor(literal, keep_areas=False)}
 
 
+def simulate_task(task: Task, config: RunConfig):
+    """The scenario and the simulated episode of a task, all four predictors observing.
+
+    Returns
+    -------
+    scenario : Scenario
+    episode : Episode
+        Its ``predictors`` are keyed by :data:`METHODS`.
+    world_params : dict
+        The family's own drawn parameters (e.g. ``gap_width``).
+    """
+    from .simulator import simulate
+
+    scenario, extra = _scenario_of(task, config)
+    ep = simulate(scenario.grid, scenario.start, scenario.goal, apf=scenario.apf,
+                  lidar=scenario.lidar, predictors=_predictors(scenario, config.gamma),
+                  max_steps=scenario.max_steps, stuck=scenario.stuck, vehicle=scenario.vehicle)
+    return scenario, ep, extra
+
+
 def run_task(task: Task, config: RunConfig) -> list[dict]:
     """Simulate one task and score every method: its rows of ``episodes.csv``.
 
@@ -248,17 +268,11 @@ def run_task(task: Task, config: RunConfig) -> list[dict]:
     list of dict
         One row per method, keyed by :data:`COLUMNS`.
     """
-    from .simulator import simulate
-
     base = {"episode": task.episode, "kind": task.kind, "index": task.index,
             "seed": task.seed, "family": task.family}
     try:
-        scenario, extra = _scenario_of(task, config)
-        predictors = _predictors(scenario, config.gamma)
-        ep = simulate(scenario.grid, scenario.start, scenario.goal, apf=scenario.apf,
-                      lidar=scenario.lidar, predictors=predictors,
-                      max_steps=scenario.max_steps, stuck=scenario.stuck,
-                      vehicle=scenario.vehicle)
+        scenario, ep, extra = simulate_task(task, config)
+        predictors = ep.predictors
     except Exception as err:  # recorded with its seed, never silently dropped
         message = f"{type(err).__name__}: {err}".replace("\n", " ")[:300]
         return [{**base, "method": m, "class": "error", "error": message} for m in METHODS]
@@ -502,9 +516,14 @@ def summarize_rows(rows: list[dict], config: RunConfig) -> dict:
         eps = [e for e in random_eps if e["method1"]["family"] == fam]
         c, l = arrays(eps)
         outcomes: dict[str, int] = {}
+        reasons: dict[str, int] = {}
         for e in eps:
             outcomes[e["method1"]["outcome"]] = outcomes.get(e["method1"]["outcome"], 0) + 1
+            if e["method1"]["stuck_reason"]:
+                why = e["method1"]["stuck_reason"]
+                reasons[why] = reasons.get(why, 0) + 1
         fams[fam] = {"episodes": len(eps), "outcomes": dict(sorted(outcomes.items())),
+                     "stuck_reasons": dict(sorted(reasons.items())),
                      "methods": {m: dict(zip(("precision", "recall", "lead_median", "lead_q1",
                                               "lead_q3"), _figures(c[m], l[m])))
                                  | {"counts": {cc: int(np.sum(c[m] == k))
@@ -813,36 +832,48 @@ def run_benchmark(config: RunConfig, out: str | os.PathLike, jobs: int = 1,
     return RunResult(summary, len(todo), seconds, workers, written)
 
 
-def compare_schedulers(config: RunConfig, jobs: int = 2, progress: bool = True) -> dict:
+def compare_schedulers(config: RunConfig, jobs: int = 2, rounds: int = 3,
+                       progress: bool = True) -> dict:
     """Time the same episodes on ``jobs`` local processes and on a Dask ``LocalCluster`` of
-    ``jobs`` single-threaded worker processes, one after the other in this process.
+    ``jobs`` single-threaded worker processes, in alternated pairs.
 
-    Each side is timed from the start of its workers (pool or cluster) to its last episode;
-    both run into temporary folders, and their summaries must be equal.
+    Each side is timed from the start of its workers (a fresh pool or a fresh cluster, so
+    both start cold) to its last episode, into temporary folders. The pairs alternate which
+    side goes first (local first in even rounds), so a drift of the host's speed, which on a
+    shared machine moves by a third within seconds, favours neither; the ratio is that of
+    the medians. The summaries of every run must be equal.
 
     Returns
     -------
     dict
-        ``local_s``, ``dask_s`` (wall-clock seconds), ``dask_startup_s``, ``ratio``
-        (``dask_s / local_s``), ``episodes``, ``identical``.
+        ``episodes``; ``local_s`` and ``dask_s`` (lists, wall-clock seconds per round);
+        ``dask_startup_s`` (the cluster's start, per round, included in ``dask_s``);
+        ``ratio`` (median ``dask_s`` / median ``local_s``); ``identical``.
     """
     import tempfile
 
     from distributed import Client, LocalCluster
 
+    local_s, dask_s, startup, summaries = [], [], [], []
     with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        local = run_benchmark(config, Path(tmp) / "local", jobs=jobs, progress=progress,
-                              figures=False)
-        local_s = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        with LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
-                          dashboard_address=None, host="127.0.0.1") as cluster, \
-                Client(cluster) as client:
-            startup = time.perf_counter() - t0
-            dask = run_benchmark(config, Path(tmp) / "dask", client=client, progress=progress,
-                                 figures=False)
-        dask_s = time.perf_counter() - t0
+        for k in range(rounds):
+            for side in (("local", "dask") if k % 2 == 0 else ("dask", "local")):
+                where = Path(tmp) / f"{side}{k}"
+                t0 = time.perf_counter()
+                if side == "local":
+                    res = run_benchmark(config, where, jobs=jobs, progress=progress,
+                                        figures=False)
+                    local_s.append(time.perf_counter() - t0)
+                else:
+                    with LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
+                                      dashboard_address=None, host="127.0.0.1") as cluster, \
+                            Client(cluster) as client:
+                        startup.append(time.perf_counter() - t0)
+                        res = run_benchmark(config, where, client=client, progress=progress,
+                                            figures=False)
+                    dask_s.append(time.perf_counter() - t0)
+                summaries.append(res.summary)
     return {"episodes": len(config.tasks()), "local_s": local_s, "dask_s": dask_s,
-            "dask_startup_s": startup, "ratio": dask_s / local_s,
-            "identical": local.summary == dask.summary}
+            "dask_startup_s": startup,
+            "ratio": float(np.median(dask_s) / np.median(local_s)),
+            "identical": all(s == summaries[0] for s in summaries)}

@@ -96,8 +96,14 @@ def _heat(ax, values, xlabels, ylabels, fmt, vmin=None, vmax=None, cmap="viridis
     im = ax.imshow(a, origin="lower", cmap=cmap, vmin=vmin, vmax=vmax, aspect="auto")
     for i in range(a.shape[0]):
         for j in range(a.shape[1]):
-            ax.text(j, i, "-" if not math.isfinite(a[i, j]) else fmt(a[i, j]), ha="center",
-                    va="center", fontsize=7, color="w" if math.isfinite(a[i, j]) else "k")
+            v = a[i, j]
+            if math.isfinite(v):  # black on light cells, white on dark ones
+                r, g, b, _ = im.cmap(im.norm(v))
+                color = "k" if 0.299 * r + 0.587 * g + 0.114 * b > 0.5 else "w"
+            else:
+                color = "k"
+            ax.text(j, i, fmt(v) if math.isfinite(v) else "-", ha="center", va="center",
+                    fontsize=7, color=color)
     ax.set_xticks(range(len(xlabels)), xlabels, fontsize=7)
     ax.set_yticks(range(len(ylabels)), ylabels, fontsize=7)
     return im

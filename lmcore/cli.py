@@ -209,9 +209,9 @@ def _add_benchmark_parser(sub) -> None:
                    help="keep the finished episodes in --out and run only the others")
     b.add_argument("--no-cases", action="store_true",
                    help="leave out the paper's wall and hallway over the sensitivity grid")
-    b.add_argument("--compare-dask", action="store_true",
-                   help="then time the same episodes on --jobs local processes and on a "
-                        "Dask LocalCluster of as many workers, and print both")
+    b.add_argument("--compare-dask", type=positive, default=None, metavar="N",
+                   help="then time the first N random episodes on --jobs local processes "
+                        "and on a Dask LocalCluster of as many workers, and print both")
 
 
 def cmd_benchmark(args) -> int:
@@ -241,11 +241,16 @@ def cmd_benchmark(args) -> int:
     print(f"speed: {result.ran} episodes in {result.seconds:.1f} s = {rate:.1f} episodes/s on "
           f"{result.workers} workers ({where}), {os.cpu_count()} cores")
     if args.compare_dask:
-        c = compare_schedulers(config, jobs=args.jobs)
-        print(f"scheduler comparison on the same {c['episodes']} episodes: "
-              f"{args.jobs} local processes {c['local_s']:.1f} s, Dask LocalCluster of "
-              f"{args.jobs} workers {c['dask_s']:.1f} s (of which {c['dask_startup_s']:.1f} s "
-              f"cluster start) = {c['ratio']:.2f} x; summaries identical: {c['identical']}")
+        from dataclasses import replace
+
+        c = compare_schedulers(replace(config, episodes=args.compare_dask, cases=False),
+                               jobs=args.jobs)
+        secs = lambda v: ", ".join(f"{x:.1f}" for x in v)
+        print(f"scheduler comparison on the same {c['episodes']} episodes, "
+              f"{len(c['local_s'])} alternated pairs: {args.jobs} local processes "
+              f"{secs(c['local_s'])} s; Dask LocalCluster of {args.jobs} workers "
+              f"{secs(c['dask_s'])} s (cluster start {secs(c['dask_startup_s'])} s included); "
+              f"ratio of medians {c['ratio']:.2f} x; summaries identical: {c['identical']}")
     return 0
 
 

@@ -37,7 +37,7 @@ Sensor range, field of view, ray count, ``eta`` and ``Delta`` are drawn from the
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 import functools
 import math
 import os
@@ -311,17 +311,13 @@ def _clearance(obstacle: dict, p: np.ndarray) -> float:
 
 
 def _overlaps_map(obstacle: dict) -> bool:
-    """Whether a contract obstacle's bounding box meets the square map (with a cell to spare)."""
-    if obstacle["type"] == "circle":
-        c, r = np.asarray(obstacle["center"]), obstacle["radius"]
-        lo, hi = c - r, c + r
-    elif obstacle["type"] == "segment":
-        pts = np.array([obstacle["from"], obstacle["to"]])
-        lo, hi = pts.min(axis=0) - obstacle["thickness"], pts.max(axis=0) + obstacle["thickness"]
-    else:
-        pts = np.asarray(obstacle["points"])
-        lo, hi = pts.min(axis=0), pts.max(axis=0)
-    return bool(np.all(hi > 0.05) and np.all(lo < MAP_SIZE - 0.05))
+    """Whether a contract obstacle's bounding box overlaps the square map by more than a cell
+    (the scenario check rejects a shape whose box lies wholly outside)."""
+    from .world import obstacle_from_dict
+
+    x0, y0, x1, y1 = obstacle_from_dict(obstacle).bounds()
+    margin = 0.05
+    return x1 > margin and y1 > margin and x0 < MAP_SIZE - margin and y0 < MAP_SIZE - margin
 
 
 def _point_in_polygon(pts: np.ndarray, p: np.ndarray) -> bool:
@@ -437,29 +433,48 @@ def generate_world(family: str, seed: int, ranges: WorldRanges = WorldRanges()) 
     return World(family, int(seed), data, params)
 
 
-def world_scenario(world: World):
-    """The :class:`~lmcore.scenario.Scenario` of a world (validated like a file).
+def world_scenario(world: World, validate: bool = False):
+    """The :class:`~lmcore.scenario.Scenario` of a world.
 
-    The office family's map is loaded once per process: later office worlds are that
-    scenario with another start, goal and parameters (:meth:`Scenario.with_changes`, which
-    validates again but keeps the grid).
+    Parameters
+    ----------
+    world : World
+    validate : bool
+        Build it as a loaded file is built (:func:`lmcore.scenario.scenario_from_dict`: the
+        JSON Schema and the semantic checks, ~10-30 ms). By default the dataclass is built
+        directly from the same values, which the generator guarantees valid (the tests
+        compare both ways over every family); the benchmark runs thousands of worlds.
+
+    Returns
+    -------
+    Scenario
     """
+    from .config import ApfParams, Lidar, Method2Params, VehicleParams
     from .scenario import data_dir, scenario_from_dict
 
     base_dir = data_dir() / "scenarios"
-    if world.family != "office":
-        return scenario_from_dict(world.data, source=f"<{world.data['name']}>",
-                                  base_dir=base_dir)
-    from .config import ApfParams, Lidar, Method2Params, VehicleParams
-
     d = world.data
-    return _office_scenario(base_dir).with_changes(
+    if validate and world.family != "office":
+        return scenario_from_dict(d, source=f"<{d['name']}>", base_dir=base_dir)
+    changes = dict(
         name=d["name"], description=d["description"],
-        start=np.array(d["start"]), goal=np.array(d["goal"]), apf=ApfParams(**d["apf"]),
+        start=np.array(d["start"], dtype=float), goal=np.array(d["goal"], dtype=float),
+        apf=ApfParams(**d["apf"]),
         lidar=Lidar(fov_deg=d["sensor"]["fov_deg"], n_rays=d["sensor"]["rays"],
                     range=d["sensor"]["range"]),
         method2=Method2Params(**d["baselines"]["method2"]),
         vehicle=VehicleParams(**d["vehicle"]), max_steps=d["max_steps"])
+    if world.family == "office":  # the map is loaded once per process
+        office = _office_scenario(base_dir)
+        return office.with_changes(**changes) if validate else replace(office, **changes)
+    from .scenario import Scenario
+    from .world import empty_grid, obstacle_from_dict, rasterize
+
+    m = d["map"]
+    base = empty_grid(m["width"], m["height"], m["resolution"])
+    obstacles = [obstacle_from_dict(o) for o in m["obstacles"]]
+    return Scenario(grid=rasterize(base, obstacles), base_grid=base, obstacles=obstacles,
+                    **changes)
 
 
 @functools.lru_cache(maxsize=1)
