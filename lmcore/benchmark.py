@@ -736,7 +736,8 @@ def run_benchmark(config: RunConfig, out: str | os.PathLike, jobs: int = 1,
         Address of a Dask distributed scheduler, e.g. ``tcp://127.0.0.1:8786``.
     resume : bool
         Keep the finished episodes of ``out/episodes.csv`` and run only the others; the
-        configuration must equal ``out/run.json``'s.
+        configuration must equal ``out/run.json``'s. An episode recorded as an error counts
+        as finished (its error stays in the summary); delete its rows to retry it.
     progress : bool
         A tqdm bar on stderr.
     figures : bool
