@@ -176,27 +176,22 @@ def _add_benchmark_parser(sub) -> None:
     """``lmcore benchmark``: the predictors scored on random worlds (:mod:`lmcore.benchmark`)."""
     from .worlds import FAMILIES
 
-    def positive(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"must be a whole number (got {text!r})")
-        if value < 1:
-            raise argparse.ArgumentTypeError(f"must be at least 1 (got {value})")
-        return value
+    def whole(least: int):
+        def parse(text: str) -> int:
+            try:
+                value = int(text)
+            except ValueError:
+                raise argparse.ArgumentTypeError(f"must be a whole number (got {text!r})")
+            if value < least:
+                raise argparse.ArgumentTypeError(f"must be at least {least} (got {value})")
+            return value
+        return parse
 
-    def seed(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"must be a whole number (got {text!r})")
-        if value < 0:
-            raise argparse.ArgumentTypeError(f"must be >= 0 (got {value})")
-        return value
+    positive = whole(1)
 
     b = sub.add_parser("benchmark", help="score the predictors on seeded random worlds")
     b.add_argument("--episodes", type=positive, default=1000, help="random episodes (1000)")
-    b.add_argument("--seed", type=seed, default=0, help="run seed (0)")
+    b.add_argument("--seed", type=whole(0), default=0, help="run seed (0)")
     b.add_argument("--jobs", type=positive, default=os.cpu_count() or 1,
                    help="local worker processes (default: the core count)")
     b.add_argument("--families", nargs="+", choices=FAMILIES, default=list(FAMILIES),

@@ -172,10 +172,16 @@ def _rotate(v, angle: float) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------
 
 
-def _wall(rng, start, goal, params) -> list:
+def _frame(start, goal):
+    """``d = goal - start``, its length and unit vector, and the unit normal to its left."""
     d = goal - start
     dist = float(np.hypot(*d))
     u = d / dist
+    return d, dist, u, np.array([-u[1], u[0]])
+
+
+def _wall(rng, start, goal, params) -> list:
+    d, dist, u, _n = _frame(start, goal)
     across = _rotate(np.array([-u[1], u[0]]), math.radians(rng.uniform(-75.0, 75.0)))
     length = rng.uniform(4.0, 30.0)
     centre = start + rng.uniform(0.35, 0.7) * d + rng.uniform(-0.5, 0.5) * length * across
@@ -186,9 +192,7 @@ def _wall(rng, start, goal, params) -> list:
 
 
 def _gap(rng, start, goal, params) -> list:
-    d = goal - start
-    dist = float(np.hypot(*d))
-    u = d / dist
+    d, dist, u, _n = _frame(start, goal)
     across = _rotate(np.array([-u[1], u[0]]), math.radians(rng.uniform(-20.0, 20.0)))
     width = rng.uniform(0.3, 2.5)
     depth = rng.choice([rng.uniform(0.3, 1.0), rng.uniform(1.0, 10.0)])
@@ -204,9 +208,8 @@ def _gap(rng, start, goal, params) -> list:
 
 
 def _u_trap(rng, start, goal, params) -> list:
-    d = goal - start
-    dist = float(np.hypot(*d))
-    u = _rotate(d / dist, math.radians(rng.uniform(-30.0, 30.0)))  # the trap's axis
+    d, dist, u, _n = _frame(start, goal)
+    u = _rotate(u, math.radians(rng.uniform(-30.0, 30.0)))  # the trap's axis
     n = np.array([-u[1], u[0]])
     width = rng.uniform(3.0, 12.0)
     depth = rng.uniform(2.0, 8.0)
@@ -223,10 +226,7 @@ def _u_trap(rng, start, goal, params) -> list:
 
 
 def _clutter(rng, start, goal, params, density=None) -> list:
-    d = goal - start
-    dist = float(np.hypot(*d))
-    u = d / dist
-    n = np.array([-u[1], u[0]])
+    d, dist, u, n = _frame(start, goal)
     density = rng.uniform(0.005, 0.08) if density is None else density
     band = 8.0  # the cluttered strip: 2 x 4 m either side of the line, start to goal
     target = density * dist * band
