@@ -51,9 +51,9 @@ from .worlds import (FAMILIES, OFFICE_ETA_SCALE, WorldRanges, episode_seed, gene
                      world_scenario)
 
 __all__ = ["METHODS", "GAMMAS", "CASE_RANGES", "CASE_ETAS", "COLUMNS", "RunConfig", "Task",
-           "simulate_task", "run_task", "run_chunk", "gamma_alarm_steps", "calibration", "bootstrap_summary",
-           "summarize_rows", "read_rows", "run_benchmark", "BenchmarkError", "format_table",
-           "compare_schedulers"]
+           "simulate_task", "run_task", "run_chunk", "gamma_alarm_steps", "calibration",
+           "bootstrap_summary", "summarize_rows", "read_rows", "run_benchmark", "RunResult",
+           "BenchmarkError", "format_table", "compare_schedulers"]
 
 #: The predictors scored, in display order, with their labels.
 METHODS = {"method1": "Method I", "method2": "Method II",
@@ -306,10 +306,21 @@ def run_task(task: Task, config: RunConfig) -> list[dict]:
     return rows
 
 
-def run_chunk(tasks: list, config_json: dict) -> list[list[dict]]:
-    """Run several tasks in a worker (process pool or Dask): their rows, task by task."""
+def run_chunk(tasks: list, config_json: dict) -> tuple[list[list[dict]], float]:
+    """Run several tasks in a worker (process pool or Dask).
+
+    Returns
+    -------
+    rows : list of list of dict
+        Each task's rows (:func:`run_task`), in the order of ``tasks``.
+    cpu_s : float
+        The worker's CPU time for them, seconds (``time.process_time``): on a shared machine
+        a steadier measure of the work than the wall clock.
+    """
     config = RunConfig.from_json(config_json)
-    return [run_task(t, config) for t in tasks]
+    t0 = time.process_time()
+    rows = [run_task(t, config) for t in tasks]
+    return rows, time.process_time() - t0
 
 
 # =============================================================================================
@@ -669,7 +680,13 @@ def _local_results(chunks, config_json, jobs):
         for chunk in chunks:
             yield chunk, run_chunk(chunk, config_json)
         return
-    ctx = multiprocessing.get_context("spawn")
+    # Forked workers start with this process's modules imported (numba's kernels included),
+    # where spawned ones import everything again (~2-5 s each on a busy machine); fork where
+    # the platform has it (Linux), spawn elsewhere.
+    from . import baselines, dbf, simulator  # noqa: F401  (imported before the fork)
+
+    method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+    ctx = multiprocessing.get_context(method)
     with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
         futures = {pool.submit(run_chunk, chunk, config_json): chunk for chunk in chunks}
         for fut in as_completed(futures):
@@ -687,14 +704,15 @@ def _dask_results(chunks, config_json, client):
 
 
 def _result_or_errors(fut, chunk):
-    """A chunk's rows, or error rows for each of its tasks when its worker died."""
+    """A chunk's rows and CPU time, or error rows for each of its tasks when its worker
+    died."""
     try:
         return fut.result()
     except Exception as err:  # a worker lost (killed, out of memory): recorded, not dropped
         message = f"worker failed: {type(err).__name__}: {err}".replace("\n", " ")[:300]
         return [[{"episode": t.episode, "kind": t.kind, "index": t.index, "seed": t.seed,
                   "family": t.family, "method": m, "class": "error", "error": message}
-                 for m in METHODS] for t in chunk]
+                 for m in METHODS] for t in chunk], 0.0
 
 
 @dataclass
@@ -711,12 +729,17 @@ class RunResult:
         Wall-clock time of the simulation (start of the workers included).
     workers : int
         Local processes or Dask workers.
+    cpu_s : float
+        The workers' CPU time for the episodes, seconds.
+    figures : list of str
+        The PNG files written.
     """
 
     summary: dict
     ran: int
     seconds: float
     workers: int
+    cpu_s: float = 0.0
     figures: list = field(default_factory=list)
 
 
@@ -781,10 +804,12 @@ def run_benchmark(config: RunConfig, out: str | os.PathLike, jobs: int = 1,
     if progress:
         from tqdm import tqdm
 
+        tqdm.monitor_interval = 0  # no monitor thread (the local workers are forked)
         bar = tqdm(total=len(config.tasks()), initial=len(finished), unit="ep",
                    desc="benchmark", file=sys.stderr, smoothing=0.1)
     t0 = time.perf_counter()
     new_rows: list[dict] = []
+    cpu_s = 0.0
     own_client = None
     try:
         if scheduler is not None and client is None:
@@ -801,7 +826,8 @@ def run_benchmark(config: RunConfig, out: str | os.PathLike, jobs: int = 1,
             workers = max(1, jobs)
             results = _local_results(chunks, config_json, jobs)
         with open(log, "a", encoding="utf-8") as f:
-            for _chunk, per_task in results:
+            for _chunk, (per_task, chunk_cpu) in results:
+                cpu_s += chunk_cpu
                 for task_rows in per_task:
                     f.write(_csv_text(task_rows))  # one write per episode: whole rows
                     new_rows.extend(task_rows)
@@ -830,7 +856,7 @@ def run_benchmark(config: RunConfig, out: str | os.PathLike, jobs: int = 1,
             fig.savefig(buf, format="png", dpi=100)
             _write_atomic(out / name, buf.getvalue())
             written.append(name)
-    return RunResult(summary, len(todo), seconds, workers, written)
+    return RunResult(summary, len(todo), seconds, workers, cpu_s, written)
 
 
 def compare_schedulers(config: RunConfig, jobs: int = 2, rounds: int = 3,

@@ -235,6 +235,11 @@ def cmd_benchmark(args) -> int:
              else f"{args.jobs} local process{'es' if args.jobs > 1 else ''}")
     print(f"speed: {result.ran} episodes in {result.seconds:.1f} s = {rate:.1f} episodes/s on "
           f"{result.workers} workers ({where}), {os.cpu_count()} cores")
+    if result.ran:
+        per = result.cpu_s / result.ran
+        print(f"worker CPU time {result.cpu_s:.1f} s = {1e3 * per:.1f} ms per episode, i.e. "
+              f"{result.workers / per:.1f} episodes/s on {result.workers} idle cores "
+              f"(the wall clock above includes the workers' start and any other load)")
     if args.compare_dask:
         from dataclasses import replace
 
