@@ -13,7 +13,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 __all__ = ["WIDTH", "headline_figure", "gamma_figure", "calibration_figure",
-           "sensitivity_figure", "cases_figure", "outcomes_figure", "all_figures"]
+           "sensitivity_figure", "cases_figure", "cases_gamma_figure", "outcomes_figure", "all_figures"]
 
 #: Figure width in inches (950 px at 100 dpi).
 WIDTH = 9.5
@@ -87,7 +87,7 @@ def calibration_figure(summary: dict) -> Figure:
         ax.set_xlabel("belief (bin mean)")
         ax.set_ylabel(f"stall within H={summary['config']['horizon']} steps")
         ax.set_title(title, fontsize=10)
-        ax.legend(fontsize=7, loc="upper left")
+        ax.legend(fontsize=7, loc="lower right")
     return fig
 
 
@@ -109,9 +109,9 @@ def _heat(ax, values, xlabels, ylabels, fmt, vmin=None, vmax=None, cmap="viridis
     return im
 
 
-def sensitivity_figure(summary: dict, method: str = "dbf") -> Figure:
-    """Per family: the Bayesian predictor's recall over sensor range x ``eta`` (heat maps),
-    and its recall per family against ``gamma``."""
+def sensitivity_figure(summary: dict, method: str = "dbf", key: str = "recall") -> Figure:
+    """Per family: the Bayesian predictor's recall (or median lead, ``key="lead_median"``)
+    over sensor range x ``eta`` (heat maps), and its recall per family against ``gamma``."""
     sens = summary["sensitivity"]
     fams = list(sens["families"])
     fig = Figure(figsize=(WIDTH, 5.6), layout="constrained")
@@ -119,9 +119,14 @@ def sensitivity_figure(summary: dict, method: str = "dbf") -> Figure:
     etas = [f"{e:g}" for e in sens["etas"]]
     ranges = [f"{r:g}" for r in sens["ranges"]]
     for ax, fam in zip(axes, fams):
-        _heat(ax, sens["families"][fam][method]["recall"], etas, ranges,
-              lambda v: f"{100 * v:.0f}", 0, 1)
-        ax.set_title(f"{fam}: recall %", fontsize=9)
+        if key == "recall":
+            _heat(ax, sens["families"][fam][method]["recall"], etas, ranges,
+                  lambda v: f"{100 * v:.0f}", 0, 1)
+            ax.set_title(f"{fam}: recall %", fontsize=9)
+        else:
+            _heat(ax, sens["families"][fam][method][key], etas, ranges, lambda v: f"{v:.0f}",
+                  0, 20, "magma")
+            ax.set_title(f"{fam}: median lead of hits", fontsize=9)
         ax.set_xlabel("eta" + (" (x 0.01)" if fam == "office" else ""), fontsize=8)
         ax.set_ylabel("range (m)", fontsize=8)
     ax = axes[len(fams)]
@@ -134,7 +139,30 @@ def sensitivity_figure(summary: dict, method: str = "dbf") -> Figure:
     ax.set_xlabel("gamma", fontsize=8)
     for ax in axes[len(fams) + 1:]:
         ax.set_axis_off()
-    fig.suptitle(f"{_LABELS[method]}: share of stalls caught within H steps", fontsize=10)
+    what = ("share of stalls caught within H steps" if key == "recall"
+            else "median lead (steps) of the alarms that came within H steps")
+    fig.suptitle(f"{_LABELS[method]}: {what}", fontsize=10)
+    return fig
+
+
+def cases_gamma_figure(summary: dict) -> Figure:
+    """The paper's cases: the Bayesian lead (our life) over sensor range x ``gamma``, at each
+    case's own ``eta`` of the grid closest to the bundled scenario's (50)."""
+    sens = summary["sensitivity"]
+    cases = list(sens["cases"])
+    fig = Figure(figsize=(WIDTH, 3.0), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(1, max(1, len(cases))))
+    gammas = sens["gammas"]
+    j = sens["case_etas"].index(50.0) if 50.0 in sens["case_etas"] else 0
+    keep = [k for k, g in enumerate(gammas) if k % 2 == 1 or g >= 0.95]
+    for ax, case in zip(axes, cases):
+        lead = sens["cases"][case]["dbf_lead_by_gamma"]  # [gamma][range][eta]
+        grid = [[lead[k][i][j] for k in keep] for i in range(len(sens["case_ranges"]))]
+        _heat(ax, grid, [f"{gammas[k]:g}" for k in keep],
+              [f"{r:g}" for r in sens["case_ranges"]], lambda v: f"{v:.0f}", 0, 40, "magma")
+        ax.set_title(f"{case}: DBF lead (steps) at eta = {sens['case_etas'][j]:g}", fontsize=9)
+        ax.set_xlabel("gamma", fontsize=8)
+        ax.set_ylabel("range (m)", fontsize=8)
     return fig
 
 
@@ -194,7 +222,9 @@ def all_figures(summary: dict) -> dict:
     figs = {"headline.png": headline_figure(summary), "gamma_curves.png": gamma_figure(summary),
             "calibration.png": calibration_figure(summary),
             "sensitivity_families.png": sensitivity_figure(summary),
+            "sensitivity_families_lead.png": sensitivity_figure(summary, key="lead_median"),
             "outcomes.png": outcomes_figure(summary)}
     if summary["sensitivity"]["cases"]:
         figs["sensitivity_cases.png"] = cases_figure(summary)
+        figs["sensitivity_cases_gamma.png"] = cases_gamma_figure(summary)
     return figs

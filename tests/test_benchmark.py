@@ -240,3 +240,22 @@ def test_summary_identical_for_one_and_two_processes_and_a_dask_cluster(tmp_path
 
         with Image.open(tmp_path / "j1" / name) as im:
             assert im.width <= 960
+
+
+@pytest.mark.parametrize("family", ["u_trap", "office"])
+def test_a_written_world_reopens_in_the_explorer(family, tmp_path, monkeypatch):
+    """The gallery's promise: any episode opens in the explorer from its family and seed (the
+    office's map path is rewritten relative to the new file)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from lmcore.widgets import Explorer
+
+    monkeypatch.chdir(tmp_path)  # the map must resolve from the file, not the folder we are in
+    world = generate_world(family, episode_seed(2026, 2))
+    path = write_world(world, tmp_path / "example.json")
+    explorer = Explorer(path)
+    try:
+        assert explorer.scenario == world_scenario(world)
+    finally:
+        explorer.close()
