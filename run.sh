@@ -68,6 +68,9 @@ run_tests() {
     echo "   browser suite: $((SECONDS - t0)) s"
     echo "== benchmark, quick mode (proves it runs; figures are rough)"
     "$VENV/bin/lmcore" bench --quick
+    echo "== random-world benchmark, quick: 40 episodes, then the same on a Dask LocalCluster"
+    "$VENV/bin/lmcore" benchmark --episodes 40 --seed 7 --jobs 2 --out results/benchmark-quick \
+        --compare-dask 40
 }
 
 # jupyter lab on 127.0.0.1: as root it needs --allow-root; with no display to open a
