@@ -279,6 +279,7 @@ class NotebookPage:
     _opened = 0  # pages opened so far (each gets a workspace of its own)
 
     def __init__(self, browser: Browser, server: LabServer, path: str):
+        self._server = server
         self.page = browser.context.new_page()
         self.page.add_init_script(f"({_INSTRUMENTS})()")
         # Open JupyterLab, wait until it knows the kernels, then open the notebook: opened
@@ -295,17 +296,63 @@ class NotebookPage:
         self.page.wait_for_function("() => window.jupyterapp && window.jupyterapp.commands"
                                     ".hasCommand('docmanager:open')", timeout=60_000)
         self.page.evaluate("async (path) => { await window.jupyterapp.restored;"
-                           " await window.jupyterapp.commands.execute('docmanager:open',"
-                           " {path, factory: 'Notebook'}); }", path)
+                           " window.lmPanel = await window.jupyterapp.commands.execute("
+                           "'docmanager:open', {path, factory: 'Notebook'}); }", path)
         self.page.wait_for_selector(f"{NOTEBOOK} .jp-Cell", timeout=60_000)
-        self.page.wait_for_function(
-            "() => { const w = window.jupyterapp.shell.currentWidget;"
-            " return w && w.sessionContext && w.sessionContext.session"
-            " && w.sessionContext.session.kernel; }", timeout=60_000)
-        self.page.wait_for_selector(f"{INDICATOR}[data-status='idle']", timeout=60_000)
         self.dialogs: list[str] = []  # the text of every dialog answered
+        self._wait_for_kernel(path)
         self._answer_dialogs()
         self._open_file_browser()
+
+    _KERNEL_STATE = """() => { const w = window.lmPanel;
+        const s = w && w.sessionContext;
+        return {dialog: document.querySelectorAll('.jp-Dialog').length,
+                title: w ? w.title.label : null,
+                current: window.jupyterapp.shell.currentWidget === w,
+                ready: !!(s && s.isReady), pending: !!(s && s.pendingInput),
+                kernel: !!(s && s.session && s.session.kernel),
+                status: s && s.session && s.session.kernel ? s.session.kernel.status : null,
+                name: s ? s.kernelPreference.name || null : null}; }"""
+
+    def _wait_for_kernel(self, path: str, timeout: float = 90.0) -> None:
+        """Wait until the notebook's kernel runs and shows idle, answering any dialog
+        on the way (JupyterLab may ask which kernel to start before it starts one) and
+        asking for the notebook's kernel once if, half-way, none was started.
+
+        Raises
+        ------
+        TimeoutError
+            With what the page showed (dialogs, the session's state), and a screenshot
+            written to ``results/browser/`` for the CI log to point at.
+        """
+        deadline = time.monotonic() + timeout
+        asked = False
+        state: dict = {}
+        while time.monotonic() < deadline:
+            state = self.page.evaluate(self._KERNEL_STATE)
+            if state["dialog"]:
+                self._answer_dialogs()
+                continue
+            if state["kernel"] and state["status"] == "idle" and self.page.locator(
+                    f"{INDICATOR}[data-status='idle']").count():
+                return
+            if not asked and not state["kernel"] and time.monotonic() > deadline - timeout / 2:
+                asked = True  # no kernel after half the time: ask for the notebook's own
+                self.page.evaluate("() => window.lmPanel.sessionContext"
+                                   ".changeKernel({name: 'python3'})")
+            time.sleep(0.1)
+        shot = Path("results/browser") / f"open-timeout-{Path(path).stem}.png"
+        try:
+            shot.parent.mkdir(parents=True, exist_ok=True)
+            self.page.screenshot(path=str(shot))
+        except Exception:  # noqa: BLE001 - the diagnosis must not hide the timeout
+            shot = None
+        log = ""
+        if self._server.log_path.exists():
+            log = "\n".join(self._server.log_path.read_text(errors="replace").splitlines()[-15:])
+        raise TimeoutError(f"{path}: no idle kernel within {timeout:g} s; the page showed "
+                           f"{state}, dialogs answered {self.dialogs}, screenshot {shot}; "
+                           f"the server's log ends:\n{log}")
 
     def _answer_dialogs(self) -> None:
         """Accept any dialog in the way (JupyterLab sometimes asks to select the kernel the
@@ -333,7 +380,7 @@ class NotebookPage:
     def close(self) -> None:
         """Shut the notebook's kernel down and close the page."""
         try:
-            self.page.evaluate("async () => { const w = window.jupyterapp.shell.currentWidget;"
+            self.page.evaluate("async () => { const w = window.lmPanel;"
                                " if (w && w.sessionContext) await w.sessionContext.shutdown(); }")
         finally:
             self.page.close()
@@ -375,7 +422,7 @@ class NotebookPage:
     def _cells(self, expression: str) -> list:
         """``expression`` (JavaScript, of a code cell's model) for every code cell."""
         return self.page.evaluate(
-            "(f) => { const cells = window.jupyterapp.shell.currentWidget.content.model.cells;"
+            "(f) => { const cells = window.lmPanel.content.model.cells;"
             " const fn = eval(f); const out = [];"
             " for (let i = 0; i < cells.length; i++) { const c = cells.get(i);"
             " if (c.type === 'code') out.push(fn(c)); } return out; }", expression)
@@ -384,7 +431,7 @@ class NotebookPage:
         """Every output of every code cell (nbformat JSON), with ``"cell"`` its index among
         all cells."""
         return self.page.evaluate(
-            "() => { const cells = window.jupyterapp.shell.currentWidget.content.model.cells;"
+            "() => { const cells = window.lmPanel.content.model.cells;"
             " const out = []; for (let i = 0; i < cells.length; i++) { const c = cells.get(i);"
             " if (c.type !== 'code') continue;"
             " for (let j = 0; j < c.outputs.length; j++)"
@@ -421,7 +468,7 @@ class NotebookPage:
         For a test to ask the kernel where things are (e.g. an obstacle's pixel position);
         raises RuntimeError with the exception's text when the code fails."""
         out = self.page.evaluate(
-            "async (code) => { const k = window.jupyterapp.shell.currentWidget"
+            "async (code) => { const k = window.lmPanel"
             ".sessionContext.session.kernel; const f = k.requestExecute({code,"
             " store_history: false, silent: false}); let out = '', err = null;"
             " f.onIOPub = (m) => { if (m.header.msg_type === 'stream') out += m.content.text;"
@@ -504,7 +551,7 @@ class NotebookPage:
         """Scroll cell ``index`` into view (the notebook renders only cells near the view)
         and return a locator of it."""
         self.page.evaluate(
-            "async (i) => { const nb = window.jupyterapp.shell.currentWidget.content;"
+            "async (i) => { const nb = window.lmPanel.content;"
             " await nb.scrollToItem(i, 'auto'); nb.widgets[i].node.setAttribute('data-lm-cell', i); }",
             index)
         return self.page.locator(f"[data-lm-cell='{index}']")
@@ -635,30 +682,32 @@ _CANVAS_INK = """
 }
 """
 
-#: A requestAnimationFrame loop hashing the pixels of one figure's image canvas, and a
-#: MutationObserver on one element's text.
+#: A hook on the drawImage of one figure's image canvas (each picture ipympl paints, timed
+#: at the animation frame that shows it), and a MutationObserver on one element's text.
 _WATCH = """
 ([index, selector]) => {
   const lm = window.__lm;
   if (lm.watch) lm.watch.stop = true;
   const fig = document.querySelectorAll('.jupyter-matplotlib-figure')[index];
   const canvas = fig.querySelector('.jupyter-matplotlib-canvas-div canvas');
-  const ctx = canvas.getContext('2d', {willReadFrequently: true});
-  const w = lm.watch = {frames: [], texts: [], stop: false};
-  function hash() {
-    const d = new Uint32Array(ctx.getImageData(0, 0, canvas.width, canvas.height).data.buffer);
-    let h = 2166136261;
-    for (let i = 0; i < d.length; i++) h = Math.imul(h ^ d[i], 16777619);
-    return h;
+  // ipympl paints each image the kernel sends onto this canvas with drawImage (its view's
+  // update_canvas): that call, seen at the next animation frame (when the browser paints
+  // it), is a change of the picture. Hashing the pixels at every frame instead took a
+  // large share of a core on this 2-core machine and slowed the kernel being measured.
+  const ctx = canvas.getContext('2d');
+  const w = lm.watch = {frames: [], texts: [], stop: false, canvas};
+  if (!ctx.__lmDraw) {
+    ctx.__lmDraw = ctx.drawImage;
+    ctx.drawImage = function (...args) {
+      const out = ctx.__lmDraw.apply(this, args);
+      const now = window.__lm.watch;
+      if (now && now.canvas === this.canvas && !now.stop && !now.scheduled) {
+        now.scheduled = true;
+        requestAnimationFrame(() => { now.scheduled = false; now.frames.push(performance.now()); });
+      }
+      return out;
+    };
   }
-  let last = hash();
-  function tick() {
-    if (w.stop) return;
-    const h = hash();
-    if (h !== last) { last = h; w.frames.push(performance.now()); }
-    requestAnimationFrame(tick);
-  }
-  requestAnimationFrame(tick);
   const el = document.querySelector(selector);
   let text = el.innerText;
   new MutationObserver(() => {

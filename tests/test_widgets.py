@@ -621,28 +621,57 @@ def test_draw_without_rendering_keeps_the_saved_copy(explorer, idle_draws):
     assert_same_picture(shown, pixels(canvas))
 
 
-def test_unchanged_titles_come_from_the_pixel_cache(explorer, idle_draws, monkeypatch):
+def test_unchanged_titles_come_from_the_pixel_cache(monkeypatch):
+    from matplotlib.figure import Figure
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.text import Text
 
-    canvas = explorer.fig.canvas
-    canvas.draw()
+    from lmcore.widgets import FigureBlitter
+
+    fig = Figure(figsize=(4, 3), dpi=72)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    ax.plot([0, 1], [0, 1])
+    ax.set_title("a title that changes", fontsize=9, pad=12)  # clear of the axes' box
+    frame = FigureBlitter(fig, [ax])
+    fig.canvas.draw()
     drawn = []
     draw = Text.draw
     monkeypatch.setattr(Text, "draw", lambda self, renderer: (drawn.append(self),
                                                               draw(self, renderer))[1])
-    titles = (explorer.ax.title, explorer.ax_belief.title)
-    assert explorer.frame.blit()  # the state the full draw showed: its titles' pixels
-    assert not any(t in drawn for t in titles)
-    shown = pixels(canvas)
-    canvas.draw()
-    assert_same_picture(shown, pixels(canvas))
+    assert frame.blit()  # the state the full draw showed: the title's pixels, not a draw
+    assert ax.title not in drawn
+    shown = pixels(fig.canvas)
+    fig.canvas.draw()
+    assert_same_picture(shown, pixels(fig.canvas))
     drawn.clear()
-    explorer.ax.set_title("another title", fontsize=9)  # reads otherwise: drawn again
-    assert explorer.frame.blit()
-    assert explorer.ax.title in drawn and explorer.ax_belief.title not in drawn
-    shown = pixels(canvas)
-    canvas.draw()
-    assert_same_picture(shown, pixels(canvas))
+    ax.set_title("another title", fontsize=9, pad=12)  # reads otherwise: drawn again
+    assert frame.blit()
+    assert ax.title in drawn
+    shown = pixels(fig.canvas)
+    fig.canvas.draw()
+    assert_same_picture(shown, pixels(fig.canvas))
+
+
+def test_a_drop_draws_no_title_and_the_caption_names_the_step(explorer, idle_draws,
+                                                              monkeypatch):
+    from matplotlib.text import Text
+
+    explorer.fig.canvas.draw()
+    explorer.fig._drawn_for_tests = True  # (see drag)
+    drawn = []
+    draw = Text.draw
+    monkeypatch.setattr(Text, "draw", lambda self, renderer: (drawn.append(self.get_text()),
+                                                              draw(self, renderer))[1])
+    drag(explorer, WALL_CENTRE, (WALL_CENTRE[0] + 1.0, WALL_CENTRE[1]))
+    assert idle_draws == []  # answered by a blit
+    titles = {explorer.ax.get_title(), explorer.ax_belief.get_title()}
+    assert not titles & set(drawn)  # the titles are fixed parts, drawn with the ticks
+    t = explorer.step_slider.value
+    assert f"step {t} of {explorer.episode.steps}" in explorer.caption.value
+    assert "bel_LM" in explorer.caption.value
+    explorer.step_slider.value = max(t - 3, 0)
+    assert f"step {max(t - 3, 0)} of" in explorer.caption.value
 
 
 def test_savefig_shows_the_changing_artists(explorer, tmp_path):
@@ -835,3 +864,16 @@ def test_drops_do_not_accumulate_artists_or_callbacks(explorer, idle_draws):
     assert explorer.last_error is None, explorer.message
     assert sizes() == before
     assert len(explorer.frame._texts) <= explorer.frame.TEXT_CACHE
+
+
+def test_the_belief_window_is_kept_while_the_episode_fits_it():
+    from lmcore.widgets.scene import _belief_window
+
+    assert _belief_window((40, 113), None) == (40, 113)
+    # holds it and 93 <= 1.5 * 73 + 20 = 129.5 steps wide: kept
+    assert _belief_window((40, 113), (30, 123)) == (30, 123)
+    # holds it but 203 > 129.5 wide: the episode's own window
+    assert _belief_window((40, 113), (0, 203)) == (40, 113)
+    # does not hold it (starts at 50 > 40): the episode's own window
+    assert _belief_window((40, 113), (50, 123)) == (40, 113)
+    assert _belief_window((40, 113), (40, 103)) == (40, 113)

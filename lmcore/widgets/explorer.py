@@ -23,7 +23,8 @@ from .blit import FigureBlitter
 from .drag import DragController
 from .edits import moved_obstacle, moved_point, param_notes
 from .lab import LabBase, Refused, guarded, make_slider, weak_callback, widen_to
-from .readout import key_step, outcome_text, readout_html, summary_text
+from .readout import (caption_html, key_step, outcome_text, readout_html, step_title,
+                      summary_text)
 from .scene import SceneView
 
 __all__ = ["Explorer"]
@@ -80,11 +81,19 @@ class Explorer(LabBase):
         self.fig = self._new_figure(11.5, 5.6)
         self.ax, self.ax_belief = self.fig.subplots(1, 2, width_ratios=[1.05, 1.0])
         self.view = SceneView(self.ax, self.ax_belief, layers=("scan", "forces", "areas"),
-                               belief_legend="figure")
-        # A drop is answered by a blit: the axes' ticks and labels and the figure legend are
-        # drawn once, the scene, the step and the belief over them (FigureBlitter).
+                               belief_legend="figure", step_titles=False)
+        # Titles that stay, and the step in an HTML caption above the canvas: text is what
+        # costs most to draw (a 40-character title took 7.5 ms at the lab's 72 dpi, both
+        # titles a sixth of a drop's answer), and the browser sets HTML text for nothing.
+        self.ax.set_title("the scene: drag an obstacle, the start or the goal", fontsize=9)
+        self.ax_belief.set_title("Dynamic Bayesian filter", fontsize=9)
+        self.caption = widgets.HTML()
+        self.caption.add_class("lmcore-caption")
+        # A drop is answered by a blit: the axes' ticks and labels, the titles and the figure
+        # legend are drawn once, the scene, the step and the belief over them (FigureBlitter).
         self.frame = FigureBlitter(self.fig, [self.ax, self.ax_belief],
-                                   refit=[self.ax_belief.xaxis])
+                                   refit=[self.ax_belief.xaxis],
+                                   fixed=[self.ax.title, self.ax_belief.title])
         self.drag = DragController(self.ax, weak_callback(self._on_drop),
                                    on_error=weak_callback(self._on_drag_error), frame=self.frame)
 
@@ -141,6 +150,7 @@ class Explorer(LabBase):
         params = [self.sliders[k] for k in ("gamma", "xi", "eta", "rho0", "fov_deg", "rays")]
         self.widget = widgets.VBox([
             widgets.HBox([self.dropdown, self.filename, self.save_button, self.overwrite]),
+            self.caption,
             *self._canvas_children(self.fig),
             self.step_slider,
             widgets.HBox(params[:3]), widgets.HBox(params[3:]),
@@ -188,8 +198,8 @@ class Explorer(LabBase):
         view.set_scene(self.scenario)
         view.set_episode(self.scenario, self.episode)
         t = view.show(self.step_slider.value)
-        ax.set_title(f"{self.scenario.name}, step {t} of {self.episode.steps} "
-                     f"({outcome_text(self.episode)})", fontsize=9, parse_math=False)
+        ax.set_title(step_title(self.scenario.name, t, self.episode), fontsize=9,
+                     parse_math=False)
         fig.legend(handles=view.legend_handles(), loc="outside lower center", ncols=7,
                    fontsize=8, frameon=False)
         if title:
@@ -331,8 +341,8 @@ class Explorer(LabBase):
 
     def _show(self, t: int) -> None:
         t = self.view.show(t)
-        self.ax.set_title(f"{self.scenario.name}, step {t} of {self.episode.steps} "
-                          f"({outcome_text(self.episode)})", fontsize=9, parse_math=False)
+        self.caption.value = caption_html(self.scenario.name, t, self.episode,
+                                          self.view.belief_text)
 
     def _vehicle(self):
         t = min(self.step_slider.value, len(self.episode.records) - 1)

@@ -6,7 +6,8 @@ import html
 
 from ..experiment import METHODS
 
-__all__ = ["key_step", "outcome_text", "format_point", "readout_html", "summary_text"]
+__all__ = ["key_step", "outcome_text", "format_point", "readout_html", "summary_text",
+           "step_title", "caption_html"]
 
 
 def key_step(episode) -> int:
@@ -22,6 +23,29 @@ def outcome_text(episode) -> str:
     if episode.outcome == "stuck":
         return f"stuck at step {episode.stuck_step} ({episode.stuck_reason})"
     return f"{episode.outcome} at step {episode.steps}"
+
+
+def step_title(name: str, t: int, episode) -> str:
+    """A scene's step in one line: ``"wall, step 98 of 108 (stuck at step 108 (...))"``.
+
+    Parameters
+    ----------
+    name : str
+        The scenario's name.
+    t : int
+        The step shown (0-based, already clamped to the episode).
+    episode : Episode
+    """
+    return f"{name}, step {t} of {episode.steps} ({outcome_text(episode)})"
+
+
+def caption_html(name: str, t: int, episode, belief_text: str = "") -> str:
+    """:func:`step_title` and the belief at the step (``belief_text``, e.g.
+    ``"step 98: bel_LM = 0.950"``) as one line of HTML, for the line above a live canvas."""
+    line = f"<b>{html.escape(step_title(name, t, episode))}</b>"
+    if belief_text:
+        line += f" &nbsp;&middot;&nbsp; Dynamic Bayesian filter, {html.escape(belief_text)}"
+    return f"<div style='font-size:90%'>{line}</div>"
 
 
 def format_point(p) -> str:

@@ -62,6 +62,7 @@ class SceneView:
         self._edge = None       # ... this is
         self.cursor = None
         self._extent = None
+        self._belief_xlim = None  # the belief axes' window (steps), kept across episodes
 
     # -- the scene ------------------------------------------------------------------------
     def set_scene(self, scenario: Scenario, highlight: int | None = None) -> bool:
@@ -197,9 +198,13 @@ class SceneView:
         # and ends 3 steps after one: an edit that shifts the episode by a step or two
         # keeps the axis and its ticks, and no tick label sits on the right end, where it
         # would stick out of the axes (by more or less, as the episode changes).
+        # The window kept while the new episode still fits it and fills most of it: a drag
+        # back and forth then keeps the axis (else its ticks are redrawn, a fifth of the
+        # answer to a drop in the lab).
         active = [r.t for r in records if r.active]
         lo = max(0, active[0] - 10) if active else 0
-        self._belief_xlim = (_tens_below(lo), _tens_above(max(ep.steps, 1)) + 3)
+        self._belief_xlim = _belief_window((_tens_below(lo), _tens_above(max(ep.steps, 1)) + 3),
+                                           self._belief_xlim)
         _set_xlim(ax, self._belief_xlim)
         self.no_hypothesis.set_visible(not active)
         if self.belief_legend == "axes":
@@ -311,6 +316,17 @@ def _tens_below(t: float) -> int:
 
 def _tens_above(t: float) -> int:
     return int(math.ceil(t / 10.0) * 10)
+
+
+def _belief_window(needed: tuple, kept: tuple | None) -> tuple:
+    """The belief axes' x limits (steps): ``kept`` (the current window) while it holds
+    ``needed`` and is at most 1.5 times as wide plus 20 steps, else ``needed``."""
+    if kept is None:
+        return needed
+    (lo, hi), (k_lo, k_hi) = needed, kept
+    if k_lo <= lo and hi <= k_hi and k_hi - k_lo <= 1.5 * (hi - lo) + 20:
+        return kept
+    return needed
 
 
 def _set_xlim(ax, lim) -> None:
