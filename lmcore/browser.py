@@ -772,7 +772,8 @@ class ExplorerRun:
         return [d.canvas_ms for d in self.drags]
 
     def figures(self) -> dict:
-        """The bench's figures: median, p95 and trend of the drags; gamma's median."""
+        """The bench's figures: median, p95 and trend of the drags (the median of the last
+        five over that of the first five, and their difference in ms); gamma's median."""
         import numpy as np
 
         ms = np.array(self.canvas_ms())
@@ -780,6 +781,7 @@ class ExplorerRun:
         return {"browser_drag_ms_median": float(np.median(ms)),
                 "browser_drag_ms_p95": float(np.percentile(ms, 95)),
                 "browser_drag_trend": float(last / first),
+                "browser_drag_growth_ms": float(last - first),
                 "browser_gamma_ms": float(np.median([g.readout_ms for g in self.gamma]))}
 
 

@@ -9,6 +9,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from lmcore.bench import BatchWorkers, reference_cast_rays, reference_episode
 from lmcore.config import Lidar
@@ -77,3 +78,27 @@ def test_batch_harness_gives_a_positive_finite_rate_on_one_process(bundled):
     assert math.isfinite(run.rate) and run.rate > 0
     assert len(run.worker_s) == 1 and run.worker_s[0] > 0
     assert control.work == 2000 and math.isfinite(control.rate) and control.rate > 0
+
+
+def test_the_browser_trend_is_met_within_a_display_frame():
+    from lmcore.bench import FRAME_MS, _met
+
+    assert _met("browser_drag_trend", 0.9, 0, growth_ms=-9.0) == "yes"
+    assert _met("browser_drag_trend", 1.1, 0, growth_ms=FRAME_MS - 0.1) == "yes (within a frame)"
+    assert _met("browser_drag_trend", 1.3, 0, growth_ms=FRAME_MS + 0.1) == "NO"
+    assert _met("browser_drag_trend", 1.3, 0) == "NO"  # no difference known: the ratio alone
+
+
+def test_explorer_run_figures_by_hand():
+    from lmcore.browser import DragTiming, ExplorerRun
+
+    ms = [80, 90, 100, 70, 60] + [75] * 10 + [100, 110, 90, 120, 95]
+    run = ExplorerRun(drags=[DragTiming(50.0, float(v)) for v in ms],
+                      gamma=[DragTiming(v, v) for v in (30.0, 40.0, 50.0)])
+    f = run.figures()
+    assert f["browser_drag_ms_median"] == 75.0
+    # first five 60 70 80 90 100 -> 80; last five 90 95 100 110 120 -> 100
+    assert f["browser_drag_trend"] == 100 / 80
+    assert f["browser_drag_growth_ms"] == 20.0
+    assert f["browser_gamma_ms"] == 40.0
+    assert f["browser_drag_ms_p95"] == pytest.approx(110.5)  # 19 * 0.95 = 18.05 -> 110 + 0.05 * 10
