@@ -4,6 +4,8 @@
 #   bash run.sh test        set up, then run the whole suite (pytest, nbval, benchmark smoke)
 #   bash run.sh lab [ARGS]  set up, then serve the lab in JupyterLab on 127.0.0.1 (ARGS go to
 #                           jupyter lab; --allow-root only as root, no browser without a display)
+#   bash run.sh demo [ARGS] set up, then serve the explorer as a page of its own (Voila, the
+#                           code hidden) on 127.0.0.1 for a classroom; ARGS go to voila
 #   bash run.sh book        set up, then build the book (static HTML) into build/book/
 #   bash run.sh refresh     re-execute the committed notebooks and normalise them
 #   bash run.sh setup       only set up
@@ -52,7 +54,7 @@ run_tests() {
     echo "== notebooks under strict nbval (outputs compared)"
     "$py" -m pytest -n 2 --dist loadfile -q -p no:cacheprovider --nbval \
         --nbval-cell-timeout=600 --nbval-sanitize-with tests/nbval_sanitize.cfg \
-        notebooks/*.ipynb notebooks/exercises/solutions/*.ipynb
+        notebooks/*.ipynb notebooks/apps/*.ipynb notebooks/exercises/solutions/*.ipynb
     echo "== core tests with numba hidden (lmcore on its readable references)"
     PYTHONPATH=tests/no_numba "$py" -m pytest -n 2 -q -p no:cacheprovider \
         tests/test_forces.py tests/test_sensor.py tests/test_dbf.py tests/test_baselines.py \
@@ -86,13 +88,24 @@ run_lab() {
     exec "$VENV/bin/jupyter" lab "${args[@]}" "$@" notebooks/
 }
 
+# The explorer alone (notebooks/apps/explorer.ipynb) in Voila, for a classroom demo: on
+# 127.0.0.1 with a token (printed with the URL); no browser opened without a display.
+run_demo() {
+    local args=(--Voila.ip=127.0.0.1 --token)
+    if [ -z "${DISPLAY:-}" ] && [ -z "${WAYLAND_DISPLAY:-}" ] && [ "$(uname)" != Darwin ]; then
+        args+=(--no-browser)
+    fi
+    exec "$VENV/bin/voila" "${args[@]}" "$@" notebooks/apps/explorer.ipynb
+}
+
 cmd=${1:-}
 case "$cmd" in
     setup) setup ;;
     reproduce) setup; shift; "$VENV/bin/lmcore" reproduce "$@" ;;
     test) setup; run_tests ;;
     lab) setup; shift; run_lab "$@" ;;
+    demo) setup; shift; run_demo "$@" ;;
     book) setup; "$VENV/bin/python" scripts/build_book.py ;;
     refresh) setup; shift; "$VENV/bin/python" scripts/refresh_notebooks.py "$@" ;;
-    *) echo "usage: bash run.sh {reproduce|test|lab|book|refresh|setup}" >&2; exit 2 ;;
+    *) echo "usage: bash run.sh {reproduce|test|lab|demo|book|refresh|setup}" >&2; exit 2 ;;
 esac

@@ -30,6 +30,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import urllib.error
 import urllib.request
 
 __all__ = [
@@ -97,13 +98,12 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-class LabServer:
-    """A private JupyterLab serving a copy of ``notebooks/`` on 127.0.0.1 with a token.
+class _Server:
+    """A private server (JupyterLab or Voila) serving a copy of ``notebooks/`` on 127.0.0.1
+    with a token, stopped by its own process id (:meth:`stop`).
 
-    The copy lives in a temporary folder, so JupyterLab's autosave never touches the
-    repository. Settings, workspaces and configuration are private and default, except the
-    news and update checks (their pop-up would cover the page). The server is stopped by its
-    own process id (:meth:`stop`).
+    The copy lives in a temporary folder, so autosave or a saved scene never touches the
+    repository. Settings, workspaces and configuration are private and default.
 
     Parameters
     ----------
@@ -112,6 +112,9 @@ class LabServer:
     log : path-like, optional
         Where the server's output goes (default: in the temporary folder).
     """
+
+    #: A path the server answers without starting a kernel, polled until it does.
+    _PROBE = "/"
 
     def __init__(self, notebooks, log=None):
         self.root = Path(tempfile.mkdtemp(prefix="lmcore-lab-"))
@@ -128,7 +131,7 @@ class LabServer:
     def _environment(self) -> dict:
         settings = self.root / "settings"
         folder = settings / "@jupyterlab" / "apputils-extension"
-        folder.mkdir(parents=True)
+        folder.mkdir(parents=True, exist_ok=True)
         (folder / "notification.jupyterlab-settings").write_text(
             json.dumps({"fetchNews": "false", "checkForUpdates": False}))
         env = dict(os.environ, JUPYTERLAB_SETTINGS_DIR=str(settings),
@@ -138,31 +141,31 @@ class LabServer:
         env.pop("JUPYTER_TOKEN", None)
         return env
 
-    def start(self, timeout: float = 60.0) -> "LabServer":
-        """Start the server and wait until its API answers with the token."""
-        jupyter = Path(sys.executable).with_name("jupyter")
-        args = [str(jupyter), "lab", "--no-browser", "--ServerApp.ip=127.0.0.1",
-                f"--ServerApp.port={self.port}", "--ServerApp.port_retries=0",
-                f"--IdentityProvider.token={self.token}", f"--ServerApp.root_dir={self.root}",
-                # window.jupyterapp: the notebook's model, whatever cells the view renders
-                "--LabApp.expose_app_in_browser=True"]
-        if os.geteuid() == 0:
-            args.append("--allow-root")
+    def _args(self) -> list[str]:
+        raise NotImplementedError  # each server says how it is started
+
+    def _answers(self) -> bool:
+        try:
+            with urllib.request.urlopen(f"{self.url}{self._PROBE}", timeout=2) as r:
+                return r.status == 200
+        except urllib.error.HTTPError:
+            return True  # it answered (e.g. 404): it is up
+        except OSError:
+            return False
+
+    def start(self, timeout: float = 60.0):
+        """Start the server and wait until it answers."""
         self._log = open(self.log_path, "w")
-        self.process = subprocess.Popen(args, env=self._environment(), stdout=self._log,
-                                        stderr=subprocess.STDOUT, start_new_session=True)
+        self.process = subprocess.Popen(self._args(), env=self._environment(), cwd=self.root,
+                                        stdout=self._log, stderr=subprocess.STDOUT,
+                                        start_new_session=True)
 
         def answers():
             if self.process.poll() is not None:
-                raise RuntimeError(f"jupyter lab exited ({self.process.returncode}); "
-                                   f"see {self.log_path}")
-            try:
-                with urllib.request.urlopen(f"{self.url}/api/status?token={self.token}",
-                                            timeout=2) as r:
-                    return r.status == 200
-            except OSError:
-                return False
-        wait_for(answers, timeout, "JupyterLab's API answering", interval=0.2)
+                raise RuntimeError(f"{Path(self._args()[0]).name} exited "
+                                   f"({self.process.returncode}); see {self.log_path}")
+            return self._answers()
+        wait_for(answers, timeout, f"{type(self).__name__} answering", interval=0.2)
         return self
 
     def stop(self, timeout: float = 20.0) -> None:
@@ -185,6 +188,60 @@ class LabServer:
 
     def __exit__(self, *exc):
         self.stop()
+
+
+class LabServer(_Server):
+    """A private JupyterLab serving a copy of ``notebooks/`` on 127.0.0.1 with a token.
+
+    Default settings except the news and update checks (their pop-up would cover the page).
+    See :class:`_Server` for the parameters.
+    """
+
+    def __init__(self, notebooks, log=None):
+        super().__init__(notebooks, log)
+        self._PROBE = f"/api/status?token={self.token}"
+
+    def _args(self) -> list[str]:
+        jupyter = Path(sys.executable).with_name("jupyter")
+        args = [str(jupyter), "lab", "--no-browser", "--ServerApp.ip=127.0.0.1",
+                f"--ServerApp.port={self.port}", "--ServerApp.port_retries=0",
+                f"--IdentityProvider.token={self.token}", f"--ServerApp.root_dir={self.root}",
+                # window.jupyterapp: the notebook's model, whatever cells the view renders
+                "--LabApp.expose_app_in_browser=True"]
+        if os.geteuid() == 0:
+            args.append("--allow-root")
+        return args
+
+
+class VoilaServer(_Server):
+    """Voila serving one notebook of a copy of ``notebooks/`` as a page of its own (the
+    code hidden), on 127.0.0.1 with a token. Opening :attr:`page_url` runs the notebook
+    in a fresh kernel.
+
+    Parameters
+    ----------
+    notebooks : path-like
+        The folder to copy.
+    notebook : str
+        The notebook to serve, relative to ``notebooks``, e.g. ``"apps/explorer.ipynb"``.
+    log : path-like, optional
+    """
+
+    _PROBE = "/voila/static/"  # answered (404) without running the notebook
+
+    def __init__(self, notebooks, notebook: str, log=None):
+        super().__init__(notebooks, log)
+        self.notebook = notebook
+
+    @property
+    def page_url(self) -> str:
+        return f"{self.url}/?token={self.token}"
+
+    def _args(self) -> list[str]:
+        voila = Path(sys.executable).with_name("voila")
+        return [str(voila), str(self.root / "notebooks" / self.notebook), "--no-browser",
+                "--Voila.ip=127.0.0.1", f"--Voila.port={self.port}", "--Voila.port_retries=0",
+                f"--token={self.token}"]
 
 
 class Browser:
@@ -265,7 +322,158 @@ class DragTiming:
     frames: list = field(default_factory=list)
 
 
-class NotebookPage:
+class Page:
+    """A page in the browser with the in-page instruments installed: the kernel channel's
+    traffic, mouse releases and key presses, and a watch on one figure's canvas and one
+    element's text (:meth:`start_watch`). :class:`NotebookPage` (JupyterLab) and
+    :class:`AppPage` (Voila) open one.
+
+    Attributes
+    ----------
+    page : playwright.sync_api.Page
+    """
+
+    page = None
+
+    def traffic(self, since_ms: float = 0.0) -> dict:
+        """Kernel-channel messages since ``since_ms`` (page clock): counts by type."""
+        sent, received = self.page.evaluate(
+            "(t) => [__lm.sent.filter(m => m[0] >= t).map(m => m[2]),"
+            " __lm.received.filter(m => m[0] >= t).map(m => m[1])]", since_ms)
+        out: dict = {}
+        for direction, kinds in (("sent", sent), ("received", received)):
+            for k in kinds:
+                key = f"{direction}:{k or 'binary'}"
+                out[key] = out.get(key, 0) + 1
+        return out
+
+    def seconds_to_rest(self, since_ms: float, hold_s: float = 1.0, timeout: float = 10.0) -> float:
+        """Seconds from ``since_ms`` (page clock) until the kernel's last "idle" status
+        message, once no status message has come for ``hold_s`` (it stayed idle).
+
+        Raises
+        ------
+        TimeoutError
+            The kernel did not stay idle for ``hold_s`` within ``timeout``.
+        """
+        def rested():
+            events = self.page.evaluate(
+                "(t) => __lm.received.filter(m => m[0] >= t && m[1].startsWith('status:'))",
+                since_ms)
+            now = self.now()
+            if not events:
+                return [since_ms] if now - since_ms >= hold_s * 1000 else None
+            t_last, kind = events[-1]
+            if kind == "status:idle" and now - t_last >= hold_s * 1000:
+                return [t_last]
+            return None
+        (t_idle,) = wait_for(rested, timeout + hold_s, f"the kernel idle for {hold_s:g} s")
+        return max(0.0, (t_idle - since_ms) / 1000)
+
+    def now(self) -> float:
+        """The page's clock (``performance.now()``, milliseconds)."""
+        return self.page.evaluate("() => performance.now()")
+
+    def settle(self, quiet_s: float = 1.0, timeout: float = 6.0) -> float:
+        """Wait until no draw is requested for ``quiet_s`` (the last canvases of a Run All
+        may still be rendering and ask for their first draw); return the seconds waited.
+
+        Raises
+        ------
+        TimeoutError
+            Draws were still requested after ``timeout`` seconds (a redraw loop), with
+            their count.
+        """
+        t0 = self.now()
+
+        def calm():
+            sent = self.page.evaluate(
+                "(t) => __lm.sent.filter(m => m[0] >= t && m[2] === 'comm_msg:draw')"
+                ".map(m => m[0])", t0)
+            return self.now() - (sent[-1] if sent else t0) >= quiet_s * 1000
+        try:
+            wait_for(calm, timeout, "no draw requested")
+        except TimeoutError:
+            n = self.traffic(t0).get("sent:comm_msg:draw", 0)
+            raise TimeoutError(f"the page kept asking for draws: {n} in {timeout:g} s "
+                               "(a redraw loop)") from None
+        return (self.now() - t0) / 1000
+
+    def quiet(self, seconds: float = 2.0) -> dict:
+        """Kernel traffic over ``seconds`` of doing nothing (a resting lab sends none)."""
+        t0 = self.now()
+        time.sleep(seconds)  # the observation window itself, not a wait for something
+        return self.traffic(t0)
+
+    # -- interacting -----------------------------------------------------------------------
+    def canvas_box(self, index: int = 0) -> dict:
+        """The bounding box of figure ``index``'s mouse canvas (page pixels)."""
+        canvas = self.page.locator(FIGURE).nth(index).locator(
+            ".jupyter-matplotlib-canvas-div canvas").nth(1)
+        canvas.scroll_into_view_if_needed()
+        return canvas.bounding_box()
+
+    def start_watch(self, figure: int, text_selector: str) -> None:
+        """Start recording, in the page, every change of figure ``figure``'s pixels and of
+        the text of ``text_selector`` (timestamps on the page's clock)."""
+        self.page.evaluate(_WATCH, [figure, text_selector])
+
+    def watch(self) -> dict:
+        """The recorded changes: ``{"frames": [t, ...], "texts": [[t, text], ...]}``."""
+        return self.page.evaluate("() => ({frames: __lm.watch.frames, texts: __lm.watch.texts})")
+
+    def timed(self, action, settle_ms: float = 400.0, timeout: float = 20.0,
+              key: bool = False) -> DragTiming:
+        """Do ``action()`` (a drag ending in a mouse release, or a key press) and time the
+        page's answer: the watched text changing, and the canvas' last change before it
+        stayed still for ``settle_ms``.
+
+        Raises
+        ------
+        TimeoutError
+            The text did not change, or the canvas did not settle, within ``timeout``.
+        """
+        before = self.watch()
+        n_text = len(before["texts"])
+        action()
+        t_event = self.page.evaluate("() => __lm.keys.at(-1)" if key else "() => __lm.ups.at(-1)")
+
+        def answered():
+            w = self.watch()
+            texts = [t for t in w["texts"][n_text:] if t[0] >= t_event]
+            if not texts:
+                return None
+            frames = [f for f in w["frames"] if f >= t_event]
+            if frames and self.now() - max(frames[-1], texts[0][0]) >= settle_ms:
+                return texts, frames
+            if not frames and self.now() - texts[0][0] >= 3 * settle_ms:
+                return texts, frames
+            return None
+
+        texts, frames = wait_for(answered, timeout, "the readout changing and the canvas "
+                                 "settling after the interaction")
+        readout_ms = texts[0][0] - t_event
+        canvas_ms = (frames[-1] - t_event) if frames else float("nan")
+        return DragTiming(readout_ms, canvas_ms, texts[-1][1], [f - t_event for f in frames])
+
+    def drag(self, box: dict, start: tuple[float, float], end: tuple[float, float],
+             moves: int = 8, spacing_s: float = 0.05) -> None:
+        """Press at ``start``, move in ``moves`` steps ``spacing_s`` apart (ipympl throttles
+        motion events), release at ``end``; points are fractions of ``box``."""
+        mouse = self.page.mouse
+        x0, y0 = box["x"] + start[0] * box["width"], box["y"] + start[1] * box["height"]
+        x1, y1 = box["x"] + end[0] * box["width"], box["y"] + end[1] * box["height"]
+        mouse.move(x0, y0)
+        mouse.down()
+        for i in range(1, moves + 1):
+            time.sleep(spacing_s)  # pacing the gesture, as a hand does (ipympl drops faster)
+            mouse.move(x0 + (x1 - x0) * i / moves, y0 + (y1 - y0) * i / moves)
+        time.sleep(spacing_s)
+        mouse.up()
+
+
+
+class NotebookPage(Page):
     """One notebook open in JupyterLab, with the in-page instruments installed.
 
     Parameters
@@ -450,18 +658,6 @@ class NotebookPage:
             time.sleep(interval)
         return sum(samples) / max(len(samples), 1)
 
-    def traffic(self, since_ms: float = 0.0) -> dict:
-        """Kernel-channel messages since ``since_ms`` (page clock): counts by type."""
-        sent, received = self.page.evaluate(
-            "(t) => [__lm.sent.filter(m => m[0] >= t).map(m => m[2]),"
-            " __lm.received.filter(m => m[0] >= t).map(m => m[1])]", since_ms)
-        out: dict = {}
-        for direction, kinds in (("sent", sent), ("received", received)):
-            for k in kinds:
-                key = f"{direction}:{k or 'binary'}"
-                out[key] = out.get(key, 0) + 1
-        return out
-
     def execute(self, code: str) -> str:
         """Run ``code`` in the notebook's kernel (not as a cell); return what it printed.
 
@@ -477,64 +673,6 @@ class NotebookPage:
         if out[1]:
             raise RuntimeError(out[1])
         return out[0]
-
-    def seconds_to_rest(self, since_ms: float, hold_s: float = 1.0, timeout: float = 10.0) -> float:
-        """Seconds from ``since_ms`` (page clock) until the kernel's last "idle" status
-        message, once no status message has come for ``hold_s`` (it stayed idle).
-
-        Raises
-        ------
-        TimeoutError
-            The kernel did not stay idle for ``hold_s`` within ``timeout``.
-        """
-        def rested():
-            events = self.page.evaluate(
-                "(t) => __lm.received.filter(m => m[0] >= t && m[1].startsWith('status:'))",
-                since_ms)
-            now = self.now()
-            if not events:
-                return [since_ms] if now - since_ms >= hold_s * 1000 else None
-            t_last, kind = events[-1]
-            if kind == "status:idle" and now - t_last >= hold_s * 1000:
-                return [t_last]
-            return None
-        (t_idle,) = wait_for(rested, timeout + hold_s, f"the kernel idle for {hold_s:g} s")
-        return max(0.0, (t_idle - since_ms) / 1000)
-
-    def now(self) -> float:
-        """The page's clock (``performance.now()``, milliseconds)."""
-        return self.page.evaluate("() => performance.now()")
-
-    def settle(self, quiet_s: float = 1.0, timeout: float = 6.0) -> float:
-        """Wait until no draw is requested for ``quiet_s`` (the last canvases of a Run All
-        may still be rendering and ask for their first draw); return the seconds waited.
-
-        Raises
-        ------
-        TimeoutError
-            Draws were still requested after ``timeout`` seconds (a redraw loop), with
-            their count.
-        """
-        t0 = self.now()
-
-        def calm():
-            sent = self.page.evaluate(
-                "(t) => __lm.sent.filter(m => m[0] >= t && m[2] === 'comm_msg:draw')"
-                ".map(m => m[0])", t0)
-            return self.now() - (sent[-1] if sent else t0) >= quiet_s * 1000
-        try:
-            wait_for(calm, timeout, "no draw requested")
-        except TimeoutError:
-            n = self.traffic(t0).get("sent:comm_msg:draw", 0)
-            raise TimeoutError(f"the page kept asking for draws: {n} in {timeout:g} s "
-                               "(a redraw loop)") from None
-        return (self.now() - t0) / 1000
-
-    def quiet(self, seconds: float = 2.0) -> dict:
-        """Kernel traffic over ``seconds`` of doing nothing (a resting lab sends none)."""
-        t0 = self.now()
-        time.sleep(seconds)  # the observation window itself, not a wait for something
-        return self.traffic(t0)
 
     # -- what the page shows -------------------------------------------------------------
     def error_outputs(self) -> list[dict]:
@@ -592,71 +730,61 @@ class NotebookPage:
                 out.append({"cell": i, "ink": ink} | fig.evaluate(_FIGURE_GEOMETRY))
         return out
 
-    # -- interacting -----------------------------------------------------------------------
-    def canvas_box(self, index: int = 0) -> dict:
-        """The bounding box of figure ``index``'s mouse canvas (page pixels)."""
-        canvas = self.page.locator(FIGURE).nth(index).locator(
-            ".jupyter-matplotlib-canvas-div canvas").nth(1)
-        canvas.scroll_into_view_if_needed()
-        return canvas.bounding_box()
+class AppPage(Page):
+    """A notebook served by Voila (:class:`VoilaServer`), open and rendered: every ipympl
+    canvas drawn, the explorer's readout shown.
 
-    def start_watch(self, figure: int, text_selector: str) -> None:
-        """Start recording, in the page, every change of figure ``figure``'s pixels and of
-        the text of ``text_selector`` (timestamps on the page's clock)."""
-        self.page.evaluate(_WATCH, [figure, text_selector])
+    Parameters
+    ----------
+    browser : Browser
+    server : VoilaServer
+    timeout : float
+        Seconds for Voila to run the notebook and the page to draw its figures.
 
-    def watch(self) -> dict:
-        """The recorded changes: ``{"frames": [t, ...], "texts": [[t, text], ...]}``."""
-        return self.page.evaluate("() => ({frames: __lm.watch.frames, texts: __lm.watch.texts})")
+    Raises
+    ------
+    TimeoutError
+        The page showed no drawn figure within ``timeout``; the message quotes what the
+        page showed instead (Voila's error text, "Error displaying widget").
+    """
 
-    def timed(self, action, settle_ms: float = 400.0, timeout: float = 20.0,
-              key: bool = False) -> DragTiming:
-        """Do ``action()`` (a drag ending in a mouse release, or a key press) and time the
-        page's answer: the watched text changing, and the canvas' last change before it
-        stayed still for ``settle_ms``.
+    #: What Voila or ipywidgets show instead of a figure when something failed.
+    ERRORS = ("Error displaying widget", "There was an error when executing cell")
 
-        Raises
-        ------
-        TimeoutError
-            The text did not change, or the canvas did not settle, within ``timeout``.
-        """
-        before = self.watch()
-        n_text = len(before["texts"])
-        action()
-        t_event = self.page.evaluate("() => __lm.keys.at(-1)" if key else "() => __lm.ups.at(-1)")
+    def __init__(self, browser: Browser, server: "VoilaServer", timeout: float = 120.0):
+        self.page = browser.context.new_page()
+        self.page.add_init_script(f"({_INSTRUMENTS})()")
+        t0 = time.monotonic()
+        self.page.goto(server.page_url, timeout=timeout * 1000)
 
-        def answered():
-            w = self.watch()
-            texts = [t for t in w["texts"][n_text:] if t[0] >= t_event]
-            if not texts:
-                return None
-            frames = [f for f in w["frames"] if f >= t_event]
-            if frames and self.now() - max(frames[-1], texts[0][0]) >= settle_ms:
-                return texts, frames
-            if not frames and self.now() - texts[0][0] >= 3 * settle_ms:
-                return texts, frames
-            return None
+        def drawn():
+            figures = self.page.locator(FIGURE)
+            if any(e in self.text() for e in self.ERRORS):
+                return "error"
+            return figures.count() and all((figures.nth(k).evaluate(_CANVAS_INK) or 0) > 1
+                                           for k in range(figures.count()))
+        try:
+            found = wait_for(drawn, timeout, "the page's figures drawn", interval=0.2)
+        except TimeoutError:
+            found = "timeout"
+        if found in ("error", "timeout"):
+            raise TimeoutError(f"Voila's page showed no drawn figure ({found}); it shows: "
+                               f"{self.text()[:400]!r}")
+        self.load_s = time.monotonic() - t0
 
-        texts, frames = wait_for(answered, timeout, "the readout changing and the canvas "
-                                 "settling after the interaction")
-        readout_ms = texts[0][0] - t_event
-        canvas_ms = (frames[-1] - t_event) if frames else float("nan")
-        return DragTiming(readout_ms, canvas_ms, texts[-1][1], [f - t_event for f in frames])
+    def text(self) -> str:
+        """The page's text as a reader sees it."""
+        return self.page.locator("body").inner_text()
 
-    def drag(self, box: dict, start: tuple[float, float], end: tuple[float, float],
-             moves: int = 8, spacing_s: float = 0.05) -> None:
-        """Press at ``start``, move in ``moves`` steps ``spacing_s`` apart (ipympl throttles
-        motion events), release at ``end``; points are fractions of ``box``."""
-        mouse = self.page.mouse
-        x0, y0 = box["x"] + start[0] * box["width"], box["y"] + start[1] * box["height"]
-        x1, y1 = box["x"] + end[0] * box["width"], box["y"] + end[1] * box["height"]
-        mouse.move(x0, y0)
-        mouse.down()
-        for i in range(1, moves + 1):
-            time.sleep(spacing_s)  # pacing the gesture, as a hand does (ipympl drops faster)
-            mouse.move(x0 + (x1 - x0) * i / moves, y0 + (y1 - y0) * i / moves)
-        time.sleep(spacing_s)
-        mouse.up()
+    def figure_report(self) -> list[dict]:
+        """Per ipympl figure: ``ink`` (distinct colours of its canvas, 1 when blank) and its
+        width beside the element holding it (as :meth:`NotebookPage.figure_report`)."""
+        figures = self.page.locator(FIGURE)
+        return [{"ink": figures.nth(k).evaluate(_CANVAS_INK) or 0}
+                | figures.nth(k).evaluate(_FIGURE_GEOMETRY) for k in range(figures.count())]
+
+    def close(self) -> None:
+        self.page.close()
 
 
 _FIGURE_GEOMETRY = """
@@ -719,28 +847,51 @@ _WATCH = """
 
 #: Kernel-side: where to press for obstacle 0 and the start (fractions of the figure,
 #: from its top left), and what the explorer holds; printed as JSON.
-_EXPLORER_STATE = r"""
-import json as _json
-import numpy as _np
-from lmcore.widgets import obstacle_distance as _distance
-def _lmcore_state(ex):
+def explorer_state(ex) -> dict:
+    """Where an Explorer's obstacle 0 and start are on its canvas, and what it holds.
+
+    Run in the notebook's kernel by :func:`drive_explorer` (through
+    :meth:`NotebookPage.execute`), and in this process on an Explorer of the same size by
+    :func:`drive_app` (Voila gives no way to ask the kernel).
+
+    Parameters
+    ----------
+    ex : lmcore.widgets.Explorer
+        Drawn at least once (its layout is final only then).
+
+    Returns
+    -------
+    dict
+        ``obstacle`` and ``start``: ``[x, y]`` as fractions of the canvas (0 at the left
+        and top), the obstacle's point nearest its middle; ``obstacle0`` (its repr),
+        ``start_xy`` (m), ``gamma``, ``message`` (the status line) and ``last_error``.
+    """
+    import numpy as np
+
+    from lmcore.widgets import obstacle_distance
+
     fig, ax = ex.fig, ex.ax
     w, h = fig.bbox.width, fig.bbox.height
+
     def frac(p):
         x, y = ax.transData.transform(p)
         return [float(x) / w, float(h - y) / h]
     o = ex.scenario.obstacles[0]
     (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
     m = 0.05 * (x1 - x0)
-    inside = [(x, y) for x in _np.linspace(x0 + m, x1 - m, 60)
-              for y in _np.linspace(y0 + m, y1 - m, 60) if _distance(o, x, y) == 0]
-    mid = _np.median(_np.array(inside), axis=0)
+    inside = [(x, y) for x in np.linspace(x0 + m, x1 - m, 60)
+              for y in np.linspace(y0 + m, y1 - m, 60) if obstacle_distance(o, x, y) == 0]
+    mid = np.median(np.array(inside), axis=0)
     grab = min(inside, key=lambda p: (p[0] - mid[0]) ** 2 + (p[1] - mid[1]) ** 2)
     return {"obstacle": frac(grab), "start": frac(ex.scenario.start),
             "obstacle0": repr(o), "start_xy": [float(v) for v in ex.scenario.start],
             "gamma": float(ex.sliders["gamma"].value), "message": ex.message,
             "last_error": repr(ex.last_error)}
-"""
+
+
+#: What the kernel runs once before :func:`drive_explorer` asks it for the state.
+_EXPLORER_STATE = ("import json as _json\n"
+                   "from lmcore.browser import explorer_state as _lmcore_state\n")
 
 
 @dataclass
@@ -785,6 +936,45 @@ class ExplorerRun:
                 "browser_gamma_ms": float(np.median([g.readout_ms for g in self.gamma]))}
 
 
+def _gestures(page: Page, box: dict, run: "ExplorerRun", drags: int, keys: int, before,
+              after, message, obstacle_step=(0.06, 0.0)) -> "ExplorerRun":
+    """Drag obstacle 0 and the start in turn, there and back, then press the right arrow on
+    the gamma slider ``keys`` times; each timed (:meth:`Page.timed`) into ``run``.
+
+    ``before(i)`` gives drag ``i``'s targets (:func:`explorer_state`'s ``obstacle`` and
+    ``start``); ``after(i, kind, state)`` whether the scene changed as dragged (None when it
+    cannot be asked); ``message()`` the status line for an error message. The obstacle
+    moves by ``obstacle_step`` (fractions of the canvas, x right and y down), the start by
+    5 % of the canvas' height."""
+    for i in range(drags):
+        state = before(i)
+        back = (i // 2) % 2 == 1
+        if i % 2 == 0:
+            kind, a = "obstacle", state["obstacle"]
+            sign = -1 if back else 1
+            b = (a[0] + sign * obstacle_step[0], a[1] + sign * obstacle_step[1])
+        else:
+            kind, a = "start", state["start"]
+            b = (a[0], a[1] + (0.05 if back else -0.05))
+        try:
+            run.drags.append(page.timed(lambda: page.drag(box, tuple(a), b)))
+        except TimeoutError as exc:
+            raise TimeoutError(f"drag {i} (the {kind}): {exc}; the explorer's status line: "
+                               f"{message()!r}") from None
+        run.kinds.append(kind)
+        run.moved.append(after(i, kind, state))
+    handle = page.page.locator(".widget-slider", has_text="gamma").locator(".noUi-handle").first
+    handle.scroll_into_view_if_needed()
+    handle.focus()
+    for _ in range(keys):
+        answer = page.timed(lambda: page.page.keyboard.press("ArrowRight"), key=True)
+        run.gamma.append(answer)
+        # read off the readout, not asked of the kernel: a query would keep it busy
+        found = re.search(r"gamma = ([0-9.]+)", answer.readout)
+        run.gamma_values.append(float(found.group(1)) if found else float("nan"))
+    return run
+
+
 def drive_explorer(page: NotebookPage, drags: int = 20, keys: int = 4,
                    variable: str = "explorer") -> ExplorerRun:
     """Drag obstacle 0 and the start of the explorer in turn, then move gamma by keyboard.
@@ -804,35 +994,59 @@ def drive_explorer(page: NotebookPage, drags: int = 20, keys: int = 4,
         "f => f.closest('.jp-OutputArea').querySelector('.lmcore-readout'))")
     box = page.canvas_box(index)
     page.start_watch(index, ".lmcore-readout")
-    run = ExplorerRun()
-    for i in range(drags):
-        before = state()
-        back = (i // 2) % 2 == 1
-        if i % 2 == 0:
-            kind, a = "obstacle", before["obstacle"]
-            b = (a[0] + (-0.06 if back else 0.06), a[1])
-        else:
-            kind, a = "start", before["start"]
-            b = (a[0], a[1] + (0.05 if back else -0.05))
-        try:
-            run.drags.append(page.timed(lambda: page.drag(box, tuple(a), b)))
-        except TimeoutError as exc:
-            raise TimeoutError(f"drag {i} (the {kind}): {exc}; the explorer's status line: "
-                               f"{state()['message']!r}") from None
-        after = state()
+
+    def moved(i, kind, before):
         key = "obstacle0" if kind == "obstacle" else "start_xy"
-        run.kinds.append(kind)
-        run.moved.append(after[key] != before[key])
-    handle = page.page.locator(".widget-slider", has_text="gamma").locator(".noUi-handle").first
-    handle.scroll_into_view_if_needed()
-    handle.focus()
-    for _ in range(keys):
-        answer = page.timed(lambda: page.page.keyboard.press("ArrowRight"), key=True)
-        run.gamma.append(answer)
-        # read off the readout, not asked of the kernel: a query would keep it busy
-        found = re.search(r"gamma = ([0-9.]+)", answer.readout)
-        run.gamma_values.append(float(found.group(1)) if found else float("nan"))
-    return run
+        return state()[key] != before[key]
+    return _gestures(page, box, ExplorerRun(), drags, keys, lambda i: state(), moved,
+                     lambda: state()["message"])
+
+
+def drive_app(page: AppPage, drags: int = 10, keys: int = 2,
+              scenario: str = "wall") -> ExplorerRun:
+    """:func:`drive_explorer` for the explorer Voila serves (``notebooks/apps/explorer.ipynb``).
+
+    Voila gives no way to ask the kernel where things are, so the targets come from an
+    Explorer of ``scenario`` built here at the page's size (72 dpi, as ipympl draws it);
+    after a drag there the next goes back, so the targets alternate between two places.
+    The obstacle moves up by 5 % of the canvas' height (the wall moved sideways leaves the
+    outcome, and so the readout, as it was).
+    Each drag must change the readout (:meth:`Page.timed` waits for that); ``moved`` is
+    None (not asked).
+
+    Raises
+    ------
+    RuntimeError
+        The page's canvas is not the size of the Explorer built here (the targets would
+        miss).
+    """
+    import matplotlib
+
+    from lmcore.widgets import Explorer
+
+    with matplotlib.rc_context({"figure.dpi": 72}):
+        ex = Explorer(scenario)
+    try:
+        ex.fig.canvas.draw()
+        state0 = explorer_state(ex)
+        width = ex.fig.bbox.width
+    finally:
+        ex.close()
+    page.page.locator(".lmcore-readout").first.scroll_into_view_if_needed()
+    box = page.canvas_box(0)
+    if abs(box["width"] - width) > 2:
+        raise RuntimeError(f"the page's canvas is {box['width']:.0f} px wide, the Explorer "
+                           f"built here {width:.0f} px: its targets would miss")
+    page.start_watch(0, ".lmcore-readout")
+
+    def before(i):
+        there = (i // 2) % 2 == 1  # the previous drag of this kind moved it there
+        (ox, oy), (sx, sy) = state0["obstacle"], state0["start"]
+        return {"obstacle": [ox, oy - 0.05 if there else oy],
+                "start": [sx, sy - 0.05 if there else sy]}
+    return _gestures(page, box, ExplorerRun(), drags, keys, before, lambda i, k, s: None,
+                     lambda: page.page.locator(".lmcore-readout").first.inner_text()[:200],
+                     obstacle_step=(0.0, -0.05))
 
 
 def drive_player(page: NotebookPage, variable: str = "player", play_steps: int = 30) -> dict:

@@ -2,7 +2,8 @@
 
     .venv/bin/python scripts/refresh_notebooks.py [--check] [NOTEBOOK ...]
 
-Without names: the lab notebooks (``notebooks/*.ipynb``) and the exercise solutions. Each is
+Without names: the lab notebooks (``notebooks/*.ipynb``), the Voila apps
+(``notebooks/apps/``) and the exercise solutions. Each is
 executed on a fresh kernel with nbconvert (600 s per cell, no widget state, no timing), then
 normalised (:func:`normalise`) and written back. ``--check`` executes nothing: it only says
 which files are not normalised, and exits 1 if any is not.
@@ -28,8 +29,10 @@ VOLATILE_CELL_METADATA = ("execution", "collapsed", "scrolled")
 
 
 def default_notebooks() -> list[Path]:
-    """The lab notebooks and the exercise solutions (the committed, executed ones)."""
+    """The lab notebooks, the Voila apps and the exercise solutions (the committed,
+    executed ones)."""
     return (sorted((ROOT / "notebooks").glob("*.ipynb"))
+            + sorted((ROOT / "notebooks" / "apps").glob("*.ipynb"))
             + sorted((ROOT / "notebooks" / "exercises" / "solutions").glob("*.ipynb")))
 
 

@@ -870,10 +870,12 @@ def test_the_belief_window_is_kept_while_the_episode_fits_it():
     from lmcore.widgets.scene import _belief_window
 
     assert _belief_window((40, 113), None) == (40, 113)
-    # holds it and 93 <= 1.5 * 73 + 20 = 129.5 steps wide: kept
+    # the union (30, 123) is 93 <= 1.5 * 73 + 20 = 129.5 steps wide: kept
     assert _belief_window((40, 113), (30, 123)) == (30, 123)
-    # holds it but 203 > 129.5 wide: the episode's own window
+    # the union (0, 203) is 203 > 129.5 wide: the episode's own window
     assert _belief_window((40, 113), (0, 203)) == (40, 113)
-    # does not hold it (starts at 50 > 40): the episode's own window
-    assert _belief_window((40, 113), (50, 123)) == (40, 113)
+    # a window shifted by ten steps: the union (40, 123), 83 wide, holds both
+    assert _belief_window((40, 113), (50, 123)) == (40, 123)
     assert _belief_window((40, 113), (40, 103)) == (40, 113)
+    # a much shorter episode: (100, 113) needs 13, the union (40, 113) is 73 > 39.5
+    assert _belief_window((100, 113), (40, 113)) == (100, 113)

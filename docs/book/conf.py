@@ -29,7 +29,8 @@ include_patterns = [
     "notebooks/*.ipynb",
     "notebooks/exercises/student/*.ipynb",
 ]
-exclude_patterns = ["**/.ipynb_checkpoints"]
+# notebooks/apps: pages for Voila (a live widget and nothing else), not lessons
+exclude_patterns = ["**/.ipynb_checkpoints", "notebooks/apps"]
 
 # the committed outputs, as they are (never re-executed: nbval does that)
 nb_execution_mode = "off"

@@ -198,9 +198,9 @@ class SceneView:
         # and ends 3 steps after one: an edit that shifts the episode by a step or two
         # keeps the axis and its ticks, and no tick label sits on the right end, where it
         # would stick out of the axes (by more or less, as the episode changes).
-        # The window kept while the new episode still fits it and fills most of it: a drag
-        # back and forth then keeps the axis (else its ticks are redrawn, a fifth of the
-        # answer to a drop in the lab).
+        # The window grows to hold the new episode and is kept while the episode fills most
+        # of it: a drag back and forth then keeps the axis (else its ticks are redrawn, a
+        # fifth of the answer to a drop in the lab).
         active = [r.t for r in records if r.active]
         lo = max(0, active[0] - 10) if active else 0
         self._belief_xlim = _belief_window((_tens_below(lo), _tens_above(max(ep.steps, 1)) + 3),
@@ -319,14 +319,14 @@ def _tens_above(t: float) -> int:
 
 
 def _belief_window(needed: tuple, kept: tuple | None) -> tuple:
-    """The belief axes' x limits (steps): ``kept`` (the current window) while it holds
-    ``needed`` and is at most 1.5 times as wide plus 20 steps, else ``needed``."""
+    """The belief axes' x limits (steps): the union of ``kept`` (the current window) and
+    ``needed`` while that is at most 1.5 times as wide as ``needed`` plus 20 steps, else
+    ``needed``. Both start at a whole ten and end 3 steps after one, and so does the union."""
     if kept is None:
         return needed
     (lo, hi), (k_lo, k_hi) = needed, kept
-    if k_lo <= lo and hi <= k_hi and k_hi - k_lo <= 1.5 * (hi - lo) + 20:
-        return kept
-    return needed
+    union = (min(lo, k_lo), max(hi, k_hi))
+    return union if union[1] - union[0] <= 1.5 * (hi - lo) + 20 else needed
 
 
 def _set_xlim(ax, lim) -> None:
