@@ -66,7 +66,7 @@ run_tests() {
     echo "== the lab in JupyterLab in headless Chromium (tests/browser)"
     setup_browser
     local t0=$SECONDS
-    LMCORE_BROWSER_REQUIRED=1 "$py" -m pytest -q -p no:cacheprovider tests/browser
+    LMCORE_BROWSER_REQUIRED=1 "$py" -m pytest -q -p no:cacheprovider --durations=8 tests/browser
     echo "   browser suite: $((SECONDS - t0)) s"
     echo "== benchmark, quick mode (proves it runs; figures are rough)"
     "$VENV/bin/lmcore" bench --quick
