@@ -975,6 +975,21 @@ def _gestures(page: Page, box: dict, run: "ExplorerRun", drags: int, keys: int, 
     return run
 
 
+def report(run: "ExplorerRun", label: str) -> dict:
+    """Print a drive's latencies (``label`` first) and return them as one JSON-ready dict
+    (kinds, per-drag and per-key milliseconds, :meth:`ExplorerRun.figures`)."""
+    print(f"\n{label} drags, release -> canvas settled (ms): "
+          f"{[round(d.canvas_ms) for d in run.drags]}")
+    print(f"{label} drags, release -> readout (ms): {[round(d.readout_ms) for d in run.drags]}")
+    print(f"gamma key -> readout (ms): {[round(g.readout_ms) for g in run.gamma]}; "
+          f"values {run.gamma_values}")
+    print("figures:", json.dumps(run.figures()))
+    return {"kinds": run.kinds, "canvas_ms": [d.canvas_ms for d in run.drags],
+            "readout_ms": [d.readout_ms for d in run.drags],
+            "gamma_ms": [g.readout_ms for g in run.gamma], "figures": run.figures(),
+            "note": "one run on the machine the suite ran on; a shared machine inflates them"}
+
+
 def drive_explorer(page: NotebookPage, drags: int = 20, keys: int = 4,
                    variable: str = "explorer") -> ExplorerRun:
     """Drag obstacle 0 and the start of the explorer in turn, then move gamma by keyboard.

@@ -12,7 +12,6 @@ what this (shared, 2-core) machine gave; the targets are checked by ``lmcore ben
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 import time
 
@@ -95,18 +94,7 @@ def test_widgets_display_and_figures_fit(notebook):
 def test_explorer_drags_and_gamma_answer_and_the_kernel_rests(notebook, artefact):
     page = notebook.page
     run = lb.drive_explorer(page, drags=20, keys=4)
-    series = [round(d.canvas_ms) for d in run.drags]
-    readout = [round(d.readout_ms) for d in run.drags]
-    gamma = [round(g.readout_ms) for g in run.gamma]
-    print(f"\nexplorer drags, release -> canvas settled (ms): {series}")
-    print(f"explorer drags, release -> readout (ms): {readout}")
-    print(f"gamma key -> readout (ms): {gamma}; values {run.gamma_values}")
-    print("figures:", json.dumps(run.figures()))
-    artefact("explorer_latency.json", {
-        "kinds": run.kinds, "canvas_ms": [d.canvas_ms for d in run.drags],
-        "readout_ms": [d.readout_ms for d in run.drags],
-        "gamma_ms": [g.readout_ms for g in run.gamma], "figures": run.figures(),
-        "note": "one run on the machine the suite ran on; a shared machine inflates them"})
+    artefact("explorer_latency.json", lb.report(run, "explorer"))
     not_moved = [i for i, m in enumerate(run.moved) if not m]
     assert not not_moved, f"drags {not_moved} did not move the {run.kinds[not_moved[0]]}"
     no_picture = [i for i, d in enumerate(run.drags) if not d.frames]

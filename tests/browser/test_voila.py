@@ -10,7 +10,6 @@ within a second of the last key press. The latencies are printed and written to
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
@@ -49,16 +48,7 @@ def test_the_page_shows_the_explorer_and_rests(app):
 
 def test_drags_and_gamma_answer_and_the_kernel_rests(app, artefact):
     run = lb.drive_app(app, drags=10, keys=2)
-    series = [round(d.canvas_ms) for d in run.drags]
-    print(f"\nVoila explorer drags, release -> canvas settled (ms): {series}")
-    print(f"release -> readout (ms): {[round(d.readout_ms) for d in run.drags]}")
-    print(f"gamma key -> readout (ms): {[round(g.readout_ms) for g in run.gamma]}")
-    print("figures:", json.dumps(run.figures()))
-    artefact("voila_latency.json", {
-        "kinds": run.kinds, "canvas_ms": [d.canvas_ms for d in run.drags],
-        "readout_ms": [d.readout_ms for d in run.drags],
-        "gamma_ms": [g.readout_ms for g in run.gamma], "figures": run.figures(),
-        "note": "one run on the machine the suite ran on; a shared machine inflates them"})
+    artefact("voila_latency.json", lb.report(run, "Voila explorer"))
     no_picture = [i for i, d in enumerate(run.drags) if not d.frames]
     assert not no_picture, f"drags {no_picture}: the canvas did not change"
     rises = [b > a for a, b in zip(run.gamma_values, run.gamma_values[1:])]
