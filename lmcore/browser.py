@@ -508,7 +508,11 @@ class NotebookPage(Page):
                            "'docmanager:open', {path, factory: 'Notebook'}); }", path)
         self.page.wait_for_selector(f"{NOTEBOOK} .jp-Cell", timeout=60_000)
         self.dialogs: list[str] = []  # the text of every dialog answered
-        self._wait_for_kernel(path)
+        try:
+            self._wait_for_kernel(path)
+        except TimeoutError:
+            self.page.close()  # the caller may open it again on a new page
+            raise
         self._answer_dialogs()
         self._open_file_browser()
 

@@ -35,7 +35,14 @@ class Opened:
 
     def __init__(self, server, chromium, name):
         self.name = name
-        self.page = lb.NotebookPage(chromium, server, f"notebooks/{name}")
+        try:
+            self.page = lb.NotebookPage(chromium, server, f"notebooks/{name}")
+        except TimeoutError as exc:
+            # JupyterLab started no kernel for the page (seen once in CI, at 06): said in
+            # the log with what the page showed, then opened once more on a new page; a
+            # second failure fails the notebook's tests
+            print(f"\n{name}: opening it failed, opening it once more: {exc}")
+            self.page = lb.NotebookPage(chromium, server, f"notebooks/{name}")
         t0 = time.monotonic()
         self.page.run_all()
         self.run_s = time.monotonic() - t0
