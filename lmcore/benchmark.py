@@ -743,7 +743,8 @@ class RunResult:
 
 def run_benchmark(config: RunConfig, out: str | os.PathLike, jobs: int = 1,
                   scheduler: str | None = None, resume: bool = False, progress: bool = True,
-                  figures: bool = True, chunk_size: int = 8, client=None) -> RunResult:
+                  figures: bool = True, chunk_size: int = 8, client=None,
+                  retry_errors: bool = False) -> RunResult:
     """Run (or complete) a benchmark and write its files into ``out``.
 
     Parameters
@@ -758,7 +759,7 @@ def run_benchmark(config: RunConfig, out: str | os.PathLike, jobs: int = 1,
     resume : bool
         Keep the finished episodes of ``out/episodes.csv`` and run only the others; the
         configuration must equal ``out/run.json``'s. An episode recorded as an error counts
-        as finished (its error stays in the summary); delete its rows to retry it.
+        as finished (its error stays in the summary), unless ``retry_errors``.
     progress : bool
         A tqdm bar on stderr.
     figures : bool
@@ -767,6 +768,9 @@ def run_benchmark(config: RunConfig, out: str | os.PathLike, jobs: int = 1,
         Episodes per work item sent to a worker.
     client : distributed.Client, optional
         An existing client (instead of ``scheduler``).
+    retry_errors : bool
+        With ``resume``: run the episodes recorded as errors again (e.g. after a fix, or an
+        error of the host such as a ``MemoryError``); their old rows are dropped.
 
     Returns
     -------
@@ -775,8 +779,11 @@ def run_benchmark(config: RunConfig, out: str | os.PathLike, jobs: int = 1,
     Raises
     ------
     BenchmarkError
-        ``--resume`` with another configuration, or an unreachable scheduler.
+        ``--resume`` with another configuration, ``retry_errors`` without ``resume``, or an
+        unreachable scheduler.
     """
+    if retry_errors and not resume:
+        raise BenchmarkError("--retry-errors completes a run: it needs --resume")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     log, run_json = out / "episodes.csv", out / "run.json"
@@ -791,6 +798,9 @@ def run_benchmark(config: RunConfig, out: str | os.PathLike, jobs: int = 1,
             raise BenchmarkError(f"{out}: --resume needs the settings of the run it completes "
                                  f"(they differ in: {', '.join(diff)})")
         done = read_rows(log)
+        if retry_errors:
+            failed = {r["episode"] for r in done if r["class"] == "error"}
+            done = [r for r in done if r["episode"] not in failed]
     _write_atomic(run_json, json.dumps(config_json, indent=2, sort_keys=True) + "\n")
     # the log holds exactly the complete episodes before anything is appended
     _write_atomic(log, _header() + _csv_text(done))

@@ -402,6 +402,8 @@ def _add_benchmark_parser(sub) -> None:
                    help="run on this Dask distributed scheduler instead of local processes")
     b.add_argument("--resume", action="store_true",
                    help="keep the finished episodes in --out and run only the others")
+    b.add_argument("--retry-errors", action="store_true",
+                   help="with --resume: run the episodes recorded as errors again too")
     b.add_argument("--no-cases", action="store_true",
                    help="leave out the paper's wall and hallway over the sensitivity grid")
     b.add_argument("--compare-dask", type=positive, default=None, metavar="N",
@@ -418,7 +420,8 @@ def cmd_benchmark(args) -> int:
                        cases=not args.no_cases)
     try:
         result = run_benchmark(config, Path(args.out), jobs=args.jobs,
-                               scheduler=args.scheduler, resume=args.resume)
+                               scheduler=args.scheduler, resume=args.resume,
+                               retry_errors=args.retry_errors)
     except BenchmarkError as err:
         raise UsageError(str(err)) from None
     except OSError as err:

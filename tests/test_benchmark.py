@@ -200,6 +200,38 @@ def test_resume_after_a_killed_run_equals_an_uninterrupted_one(tmp_path):
     assert (out / "episodes.csv").read_bytes() == (tmp_path / "whole" / "episodes.csv").read_bytes()
 
 
+def test_resume_retries_error_episodes_only_when_asked(tmp_path, monkeypatch, capsys):
+    config = RunConfig(episodes=6, seed=3, cases=False)
+    whole = run_benchmark(config, tmp_path / "whole", progress=False, figures=False)
+    real = bm.simulate_task
+
+    def flaky(task, cfg):  # episode 2 fails as a host's MemoryError would
+        if task.episode == 2:
+            raise MemoryError("no memory left")
+        return real(task, cfg)
+    monkeypatch.setattr(bm, "simulate_task", flaky)
+    out = tmp_path / "run"
+    first = run_benchmark(config, out, progress=False, figures=False)  # jobs=1: this process
+    assert first.summary["episodes"]["errors"] == 1
+    assert [int(e["episode"]) for e in first.summary["errors"]] == [2]
+    monkeypatch.setattr(bm, "simulate_task", real)
+    # --resume alone keeps the error: nothing to run
+    kept = run_benchmark(config, out, resume=True, progress=False, figures=False)
+    assert kept.ran == 0 and kept.summary["episodes"]["errors"] == 1
+    # with --retry-errors the one episode runs again, and the run equals an uninterrupted one
+    retried = run_benchmark(config, out, resume=True, retry_errors=True, progress=False,
+                            figures=False)
+    assert retried.ran == 1 and retried.summary["episodes"]["errors"] == 0
+    assert (out / "summary.json").read_bytes() == (tmp_path / "whole" / "summary.json").read_bytes()
+    assert (out / "episodes.csv").read_bytes() == (tmp_path / "whole" / "episodes.csv").read_bytes()
+    # the option alone completes nothing: one line, exit 2
+    code = main(["benchmark", "--episodes", "6", "--seed", "3", "--no-cases", "--jobs", "1",
+                 "--out", str(out), "--retry-errors"])
+    err = capsys.readouterr().err
+    assert code == 2 and "needs --resume" in err and len(err.strip().splitlines()) == 1
+    assert whole.summary["episodes"]["errors"] == 0
+
+
 def test_resume_refuses_other_settings(tmp_path, capsys):
     run_benchmark(RunConfig(episodes=2, seed=1, cases=False), tmp_path, progress=False,
                   figures=False)
