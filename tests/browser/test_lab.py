@@ -63,10 +63,11 @@ def notebook(request, lab_server, chromium):
 def test_run_all_leaves_the_kernel_idle(notebook):
     page = notebook.page
     page.settle()  # the last canvases' first draws; a loop never settles (TimeoutError)
-    traffic = page.quiet(1.5)
+    t0 = page.now()
+    share = page.idle_fraction(2.0)  # one window of rest: the kernel sampled, traffic counted
+    traffic = page.traffic(t0)
     draws = traffic.get("sent:comm_msg:draw", 0)
     assert draws == 0, f"{notebook.name}: the page asked for {draws} draws while at rest"
-    share = page.idle_fraction(2.0)
     assert share >= IDLE_SHARE, (
         f"{notebook.name}: kernel idle in {share:.0%} of samples after Run All "
         f"(traffic at rest: {traffic})")

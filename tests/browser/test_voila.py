@@ -57,6 +57,4 @@ def test_drags_and_gamma_answer_and_the_kernel_rests(app, artefact):
     rest = app.seconds_to_rest(t_key)
     print(f"kernel idle {rest:.2f} s after the last key press")
     assert rest <= 1.0, f"the kernel went idle {rest:.2f} s after the last interaction"
-    t0 = app.now()
     assert app.quiet(1.5).get("sent:comm_msg:draw", 0) == 0, "draws requested at rest"
-    assert app.traffic(t0).get("sent:comm_msg:draw", 0) == 0
