@@ -26,6 +26,9 @@ root_doc = "index"
 include_patterns = [
     "index.md", "instructor.md", "api.md",
     "docs/method.md",
+    # the reference pages moved out of the README
+    "docs/setup.md", "docs/lab.md", "docs/cli.md", "docs/scenario-format.md", "docs/promises.md",
+    "docs/table1.md", "docs/figures.md", "docs/benchmark.md", "docs/speed.md",
     "notebooks/*.ipynb",
     "notebooks/exercises/student/*.ipynb",
 ]
