@@ -6,6 +6,8 @@
 #                           jupyter lab; --allow-root only as root, no browser without a display)
 #   bash run.sh demo [ARGS] set up, then serve the explorer as a page of its own (Voila, the
 #                           code hidden) on 127.0.0.1 for a classroom; ARGS go to voila
+#   bash run.sh bench [--json] [--quick]
+#                           set up, then time lmcore against its NumPy references (tools/bench.py)
 #   bash run.sh book        set up, then build the book (static HTML) into build/book/
 #   bash run.sh refresh     re-execute the committed notebooks and normalise them
 #   bash run.sh setup       only set up
@@ -69,7 +71,7 @@ run_tests() {
     LMCORE_BROWSER_REQUIRED=1 "$py" -m pytest -q -p no:cacheprovider --durations=8 tests/browser
     echo "   browser suite: $((SECONDS - t0)) s"
     echo "== benchmark, quick mode (proves it runs; figures are rough)"
-    "$VENV/bin/lmcore" bench --quick
+    "$VENV/bin/python" -m tools.bench --quick
     echo "== random-world benchmark, quick: 40 episodes, then the same on a Dask LocalCluster"
     "$VENV/bin/lmcore" benchmark --episodes 40 --seed 7 --jobs 2 --out results/benchmark-quick \
         --compare-dask 40
@@ -105,7 +107,8 @@ case "$cmd" in
     test) setup; run_tests ;;
     lab) setup; shift; run_lab "$@" ;;
     demo) setup; shift; run_demo "$@" ;;
+    bench) setup; shift; "$VENV/bin/python" -m tools.bench "$@" ;;
     book) setup; "$VENV/bin/python" scripts/build_book.py ;;
     refresh) setup; shift; "$VENV/bin/python" scripts/refresh_notebooks.py "$@" ;;
-    *) echo "usage: bash run.sh {reproduce|test|lab|demo|book|refresh|setup}" >&2; exit 2 ;;
+    *) echo "usage: bash run.sh {reproduce|test|lab|demo|bench|book|refresh|setup}" >&2; exit 2 ;;
 esac

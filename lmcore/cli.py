@@ -1,10 +1,10 @@
-"""Command line: ``lmcore run``, ``lmcore reproduce``, ``lmcore bench`` and ``lmcore benchmark``
+"""Command line: ``lmcore run``, ``lmcore reproduce`` and ``lmcore benchmark``
 (contracts.md).
 
 Bad input (a missing file, invalid JSON, a schema or semantic error, an out-of-range
 option) exits with status 2 and one clear message on stderr, never a traceback; a scenario
 with several problems prints one line per problem (at most
-:data:`lmcore.limits.MAX_REPORTED_PROBLEMS`, then a count). A standard output that cannot be
+:data:`lmcore.scenarios.limits.MAX_REPORTED_PROBLEMS`, then a count). A standard output that cannot be
 written (a closed pipe, a full disk) ends with status 1 and one line, Ctrl-C with status 130
 and one line. No warning reaches stderr (the stated limits keep the numbers in range).
 """
@@ -67,17 +67,13 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--out", metavar="DIR", default="results",
                      help="folder for the figures (default: results/)")
 
-    bench = sub.add_parser("bench", help="speed figures against a NumPy reference")
-    bench.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    bench.add_argument("--quick", action="store_true",
-                       help="few repetitions: proves the benchmark works, figures are rough")
     _add_benchmark_parser(sub)
     return parser
 
 
 def _load(path: str):
-    from .limits import MAX_REPORTED_PROBLEMS
-    from .scenario import ScenarioError, load_scenario
+    from lmcore.scenarios.limits import MAX_REPORTED_PROBLEMS
+    from lmcore.scenarios.scenario import ScenarioError, load_scenario
 
     try:
         return load_scenario(path)
@@ -90,7 +86,7 @@ def _load(path: str):
 
 def _save_png(fig, path: Path) -> None:
     """Write ``fig`` as a PNG through a temporary file: the old file survives any failure."""
-    from .files import write_atomically
+    from lmcore.scenarios.files import write_atomically
 
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -101,8 +97,8 @@ def _save_png(fig, path: Path) -> None:
 
 def cmd_run(args) -> int:
     """``lmcore run``: one episode, a summary or the contract's JSON."""
-    from .experiment import run_scenario
-    from .gains import moving_away_warning
+    from lmcore.analysis.experiment import run_scenario
+    from lmcore.scenarios.gains import moving_away_warning
 
     if args.plot is not None and not args.plot.lower().endswith(".png"):
         raise UsageError(f"--plot: the figure is written as PNG, name it *.png (got {args.plot})")
@@ -112,7 +108,7 @@ def cmd_run(args) -> int:
     if warning is not None:
         print(f"lmcore run: warning: {warning}", file=sys.stderr)
     if args.plot is not None:
-        from .plotting import episode_figure
+        from lmcore.labs.plotting import episode_figure
 
         fig = episode_figure(scenario, episode, title=scenario.name, extent=args.extent)
         _save_png(fig, Path(args.plot))
@@ -224,7 +220,7 @@ def _with_map_warnings(function, *args):
     """``function(*args)``, printing each map warning it raises as one line on stderr."""
     import warnings
 
-    from .world import MapWarning
+    from lmcore.scenarios.rosmap import MapWarning
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", MapWarning)
@@ -252,7 +248,7 @@ def _scenario_data(path: str) -> dict:
 
 def _scenario_of(args):
     """The scenario to run: a file, or ``--map`` with ``--start`` and ``--goal``, then ``--set``."""
-    from .scenario import ScenarioError, save_scenario, scenario_from_dict
+    from lmcore.scenarios.scenario import ScenarioError, save_scenario, scenario_from_dict
 
     if args.scenario is not None and args.scenario.lower().endswith((".yaml", ".yml")):
         raise UsageError(f"{args.scenario}: this is a ROS map, not a scenario: run it with "
@@ -292,7 +288,7 @@ def _scenario_of(args):
     except ScenarioError as err:
         raise UsageError(str(err)) from None
     if eta_rule:
-        print(f"lmcore run: apf.eta = {scenario.apf.eta:.3g} from the map's rule (lmcore.gains; "
+        print(f"lmcore run: apf.eta = {scenario.apf.eta:.3g} from the map's rule (lmcore.scenarios.gains; "
               "set it with --set apf.eta=...)", file=sys.stderr)
     if args.save_scenario is not None:
         try:
@@ -307,10 +303,10 @@ def _scenario_of(args):
 def cmd_reproduce(args) -> int:
     """``lmcore reproduce``: Table 1 beside the paper's numbers under both vehicle models,
     and an analogue of every figure of the paper."""
-    from .experiment import (format_table1, paper_table1, run_scenario, table1,
+    from lmcore.analysis.experiment import (format_table1, paper_table1, run_scenario, table1,
                              with_obstacle_ii, with_vehicle_model)
-    from .plotting import episode_figure, paper_figures
-    from .scenario import data_dir, load_scenario
+    from lmcore.labs.plotting import episode_figure, paper_figures
+    from lmcore.scenarios.scenario import data_dir, load_scenario
 
     reference = paper_table1()
     out = Path(args.out)
@@ -365,16 +361,9 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
-def cmd_bench(args) -> int:
-    """``lmcore bench``: the speed figures (see :mod:`lmcore.bench`)."""
-    from .bench import main as bench_main
-
-    return bench_main(json_output=args.json, quick=args.quick)
-
-
 def _add_benchmark_parser(sub) -> None:
-    """``lmcore benchmark``: the predictors scored on random worlds (:mod:`lmcore.benchmark`)."""
-    from .worlds import FAMILIES
+    """``lmcore benchmark``: the predictors scored on random worlds (:mod:`lmcore.analysis.benchmark`)."""
+    from lmcore.analysis.worlds import FAMILIES
 
     def whole(least: int):
         def parse(text: str) -> int:
@@ -413,8 +402,8 @@ def _add_benchmark_parser(sub) -> None:
 
 def cmd_benchmark(args) -> int:
     """``lmcore benchmark``: run, print the headline table and the speed footer."""
-    from .benchmark import BenchmarkError, RunConfig, compare_schedulers, format_table
-    from .benchmark import run_benchmark
+    from lmcore.analysis.benchmark import BenchmarkError, RunConfig, compare_schedulers, format_table
+    from lmcore.analysis.benchmark import run_benchmark
 
     config = RunConfig(episodes=args.episodes, seed=args.seed, families=tuple(args.families),
                        cases=not args.no_cases)
@@ -463,7 +452,7 @@ def main(argv: list[str] | None = None) -> int:
         args = _parser().parse_args(_joined_points(sys.argv[1:] if argv is None else argv))
     except KeyboardInterrupt:
         return _interrupted("lmcore")
-    commands = {"run": cmd_run, "reproduce": cmd_reproduce, "bench": cmd_bench,
+    commands = {"run": cmd_run, "reproduce": cmd_reproduce,
                 "benchmark": cmd_benchmark}
     try:
         with warnings.catch_warnings():

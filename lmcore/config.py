@@ -181,7 +181,7 @@ class DbfParams:
     area_resolution : float or None
         Cell size in metres of the raster on which SA, AOI and RA are measured; ``None``
         (the default) picks the coarsest cell, at most 0.1 m, that measures one sensing
-        sector within 1 % (:func:`lmcore.dbf.default_area_resolution`).
+        sector within 1 % (:func:`lmcore.predictors.dbf.default_area_resolution`).
     occlusion : bool
         Clip sensing sectors by the rays' ranges (option; the default is the geometric
         footprint).
@@ -267,7 +267,7 @@ VEHICLE_MODELS = ("holonomic", "unicycle")
 
 @dataclass(frozen=True)
 class VehicleParams:
-    """How ``F_tot`` moves the vehicle (method.md section 1; :mod:`lmcore.vehicle`).
+    """How ``F_tot`` moves the vehicle (method.md section 1; :mod:`lmcore.method.vehicle`).
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""Benchmark of the LiDAR ray caster (lmcore.sensor).
+"""Benchmark of the LiDAR ray caster (lmcore.method.sensor).
 
 Times ``scan()`` for the default LiDAR (181 rays over 180 deg, 5 m range) on a 0.05 m grid of a
 40 m x 40 m world holding one wall and some circles, from a fixed set of random free poses:
@@ -25,8 +25,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from lmcore.config import Lidar  # noqa: E402
-from lmcore.sensor import cast_rays_reference, scan  # noqa: E402
-from lmcore.world import Circle, Segment, empty_grid, rasterize  # noqa: E402
+from lmcore.method.sensor import cast_rays_reference, scan  # noqa: E402
+from lmcore.method.world import Circle, Segment, empty_grid, rasterize  # noqa: E402
 
 WORLD_SIZE = 40.0  # m, square world
 RESOLUTION = 0.05  # m per cell -> 800 x 800 cells
@@ -73,8 +73,8 @@ import time
 t0 = time.perf_counter()
 import numpy as np
 from lmcore.config import Lidar
-from lmcore.sensor import scan
-from lmcore.world import empty_grid
+from lmcore.method.sensor import scan
+from lmcore.method.world import empty_grid
 t1 = time.perf_counter()
 grid = empty_grid(40.0, 40.0, 0.05)
 t2 = time.perf_counter()

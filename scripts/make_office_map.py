@@ -28,7 +28,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from lmcore.world import Circle, OccupancyGrid, Rectangle, empty_grid, rasterize, save_ros_map
+from lmcore.method.world import Circle, OccupancyGrid, Rectangle, empty_grid, rasterize
+from lmcore.scenarios.rosmap import save_ros_map
 
 WIDTH = 20.0  # m, x extent of the building
 HEIGHT = 15.0  # m, y extent

@@ -8,7 +8,7 @@ For every ``notebooks/exercises/solutions/*.ipynb`` this writes
   cells, ``YOUR ANSWER HERE`` in markdown cells. That is what ``nbgrader
   generate_assignment`` does with notebooks/exercises/nbgrader_config.py, whose code stub
   is ``...`` instead of nbgrader's default ``raise NotImplementedError()``: an unanswered
-  cell then raises nothing, its self-check (``lmcore.selfcheck.self_check``) says "not
+  cell then raises nothing, its self-check (``lmcore.labs.selfcheck.self_check``) says "not
   answered yet", and Run All goes on;
 * every region between ``### BEGIN HIDDEN TESTS`` and ``### END HIDDEN TESTS`` is removed,
   markers included (nbgrader's ClearHiddenTests: the grader keeps them, the student does

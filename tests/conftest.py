@@ -4,8 +4,8 @@ from functools import lru_cache
 
 import pytest
 
-from lmcore.experiment import run_scenario
-from lmcore.scenario import bundled_scenarios, load_scenario
+from lmcore.analysis.experiment import run_scenario
+from lmcore.scenarios.scenario import bundled_scenarios, load_scenario
 
 
 @lru_cache(maxsize=None)

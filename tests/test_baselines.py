@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from lmcore.baselines import _method1_predicts_fast, method1_predicts, method2_horizon, passage_gaps
+from lmcore.predictors.baselines import _method1_predicts_fast, method1_predicts, method2_horizon, passage_gaps
 from lmcore.config import Lidar, Method1Params
-from lmcore.sensor import scan
-from lmcore.world import Rectangle, empty_grid, rasterize
+from lmcore.method.sensor import scan
+from lmcore.method.world import Rectangle, empty_grid, rasterize
 
 # a robot at the origin facing the goal at (0, 10): 181 rays from 0 to 180 degrees
 ANGLES = np.radians(np.arange(181.0))

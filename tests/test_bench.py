@@ -1,4 +1,4 @@
-"""``lmcore bench``: the quick mode runs and prints its figures (no timing is asserted)."""
+"""``bash run.sh bench`` (``python -m tools.bench``): the quick mode runs and prints its figures (no timing is asserted)."""
 
 from __future__ import annotations
 
@@ -11,10 +11,11 @@ import sys
 import numpy as np
 import pytest
 
-from lmcore.bench import BatchWorkers, reference_cast_rays, reference_episode
+from lmcore.reference import reference_cast_rays, reference_episode
+from tools.bench import BatchWorkers
 from lmcore.config import Lidar
-from lmcore.sensor import scan
-from lmcore.world import Rectangle, empty_grid, rasterize
+from lmcore.method.sensor import scan
+from lmcore.method.world import Rectangle, empty_grid, rasterize
 
 KEYS = {"scan_us", "episode_ms", "drag_ms_median", "drag_ms_p95", "steps_per_s_1core",
         "steps_per_s_2cores", "first_call_s", "reference_scan_us", "reference_episode_ms"}
@@ -22,7 +23,7 @@ KEYS = {"scan_us", "episode_ms", "drag_ms_median", "drag_ms_p95", "steps_per_s_1
 
 def test_quick_bench_prints_every_figure_as_json():
     # the browser figures have their own suite (tests/browser); not timed here
-    done = subprocess.run([sys.executable, "-m", "lmcore", "bench", "--json", "--quick"],
+    done = subprocess.run([sys.executable, "-m", "tools.bench", "--json", "--quick"],
                           capture_output=True, text=True, timeout=900,
                           env=dict(os.environ, LMCORE_BENCH_BROWSER="0"))
     assert done.returncode == 0, done.stderr
@@ -81,7 +82,7 @@ def test_batch_harness_gives_a_positive_finite_rate_on_one_process(bundled):
 
 
 def test_the_browser_trend_is_met_within_a_display_frame():
-    from lmcore.bench import FRAME_MS, _met
+    from tools.bench import FRAME_MS, _met
 
     assert _met("browser_drag_trend", 0.9, 0, growth_ms=-9.0) == "yes"
     assert _met("browser_drag_trend", 1.1, 0, growth_ms=FRAME_MS - 0.1) == "yes (within a frame)"
@@ -90,7 +91,7 @@ def test_the_browser_trend_is_met_within_a_display_frame():
 
 
 def test_explorer_run_figures_by_hand():
-    from lmcore.browser import DragTiming, ExplorerRun
+    from tools.browser import DragTiming, ExplorerRun
 
     ms = [80, 90, 100, 70, 60] + [75] * 10 + [100, 110, 90, 120, 95]
     run = ExplorerRun(drags=[DragTiming(50.0, float(v)) for v in ms],

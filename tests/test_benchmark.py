@@ -1,4 +1,4 @@
-"""The random-world generator and the benchmark (lmcore.worlds, lmcore.benchmark)."""
+"""The random-world generator and the benchmark (lmcore.analysis.worlds, lmcore.analysis.benchmark)."""
 
 from __future__ import annotations
 
@@ -15,13 +15,13 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from lmcore import benchmark as bm
-from lmcore.benchmark import (METHODS, RunConfig, calibration, bootstrap_summary,
+from lmcore.analysis import benchmark as bm
+from lmcore.analysis.benchmark import (METHODS, RunConfig, calibration, bootstrap_summary,
                               gamma_alarm_steps, read_rows, run_benchmark, run_task)
 from lmcore.cli import main
-from lmcore.scenario import load_scenario
-from lmcore.scoring import CATEGORIES
-from lmcore.worlds import (FAMILIES, OFFICE_DISTANCE, WorldRanges, episode_seed,
+from lmcore.scenarios.scenario import load_scenario
+from lmcore.analysis.scoring import CATEGORIES
+from lmcore.analysis.worlds import (FAMILIES, OFFICE_DISTANCE, WorldRanges, episode_seed,
                            generate_world, world_scenario, write_world)
 
 
@@ -171,7 +171,7 @@ def test_read_rows_drops_a_torn_line_and_an_incomplete_episode(tmp_path):
 
 _KILLED_RUN = """
 import sys
-from lmcore.benchmark import RunConfig, run_benchmark
+from lmcore.analysis.benchmark import RunConfig, run_benchmark
 run_benchmark(RunConfig(episodes=24, seed=5, cases=False), sys.argv[1], jobs=1,
               progress=False, figures=False, chunk_size=1)
 """
@@ -281,7 +281,7 @@ def test_a_written_world_reopens_in_the_explorer(family, tmp_path, monkeypatch):
     import matplotlib
 
     matplotlib.use("Agg")
-    from lmcore.widgets import Explorer
+    from lmcore.labs.widgets import Explorer
 
     monkeypatch.chdir(tmp_path)  # the map must resolve from the file, not the folder we are in
     world = generate_world(family, episode_seed(2026, 2))

@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from lmcore.scenario import bundled_scenarios
+from lmcore.scenarios.scenario import bundled_scenarios
 
 
 def lmcore(*args, cwd=None):

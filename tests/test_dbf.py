@@ -8,11 +8,11 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from lmcore.config import MAX_AREA_CELLS, ApfParams, DbfParams, Lidar, sector_resolution
-from lmcore.dbf import (AreaRaster, DbfPredictor, bayes_update, force_along, group_a_points,
+from lmcore.predictors.dbf import (AreaRaster, DbfPredictor, bayes_update, force_along, group_a_points,
                         occupied_ratio, project_local_minimum, sector_mask)
-from lmcore.experiment import run_scenario
-from lmcore.simulator import WorldContext
-from lmcore.world import empty_grid
+from lmcore.analysis.experiment import run_scenario
+from lmcore.method.simulator import WorldContext
+from lmcore.method.world import empty_grid
 
 
 def bel(log_lm, log_n):

@@ -16,20 +16,21 @@ from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 
-from lmcore import baselines, dbf, forces, simulator
-from lmcore.baselines import (_method1_predicts_fast, _method2_horizon_fast, method1_predicts,
+from lmcore.predictors import baselines, dbf
+from lmcore.method import forces, simulator
+from lmcore.predictors.baselines import (_method1_predicts_fast, _method2_horizon_fast, method1_predicts,
                               method2_horizon)
 from lmcore.config import Lidar, Method1Params
-from lmcore.dbf import (AreaRaster, _aoi_cells, _aoi_fast, _brent_root, _cast_fast,
+from lmcore.predictors.dbf import (AreaRaster, _aoi_cells, _aoi_fast, _brent_root, _cast_fast,
                         _force_along_kernel, _force_along_lower_bound, _parallel_angle,
                         _project_local_minimum_fast, _recognize_fast, aoi_mask, force_along,
                         group_a_points, project_local_minimum, sector_mask)
-from lmcore.experiment import default_predictors
+from lmcore.analysis.experiment import default_predictors
 from lmcore.fastpath import Warmup
-from lmcore.forces import angle_between, attractive_force, repulsive_force, total_force
-from lmcore.sensor import _PreparedGrid, _relative_angles, cast_rays, hit_points, scan
-from lmcore.simulator import WorldContext, _blocked, _blocked_checker, _forces, simulate
-from lmcore.world import Circle, Rectangle, empty_grid, rasterize
+from lmcore.method.forces import angle_between, attractive_force, repulsive_force, total_force
+from lmcore.method.sensor import _PreparedGrid, _relative_angles, cast_rays, hit_points, scan
+from lmcore.method.simulator import WorldContext, _blocked, _blocked_checker, _forces, simulate
+from lmcore.method.world import Circle, Rectangle, empty_grid, rasterize
 
 
 @pytest.fixture(autouse=True, scope="module")

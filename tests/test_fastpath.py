@@ -26,8 +26,8 @@ HIDE_NUMBA = ROOT / "tests" / "no_numba"
 EPISODE_DIGEST = r'''
 import json, sys
 from lmcore import fastpath
-from lmcore.experiment import run_scenario
-from lmcore.scenario import bundled_scenarios, load_scenario
+from lmcore.analysis.experiment import run_scenario
+from lmcore.scenarios.scenario import bundled_scenarios, load_scenario
 
 def digest(name):
     episode = run_scenario(load_scenario(bundled_scenarios()[name]))
@@ -77,7 +77,7 @@ def test_episodes_are_the_same_without_numba():
 
 def test_no_numba_environment_variable():
     env = dict(os.environ, LMCORE_NO_NUMBA="1")
-    done = subprocess.run([sys.executable, "-c", "from lmcore import fastpath, forces, sensor\n"
+    done = subprocess.run([sys.executable, "-c", "from lmcore import fastpath\nfrom lmcore.method import forces, sensor\n"
                            "print(fastpath.HAVE_NUMBA, type(forces._repulsive_force_kernel))"],
                           env=env, capture_output=True, text=True, timeout=120)
     assert done.stdout.split() == ["False", "<class", "'function'>"], done.stderr

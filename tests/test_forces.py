@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from lmcore.forces import angle_between, attractive_force, repulsive_force, total_force, unit
+from lmcore.method.forces import angle_between, attractive_force, repulsive_force, total_force, unit
 
 
 def test_attractive_force_points_at_the_goal():

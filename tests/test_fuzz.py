@@ -20,7 +20,7 @@ import sys
 from hypothesis import HealthCheck, given, settings, strategies as st
 import yaml
 
-from lmcore.scenario import bundled_scenarios, data_dir
+from lmcore.scenarios.scenario import bundled_scenarios, data_dir
 
 EXAMPLES = int(os.environ.get("LMCORE_FUZZ_EXAMPLES", "30"))
 AS_LIMIT = 3_500_000_000  # bytes of address space per run: the stated 2.5 GB and the runtime's

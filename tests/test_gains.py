@@ -1,4 +1,4 @@
-"""The rule for eta from the map, and the warning when repulsion dominates (lmcore.gains)."""
+"""The rule for eta from the map, and the warning when repulsion dominates (lmcore.scenarios.gains)."""
 
 import importlib.util
 import json
@@ -11,14 +11,14 @@ from hypothesis import strategies as st
 import numpy as np
 import pytest
 
-from lmcore import gains
+from lmcore.scenarios import gains
 from lmcore.config import ApfParams, Lidar
-from lmcore.experiment import run_scenario
-from lmcore.gains import (eta_for_map, moves_away, moving_away_warning, scan_push,
+from lmcore.analysis.experiment import run_scenario
+from lmcore.scenarios.gains import (eta_for_map, moves_away, moving_away_warning, scan_push,
                           start_clearance, wall_push)
-from lmcore.scenario import bundled_scenarios, load_scenario, scenario_from_dict
-from lmcore.world import (Circle, OccupancyGrid, Rectangle, Segment, empty_grid, rasterize,
-                          save_ros_map)
+from lmcore.scenarios.scenario import bundled_scenarios, load_scenario, scenario_from_dict
+from lmcore.method.world import Circle, OccupancyGrid, Rectangle, Segment, empty_grid, rasterize
+from lmcore.scenarios.rosmap import save_ros_map
 
 ROOT = Path(__file__).resolve().parents[1]
 

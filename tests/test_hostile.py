@@ -1,6 +1,6 @@
 """Hostile input and careless use, run as a user would (subprocesses): one line and exit 2 for
 every failure that is the user's, 1 or 130 for a broken stdout or Ctrl-C, no file lost, no
-file content quoted, only regular files read; and files written atomically (lmcore.files)."""
+file content quoted, only regular files read; and files written atomically (lmcore.scenarios.files)."""
 
 import json
 import os
@@ -13,8 +13,8 @@ import time
 
 import pytest
 
-from lmcore.files import FileRefused, read_regular_text, write_atomically
-from lmcore.scenario import bundled_scenarios, load_scenario, save_scenario
+from lmcore.scenarios.files import FileRefused, read_regular_text, write_atomically
+from lmcore.scenarios.scenario import bundled_scenarios, load_scenario, save_scenario
 
 #: Memory each CLI subprocess may take (address space): the stated bound plus the
 #: interpreter's and numba's own mappings.
@@ -246,7 +246,7 @@ def test_save_scenario_refuses_to_overwrite_unless_asked(tmp_path):
 
 def test_ctrl_c_in_a_terminal_ends_bench_with_one_line():
     # a terminal's Ctrl-C signals the whole process group: the batch workers too
-    with subprocess.Popen([sys.executable, "-m", "lmcore", "bench", "--quick"],
+    with subprocess.Popen([sys.executable, "-m", "tools.bench", "--quick"],
                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                           start_new_session=True) as proc:
         first = proc.stderr.readline()  # the first progress line: the benchmark is running
@@ -254,4 +254,4 @@ def test_ctrl_c_in_a_terminal_ends_bench_with_one_line():
         os.killpg(proc.pid, signal.SIGINT)
         rest = proc.stderr.read()
     assert proc.returncode == 130, first + rest
-    assert "Traceback" not in rest and rest.endswith("lmcore bench: interrupted\n"), rest
+    assert "Traceback" not in rest and rest.endswith("bench: interrupted\n"), rest

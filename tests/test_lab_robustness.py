@@ -16,9 +16,9 @@ import matplotlib.pyplot as plt
 import pytest
 
 import lmcore
-from lmcore.scenario import bundled_scenarios, data_dir, load_scenario
-from lmcore.widgets import Explorer, ForceFieldLab
-from lmcore.widgets import edits, explorer as explorer_module
+from lmcore.scenarios.scenario import bundled_scenarios, data_dir, load_scenario
+from lmcore.labs.widgets import Explorer, ForceFieldLab
+from lmcore.labs.widgets import edits, explorer as explorer_module
 
 
 @pytest.fixture(autouse=True)
@@ -183,7 +183,7 @@ def test_force_field_lab_widens_its_ranges_to_the_file(tmp_path):
 
 
 def test_a_refused_slider_move_puts_the_slider_back(monkeypatch):
-    from lmcore.scenario import ScenarioError
+    from lmcore.scenarios.scenario import ScenarioError
 
     ex = Explorer("wall")
     eta = ex.scenario.apf.eta

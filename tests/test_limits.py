@@ -1,4 +1,4 @@
-"""The stated limits (lmcore/limits.py): the schema agrees with the constants, each limit has
+"""The stated limits (lmcore/scenarios/limits.py): the schema agrees with the constants, each limit has
 its own message, and the inputs that used to crash or exhaust memory are refused (or, where
 they are legitimate, run within the limits)."""
 
@@ -10,11 +10,11 @@ import math
 import numpy as np
 import pytest
 
-from lmcore import limits
+from lmcore.scenarios import limits
 from lmcore.config import sector_resolution
-from lmcore.experiment import run_scenario
-from lmcore.scenario import ScenarioError, bundled_scenarios, scenario_from_dict, scenario_schema
-from lmcore.world import OccupancyGrid, Rectangle, Segment, empty_grid, rasterize
+from lmcore.analysis.experiment import run_scenario
+from lmcore.scenarios.scenario import ScenarioError, bundled_scenarios, scenario_from_dict, scenario_schema
+from lmcore.method.world import OccupancyGrid, Rectangle, Segment, empty_grid, rasterize
 
 
 def wall() -> dict:
@@ -91,39 +91,39 @@ LIMIT_MESSAGES = {
     "circle of radius 1e308": (
         changed(map__obstacles=[{"type": "circle", "center": [10, 10], "radius": 1e308}]),
         "map.obstacles[0].radius: must be <= 1000000, the stated limit "
-        "lmcore.limits.MAX_COORDINATE (got 1e+308)"),
+        "lmcore.scenarios.limits.MAX_COORDINATE (got 1e+308)"),
     "map width 1e308": (
         changed(map__width=1e308),
-        "map.width: must be <= 1000000, the stated limit lmcore.limits.MAX_COORDINATE"),
+        "map.width: must be <= 1000000, the stated limit lmcore.scenarios.limits.MAX_COORDINATE"),
     "resolution 1e-320": (
         changed(map__resolution=1e-320),
-        "map.resolution: must be >= 0.001, the stated limit lmcore.limits.MIN_RESOLUTION"),
+        "map.resolution: must be >= 0.001, the stated limit lmcore.scenarios.limits.MIN_RESOLUTION"),
     "rectangle spanning +-1e308": (
         changed(map__obstacles=[{"type": "rectangle", "min": [-1e308, 5], "max": [1e308, 6]}]),
         "map.obstacles[0].min[0]: must be >= -1000000, the stated limit "
-        "lmcore.limits.MAX_COORDINATE"),
+        "lmcore.scenarios.limits.MAX_COORDINATE"),
     "goal at 1e308": (
         changed(goal=[1e308, 1e308]),
-        "goal[0]: must be <= 1000000, the stated limit lmcore.limits.MAX_COORDINATE"),
+        "goal[0]: must be <= 1000000, the stated limit lmcore.scenarios.limits.MAX_COORDINATE"),
     "xi 1e-170 (underflow)": (
         changed(apf__xi=1e-170),
-        "apf.xi: must be >= 1e-06, the stated limit lmcore.limits.MIN_GAIN (got 1e-170)"),
+        "apf.xi: must be >= 1e-06, the stated limit lmcore.scenarios.limits.MIN_GAIN (got 1e-170)"),
     "xi 1e308 (overflow)": (
-        changed(apf__xi=1e308), "apf.xi: must be <= 1000000, the stated limit lmcore.limits.MAX_GAIN"),
+        changed(apf__xi=1e308), "apf.xi: must be <= 1000000, the stated limit lmcore.scenarios.limits.MAX_GAIN"),
     "eta 1e-300": (
         changed(apf__eta=1e-300), "apf.eta: must be 0 (no repulsion) or at least 1e-06"),
     "sensor range 1000": (
         changed(sensor__range=1000.0),
-        "sensor.range: must be <= 30, the stated limit lmcore.limits.MAX_SENSOR_RANGE"),
+        "sensor.range: must be <= 30, the stated limit lmcore.scenarios.limits.MAX_SENSOR_RANGE"),
     "rays 1e20 (a float that counts as an integer)": (
         changed(sensor__rays=1e20),
-        "sensor.rays: must be <= 3600, the stated limit lmcore.limits.MAX_RAYS"),
+        "sensor.rays: must be <= 3600, the stated limit lmcore.scenarios.limits.MAX_RAYS"),
     "rays 10,000,000": (
         changed(sensor__rays=10_000_000),
-        "sensor.rays: must be <= 3600, the stated limit lmcore.limits.MAX_RAYS (got 10000000)"),
+        "sensor.rays: must be <= 3600, the stated limit lmcore.scenarios.limits.MAX_RAYS (got 10000000)"),
     "max_steps 1e6": (
         changed(max_steps=1_000_000),
-        "max_steps: must be <= 100000, the stated limit lmcore.limits.MAX_STEPS (got 1000000)"),
+        "max_steps: must be <= 100000, the stated limit lmcore.scenarios.limits.MAX_STEPS (got 1000000)"),
     "max_steps 1.5e300 (saved files were rejected)": (
         changed(max_steps=1.5e300), "max_steps: must be <= 100000, the stated limit"),
     "area_resolution 0.001": (
@@ -144,7 +144,7 @@ LIMIT_MESSAGES = {
     "100,001 obstacles": (
         changed(map__obstacles=[{"type": "circle", "center": [1, 1], "radius": -1}] * 100_001),
         "map.obstacles: must have at most 10,000 obstacles, the stated limit "
-        "lmcore.limits.MAX_OBSTACLES (got 100,001)"),
+        "lmcore.scenarios.limits.MAX_OBSTACLES (got 100,001)"),
     "arrays nested 950 deep": (
         changed(description=functools.reduce(lambda inner, _: [inner], range(950), [])),
         "nested more than 20 arrays or objects deep"),
@@ -200,7 +200,7 @@ def test_the_largest_accepted_values_run_to_an_outcome():
 
 
 def test_a_ros_map_with_a_tiny_resolution_is_refused(tmp_path):
-    from lmcore.world import save_ros_map
+    from lmcore.scenarios.rosmap import save_ros_map
 
     grid = OccupancyGrid(empty_grid(1.0, 1.0, 0.05).occupied, 1e-320)
     save_ros_map(grid, tmp_path / "tiny.yaml")

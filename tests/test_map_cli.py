@@ -11,10 +11,11 @@ import pytest
 import yaml
 
 from lmcore.cli import main
-from lmcore.plotting import episode_figure, episode_view, grid_image
-from lmcore.scenario import ScenarioError, bundled_scenarios, scenario_from_dict, scenario_to_dict
-from lmcore.sensor import cast_rays
-from lmcore.world import MapWarning, OccupancyGrid
+from lmcore.labs.plotting import episode_figure, episode_view, grid_image
+from lmcore.scenarios.scenario import ScenarioError, bundled_scenarios, scenario_from_dict, scenario_to_dict
+from lmcore.method.sensor import cast_rays
+from lmcore.method.world import OccupancyGrid
+from lmcore.scenarios.rosmap import MapWarning
 
 OFFICE = bundled_scenarios()["office"]
 OFFICE_MAP = OFFICE.parent.parent / "maps" / "office.yaml"
@@ -247,7 +248,7 @@ def test_image_as_scenario_hint(capsys):
 def test_short_episode_belief_axis_starts_at_zero():
     # A goal 0.35 m away with 0.1 m steps: reached at step 4, no hypothesis. The belief panel
     # spans steps 0 to max(4 + 3, 0 + BELIEF_MIN_STEPS) = 10 (it was 3.8-4.2 around the points).
-    from lmcore.experiment import run_scenario
+    from lmcore.analysis.experiment import run_scenario
 
     s = scenario_from_dict({"version": 1, "map": {"width": 5, "height": 5},
                             "start": [1.0, 1.0], "goal": [1.35, 1.0]})
@@ -264,7 +265,7 @@ def test_belief_of_a_one_step_hypothesis_is_drawn():
 
     import matplotlib.pyplot as plt
 
-    from lmcore.plotting import draw_belief
+    from lmcore.labs.plotting import draw_belief
 
     beliefs = [np.nan, np.nan, 1.0, np.nan, 0.3, 0.4]
     records = [SimpleNamespace(t=t, bel_lm=b) for t, b in enumerate(beliefs)]
@@ -278,8 +279,8 @@ def test_belief_of_a_one_step_hypothesis_is_drawn():
 def test_view_follows_the_drawn_rays_not_the_range_disc(tmp_path):
     # A 6 m room with a 5 m LiDAR: every ray hits a wall within 3 m of the start, so the view is
     # the room (its rays' ends, with the margin), not the 10 m square round the scan.
-    from lmcore.experiment import run_scenario
-    from lmcore.world import Rectangle
+    from lmcore.analysis.experiment import run_scenario
+    from lmcore.method.world import Rectangle
 
     walls = [Rectangle((0.0, 0.0), (6.0, 0.2)), Rectangle((0.0, 5.8), (6.0, 6.0)),
              Rectangle((0.0, 0.0), (0.2, 6.0)), Rectangle((5.8, 0.0), (6.0, 6.0))]

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from lmcore.experiment import format_table1, paper_table1, run_scenario, table1
+from lmcore.analysis.experiment import format_table1, paper_table1, run_scenario, table1
 
 REFERENCE = paper_table1()
 

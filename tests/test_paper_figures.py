@@ -1,14 +1,14 @@
-"""The paper's figures as `lmcore reproduce` draws them (lmcore/plotting.py, issue 9)."""
+"""The paper's figures as `lmcore reproduce` draws them (lmcore/labs/plotting.py, issue 9)."""
 
 import math
 
 import numpy as np
 import pytest
 
-from lmcore.experiment import paper_table1, run_scenario, with_obstacle_ii
-from lmcore.plotting import (PAPER_FIGURE_WIDTH, draw_occupied_angle, new_figure, occupied_runs,
+from lmcore.analysis.experiment import paper_table1, run_scenario, with_obstacle_ii
+from lmcore.labs.plotting import (PAPER_FIGURE_WIDTH, draw_occupied_angle, new_figure, occupied_runs,
                              paper_figures)
-from lmcore.simulator import StepRecord
+from lmcore.method.simulator import StepRecord
 
 
 def test_occupied_runs():

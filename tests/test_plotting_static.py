@@ -6,7 +6,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-from lmcore import plotting  # noqa: E402
+from lmcore.labs import plotting  # noqa: E402
 
 
 def test_png_is_a_png_of_the_figure():

@@ -10,20 +10,10 @@ from PIL import Image
 import pytest
 import yaml
 
-from lmcore import world
-from lmcore.plotting import grid_image
-from lmcore.world import (
-    MapError,
-    MapWarning,
-    OccupancyGrid,
-    RosMapMeta,
-    grey_and_alpha,
-    load_ros_map,
-    occupancy_values,
-    read_map_yaml,
-    rotate_into_world,
-    save_ros_map,
-)
+from lmcore.scenarios import rosmap
+from lmcore.labs.plotting import grid_image
+from lmcore.method.world import OccupancyGrid
+from lmcore.scenarios.rosmap import MapError, MapWarning, RosMapMeta, grey_and_alpha, load_ros_map, occupancy_values, read_map_yaml, rotate_into_world, save_ros_map
 
 
 def _write(tmp_path, pixels, image_name="map.png", mode_of_image=None, **overrides):
@@ -78,7 +68,7 @@ def test_scale_mode_costs_in_between():
     meta = _meta(mode="scale", negate=True, occupied_thresh=0.75, free_thresh=0.25)
     values = occupancy_values(grey, None, meta)
     assert values.tolist() == [[70, 0, 100, 100]]
-    grid = world.grid_from_values(values, 1.0, (0.0, 0.0, 0.0))
+    grid = rosmap.grid_from_values(values, 1.0, (0.0, 0.0, 0.0))
     assert grid.occupied.tolist() == [[False, False, True, True]] and not grid.unknown.any()
 
 
@@ -283,8 +273,8 @@ def test_map_size_cap_is_read_from_the_header(tmp_path, monkeypatch):
     # 20000 x 20000: Pillow refuses at open; still one line of ours.
     (tmp_path / "big.pgm").write_bytes(b"P5\n20000 20000\n255\n")
     assert "lmcore loads" in _message(_write(tmp_path, None, image_name="big.pgm"))
-    # The cap is lmcore.limits.MAX_MAP_CELLS, read when loading.
-    monkeypatch.setattr(world, "MAX_MAP_CELLS", 3)
+    # The cap is lmcore.scenarios.limits.MAX_MAP_CELLS, read when loading.
+    monkeypatch.setattr(rosmap, "MAX_MAP_CELLS", 3)
     pixels = np.zeros((2, 2), dtype=np.uint8)
     assert "2 x 2 = 4 cells, more than the 3" in _message(_write(tmp_path, pixels))
 

@@ -23,8 +23,8 @@ import yaml
 import lmcore
 from lmcore.config import (ApfParams, DbfParams, Lidar, Method1Params, Method2Params, StuckParams,
                            sector_resolution)
-from lmcore.limits import MAX_AREA_SNAPSHOT_CELLS, MAX_RAY_READINGS, MAX_STEPS, area_cells
-from lmcore.scenario import (
+from lmcore.scenarios.limits import MAX_AREA_SNAPSHOT_CELLS, MAX_RAY_READINGS, MAX_STEPS, area_cells
+from lmcore.scenarios.scenario import (
     Scenario,
     ScenarioError,
     bundled_scenarios,
@@ -35,7 +35,7 @@ from lmcore.scenario import (
     scenario_schema,
     scenario_to_dict,
 )
-from lmcore.world import Circle, OccupancyGrid, Polygon, Rectangle, Segment
+from lmcore.method.world import Circle, OccupancyGrid, Polygon, Rectangle, Segment
 
 # The example of contracts.md, copied verbatim.
 CONTRACT_EXAMPLE = """
@@ -110,12 +110,12 @@ def test_schema_is_a_valid_draft_2020_12_schema_shipped_in_the_package():
     schema = scenario_schema()
     Draft202012Validator.check_schema(schema)
     assert schema["$schema"] == "https://json-schema.org/draft/2020-12/schema"
-    shipped = Path(lmcore.__file__).parent / "schema" / "scenario.schema.json"
+    shipped = Path(lmcore.__file__).parent / "scenarios" / "schema" / "scenario.schema.json"
     assert json.loads(shipped.read_text(encoding="utf-8")) == schema
 
 
 def test_schema_uses_no_format_and_rfc3987_syntax_is_left_importable():
-    # lmcore.scenario imports jsonschema without rfc3987_syntax (its only use in jsonschema is
+    # lmcore.scenarios.scenario imports jsonschema without rfc3987_syntax (its only use in jsonschema is
     # the iri formats, ~1 s of grammar building): sound only while the schema checks no format
     def keys(node):
         if isinstance(node, dict):
@@ -127,7 +127,7 @@ def test_schema_uses_no_format_and_rfc3987_syntax_is_left_importable():
                 yield from keys(v)
 
     assert "format" not in set(keys(scenario_schema()))
-    code = ("import sys, lmcore.scenario; print('rfc3987_syntax' in sys.modules); "
+    code = ("import sys, lmcore.scenarios.scenario; print('rfc3987_syntax' in sys.modules); "
             "import rfc3987_syntax; print(rfc3987_syntax.is_valid_syntax('iri', 'http://a/b'))")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=120)
@@ -281,7 +281,7 @@ REJECTED = {
     "height negative": (changed(map={"width": 40.0, "height": -4}), ["map.height: must be > 0 (got -4)"]),
     "resolution 0": (
         changed(map={"width": 40.0, "height": 40.0, "resolution": 0.0}),
-        ["map.resolution: must be >= 0.001, the stated limit lmcore.limits.MIN_RESOLUTION (got 0.0)"],
+        ["map.resolution: must be >= 0.001, the stated limit lmcore.scenarios.limits.MIN_RESOLUTION (got 0.0)"],
     ),
     "width a string": (
         changed(map={"width": "40", "height": 40.0}),
@@ -375,9 +375,9 @@ REJECTED = {
     "fov_deg 361": (with_section("sensor", fov_deg=361), ["sensor.fov_deg: must be in (0, 360] (got 361)"]),
     "range 0": (with_section("sensor", range=0), ["sensor.range: must be > 0 (got 0)"]),
     "range -5": (with_section("sensor", range=-5.0), ["sensor.range: must be > 0 (got -5.0)"]),
-    "step 0": (with_section("apf", step=0), ["apf.step: must be >= 0.0001, the stated limit lmcore.limits.MIN_STEP (got 0)"]),
-    "step -0.1": (with_section("apf", step=-0.1), ["apf.step: must be >= 0.0001, the stated limit lmcore.limits.MIN_STEP (got -0.1)"]),
-    "xi 0": (with_section("apf", xi=0), ["apf.xi: must be >= 1e-06, the stated limit lmcore.limits.MIN_GAIN (got 0)"]),
+    "step 0": (with_section("apf", step=0), ["apf.step: must be >= 0.0001, the stated limit lmcore.scenarios.limits.MIN_STEP (got 0)"]),
+    "step -0.1": (with_section("apf", step=-0.1), ["apf.step: must be >= 0.0001, the stated limit lmcore.scenarios.limits.MIN_STEP (got -0.1)"]),
+    "xi 0": (with_section("apf", xi=0), ["apf.xi: must be >= 1e-06, the stated limit lmcore.scenarios.limits.MIN_GAIN (got 0)"]),
     "eta -1": (with_section("apf", eta=-1), ["apf.eta: must be >= 0 (got -1)"]),
     "xi a string": (with_section("apf", xi="abc"), ['apf.xi: must be a number (got "abc")']),
     "xi a boolean": (with_section("apf", xi=True), ["apf.xi: must be a number (got true)"]),
@@ -876,7 +876,7 @@ def test_with_changes_replaces_and_revalidates():
     ]
     with pytest.raises(ScenarioError) as info:
         s.with_changes(apf=ApfParams(step=-1.0))
-    assert info.value.problems == ["<wall>: apf.step: must be >= 0.0001, the stated limit lmcore.limits.MIN_STEP (got -1.0)"]
+    assert info.value.problems == ["<wall>: apf.step: must be >= 0.0001, the stated limit lmcore.scenarios.limits.MIN_STEP (got -1.0)"]
     with pytest.raises(TypeError):
         s.with_changes(grid=s.grid)
     with pytest.raises(TypeError):
@@ -979,7 +979,7 @@ def valid_scenario_dicts(draw) -> dict:
     if draw(st.booleans()):
         data["description"] = draw(st.text(max_size=40))
     optional = {
-        # within the stated limits (lmcore.limits): gains >= 1e-6, range / step <= 1000,
+        # within the stated limits (lmcore.scenarios.limits): gains >= 1e-6, range / step <= 1000,
         # (3 range / area_resolution)^2 <= 1e6 cells
         "apf": {"xi": _floats(1e-6, 100.0), "eta": st.just(0.0) | _floats(1e-6, 100.0),
                 "step": _floats(0.02, 0.5)},
@@ -1062,7 +1062,7 @@ def test_ros_map_scenario_saved_elsewhere_loads_back_equal(tmp_path):
     # a different map file is a different scene, even with the same cells
     other = tmp_path / "maps"
     other.mkdir()
-    from lmcore.world import load_ros_map, save_ros_map
+    from lmcore.scenarios.rosmap import load_ros_map, save_ros_map
 
     save_ros_map(load_ros_map(office.ros_map_path), other / "copy.yaml")
     moved = office.with_changes(ros_map=str(other / "copy.yaml"))

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from lmcore.scoring import Score, dbf_alarm_step, gamma_sweep, score_alarm, summarize
+from lmcore.analysis.scoring import Score, dbf_alarm_step, gamma_sweep, score_alarm, summarize
 
 
 @pytest.mark.parametrize("alarm, stuck, category, lead", [
@@ -45,7 +45,7 @@ def test_dbf_alarm_step_reads_a_trace():
 
 
 def test_gamma_sweep_agrees_with_re_simulation(bundled):
-    from lmcore.experiment import run_scenario
+    from lmcore.analysis.experiment import run_scenario
 
     scenario, ep = bundled("wall")
     gammas = [0.5, 0.85, 0.99]

@@ -1,10 +1,10 @@
-"""lmcore.selfcheck: a failed self-check is one line for a student and an error for nbgrader."""
+"""lmcore.labs.selfcheck: a failed self-check is one line for a student and an error for nbgrader."""
 
 from __future__ import annotations
 
 import pytest
 
-from lmcore.selfcheck import grading, self_check
+from lmcore.labs.selfcheck import grading, self_check
 
 
 @pytest.fixture

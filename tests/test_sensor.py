@@ -1,8 +1,8 @@
-"""Tests of lmcore.sensor: exact grid traversal (Amanatides-Woo), scans and hit points.
+"""Tests of lmcore.method.sensor: exact grid traversal (Amanatides-Woo), scans and hit points.
 
 Expected ranges are computed by hand in the comments. Grids are built with a small stand-in
 class (the sensor only reads ``occupied``, ``resolution`` and ``origin``), so these tests do
-not depend on lmcore.world. Three implementations answer: the kernel of ``cast_rays`` (what it
+not depend on lmcore.method.world. Three implementations answer: the kernel of ``cast_rays`` (what it
 runs at its first call on an array), the episode kernel of a ``_PreparedGrid`` (free-space map;
 ``cast_rays`` and ``scan`` take it from their second call on an array) and the plain-Python
 reference; the two kernels must agree to the bit, with each other and (on random worlds) with
@@ -20,7 +20,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from lmcore.config import Lidar
-from lmcore.sensor import (_FREE_SPACE_CACHE, FREE_BLOCK_SHIFT, _PreparedGrid,
+from lmcore.method.sensor import (_FREE_SPACE_CACHE, FREE_BLOCK_SHIFT, _PreparedGrid,
                            _free_space_map, _ray_window, _relative_angles, _same_cells,
                            cast_rays, cast_rays_reference, hit_points, scan)
 
@@ -30,7 +30,7 @@ SQRT2 = math.sqrt(2.0)
 
 @dataclass
 class Grid:
-    """Stand-in for lmcore.world.OccupancyGrid: the three attributes the sensor reads."""
+    """Stand-in for lmcore.method.world.OccupancyGrid: the three attributes the sensor reads."""
 
     occupied: np.ndarray
     resolution: float = RES
@@ -147,7 +147,7 @@ def test_360_degree_scan_in_the_open_has_no_return():
 
 
 def rasterise_circle(grid, centre, radius):
-    # Same rule as lmcore.world.rasterize: a cell is occupied when its centre is inside.
+    # Same rule as lmcore.method.world.rasterize: a cell is occupied when its centre is inside.
     rows, cols = grid.occupied.shape
     xc = grid.origin[0] + (np.arange(cols) + 0.5) * grid.resolution
     yc = grid.origin[1] + (np.arange(rows) + 0.5) * grid.resolution
@@ -344,8 +344,8 @@ def test_decimal_origins_on_faces_behave_as_written():
 
 
 def test_origin_cell_matches_lmcore_world():
-    world = pytest.importorskip("lmcore.world")
-    from lmcore import sensor
+    world = pytest.importorskip("lmcore.method.world")
+    from lmcore.method import sensor
 
     assert sensor.ORIGIN_SNAP == world.EDGE_TOL
     rng = np.random.default_rng(3)
@@ -512,7 +512,7 @@ def test_invalid_inputs():
 
 
 def test_works_with_lmcore_world_grid():
-    world = pytest.importorskip("lmcore.world")
+    world = pytest.importorskip("lmcore.method.world")
     g = world.rasterize(world.empty_grid(10.0, 10.0), [world.Rectangle((3.0, 0.0), (3.05, 10.0))])
     assert bool(g.is_occupied((3.01, 5.0)))
     r = scan(g, (1.0, 5.0), 0.0, Lidar())

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from lmcore.config import ApfParams, Lidar, StuckParams, VehicleParams
-from lmcore.simulator import OUTCOMES, simulate
-from lmcore.world import Rectangle, empty_grid, rasterize
+from lmcore.method.simulator import OUTCOMES, simulate
+from lmcore.method.world import Rectangle, empty_grid, rasterize
 
 
 class Recorder:
@@ -88,7 +88,7 @@ def test_stall_detector_catches_oscillation(bundled):
 
 
 def test_halt_on_prediction(bundled):
-    from lmcore.experiment import run_scenario
+    from lmcore.analysis.experiment import run_scenario
 
     scenario, observed = bundled("wall")
     halted = run_scenario(scenario, halt_on="dbf")

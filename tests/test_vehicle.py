@@ -1,4 +1,4 @@
-"""The vehicle models: eq. 2's holonomic point and the unicycle (lmcore/vehicle.py)."""
+"""The vehicle models: eq. 2's holonomic point and the unicycle (lmcore/method/vehicle.py)."""
 
 from dataclasses import replace
 import math
@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from lmcore.config import VehicleParams
-from lmcore.experiment import run_scenario
-from lmcore.scenario import ScenarioError, bundled_scenarios, load_scenario, scenario_from_dict
-from lmcore.simulator import simulate
-from lmcore.vehicle import holonomic_step, unicycle_step, vehicle_step, wrap_angle
-from lmcore.world import empty_grid
+from lmcore.analysis.experiment import run_scenario
+from lmcore.scenarios.scenario import ScenarioError, bundled_scenarios, load_scenario, scenario_from_dict
+from lmcore.method.simulator import simulate
+from lmcore.method.vehicle import holonomic_step, unicycle_step, vehicle_step, wrap_angle
+from lmcore.method.world import empty_grid
 
 
 def test_unicycle_turns_by_at_most_the_bound_and_slows_while_turning():

@@ -1,4 +1,4 @@
-"""Tests of lmcore.widgets, headless: Agg backend, slider values set in code, mouse drags
+"""Tests of lmcore.labs.widgets, headless: Agg backend, slider values set in code, mouse drags
 synthesised as matplotlib events (design/notebooks.md, "Dragging can be tested without a
 browser").
 
@@ -22,18 +22,18 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from lmcore.plotting import aoi_edge
-from lmcore.scenario import bundled_scenarios, data_dir, load_scenario
-from lmcore.widgets import (
+from lmcore.labs.plotting import aoi_edge
+from lmcore.scenarios.scenario import bundled_scenarios, data_dir, load_scenario
+from lmcore.labs.widgets import (
     EpisodePlayer,
     Explorer,
     ForceFieldLab,
     obstacle_distance,
     translate_obstacle,
 )
-from lmcore.widgets import explorer as explorer_module
-from lmcore.widgets.blit import blit_box
-from lmcore.world import Circle, Polygon, Rectangle, Segment
+from lmcore.labs.widgets import explorer as explorer_module
+from lmcore.labs.widgets.blit import blit_box
+from lmcore.method.world import Circle, Polygon, Rectangle, Segment
 
 WALL_CENTRE = (20.0, 25.25)  # the middle of the wall's 0.5 m thickness
 
@@ -626,7 +626,7 @@ def test_unchanged_titles_come_from_the_pixel_cache(monkeypatch):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.text import Text
 
-    from lmcore.widgets import FigureBlitter
+    from lmcore.labs.widgets import FigureBlitter
 
     fig = Figure(figsize=(4, 3), dpi=72)
     FigureCanvasAgg(fig)
@@ -867,7 +867,7 @@ def test_drops_do_not_accumulate_artists_or_callbacks(explorer, idle_draws):
 
 
 def test_the_belief_window_is_kept_while_the_episode_fits_it():
-    from lmcore.widgets.scene import _belief_window
+    from lmcore.labs.widgets.scene import _belief_window
 
     assert _belief_window((40, 113), None) == (40, 113)
     # the union (30, 123) is 93 <= 1.5 * 73 + 20 = 129.5 steps wide: kept

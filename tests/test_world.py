@@ -1,4 +1,4 @@
-"""Tests of lmcore.world: shapes, the occupancy grid, rasterisation and ROS maps.
+"""Tests of lmcore.method.world: shapes, the occupancy grid, rasterisation and ROS maps.
 
 Every expected number is worked out by hand in the comment beside it.
 """
@@ -16,20 +16,8 @@ from PIL import Image
 import pytest
 import yaml
 
-from lmcore.world import (
-    Circle,
-    MapError,
-    OccupancyGrid,
-    Polygon,
-    Rectangle,
-    Segment,
-    empty_grid,
-    load_ros_map,
-    obstacle_from_dict,
-    obstacle_to_dict,
-    rasterize,
-    save_ros_map,
-)
+from lmcore.method.world import Circle, OccupancyGrid, Polygon, Rectangle, Segment, empty_grid, obstacle_from_dict, obstacle_to_dict, rasterize
+from lmcore.scenarios.rosmap import MapError, load_ros_map, save_ros_map
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -3,7 +3,7 @@
 c = get_config()  # noqa: F821 (nbgrader provides get_config)
 
 # The stub of an answer: "..." instead of nbgrader's default `raise NotImplementedError()`.
-# An unanswered cell then raises nothing, its self-check (lmcore.selfcheck.self_check) prints
+# An unanswered cell then raises nothing, its self-check (lmcore.labs.selfcheck.self_check) prints
 # "not answered yet", and Run All goes on. Under `nbgrader autograde` the self-checks raise,
 # so an unanswered question scores 0. scripts/make_student_notebooks.py uses the same stub.
 c.ClearSolutions.code_stub = {"python": "# YOUR CODE HERE\n..."}

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from lmcore import browser as lb
+from tools import browser as lb
 
 ROOT = Path(__file__).resolve().parents[2]
 #: Where the browser suite keeps what it measured (latencies, frame rates).

@@ -17,7 +17,7 @@ import time
 
 import pytest
 
-from lmcore import browser as lb
+from tools import browser as lb
 
 ROOT = Path(__file__).resolve().parents[2]
 NOTEBOOKS = sorted(p.name for p in (ROOT / "notebooks").glob("*.ipynb"))

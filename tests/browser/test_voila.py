@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from lmcore import browser as lb
+from tools import browser as lb
 
 ROOT = Path(__file__).resolve().parents[2]
 ARTEFACTS = Path(os.environ.get("LMCORE_BROWSER_ARTEFACTS", ROOT / "results" / "browser"))

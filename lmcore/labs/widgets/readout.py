@@ -1,0 +1,99 @@
+"""An episode in words: the outcome, the stuck step and every method's first alarm."""
+
+from __future__ import annotations
+
+import html
+
+from lmcore.analysis.experiment import METHODS
+
+__all__ = ["key_step", "outcome_text", "format_point", "readout_html", "summary_text",
+           "step_title", "caption_html"]
+
+
+def key_step(episode) -> int:
+    """The step worth looking at first: the DBF alarm, else the last step."""
+    alarm = episode.predictions.get("dbf")
+    return int(alarm.step) if alarm is not None else len(episode.records) - 1
+
+
+def outcome_text(episode) -> str:
+    """How the episode ended, in one phrase (``"goal reached after 212 steps"``)."""
+    if episode.outcome == "goal":
+        return f"goal reached after {episode.steps} steps"
+    if episode.outcome == "stuck":
+        return f"stuck at step {episode.stuck_step} ({episode.stuck_reason})"
+    return f"{episode.outcome} at step {episode.steps}"
+
+
+def step_title(name: str, t: int, episode) -> str:
+    """A scene's step in one line: ``"wall, step 98 of 108 (stuck at step 108 (...))"``.
+
+    Parameters
+    ----------
+    name : str
+        The scenario's name.
+    t : int
+        The step shown (0-based, already clamped to the episode).
+    episode : Episode
+    """
+    return f"{name}, step {t} of {episode.steps} ({outcome_text(episode)})"
+
+
+def caption_html(name: str, t: int, episode, belief_text: str = "") -> str:
+    """:func:`step_title` and the belief at the step (``belief_text``, e.g.
+    ``"step 98: bel_LM = 0.950"``) as one line of HTML, for the line above a live canvas."""
+    line = f"<b>{html.escape(step_title(name, t, episode))}</b>"
+    if belief_text:
+        line += f" &nbsp;&middot;&nbsp; Dynamic Bayesian filter, {html.escape(belief_text)}"
+    return f"<div style='font-size:90%'>{line}</div>"
+
+
+def format_point(p) -> str:
+    """A point in metres as ``"(x, y)"`` with centimetres."""
+    return f"({p[0]:.2f}, {p[1]:.2f})"
+
+
+def _readout_rows(episode) -> list[tuple[str, str, str, str]]:
+    """(method, first alarm, belief at alarm, X_lm) for every method, in display order."""
+    rows = []
+    for name, label in METHODS.items():
+        alarm = episode.predictions.get(name)
+        if alarm is None:
+            rows.append((label, "no alarm", "", ""))
+            continue
+        lead = ""
+        if episode.stuck_step is not None and alarm.step <= episode.stuck_step:
+            lead = f" ({episode.stuck_step - alarm.step} before the stall)"
+        rows.append((
+            label, f"step {alarm.step}{lead}",
+            "" if alarm.belief is None else f"{alarm.belief:.3f}",
+            "" if alarm.x_lm is None else format_point(alarm.x_lm) + " m",
+        ))
+    return rows
+
+
+def readout_html(episode) -> str:
+    """The readout as HTML: the outcome line, then a table of every method's first alarm."""
+    head = (f"<b>outcome:</b> {html.escape(outcome_text(episode))}; "
+            f"<b>stuck step:</b> {episode.stuck_step if episode.stuck_step is not None else '-'}; "
+            f"final position {format_point(episode.final_position)} m")
+    dbf = episode.predictors.get("dbf")
+    if dbf is not None:  # the threshold the DBF's alarm was judged by
+        head += f"; DBF threshold gamma = {dbf.params.gamma:.2f}"
+
+    cells = "".join(
+        "<tr>" + "".join(f"<td style='padding:0 10px 0 0'>{html.escape(c)}</td>" for c in row)
+        + "</tr>" for row in _readout_rows(episode))
+    return (f"<div>{head}</div><table><tr><th align='left'>method</th>"
+            "<th align='left'>first alarm</th><th align='left'>belief at alarm</th>"
+            f"<th align='left'>X_lm</th></tr>{cells}</table>")
+
+
+def summary_text(episode) -> str:
+    """The readout as plain text, one line per fact (``Explorer.summary``)."""
+    lines = [f"outcome: {outcome_text(episode)}",
+             f"stuck step: {episode.stuck_step if episode.stuck_step is not None else '-'}"]
+    for label, step, belief, x_lm in _readout_rows(episode):
+        extra = "".join(f", {k} {v}" for k, v in (("belief", belief), ("X_lm", x_lm)) if v)
+        lines.append(f"{label}: {step}{extra}")
+    return "\n".join(lines)

@@ -1,0 +1,1 @@
+"""The local-minimum predictors (method.md sections 5-6)."""

@@ -1,0 +1,304 @@
+"""Gains that fit the map: the rule for ``eta`` and the warning when repulsion dominates.
+
+The repulsive force of eq. 1 sums over every hit point of the scan, so the same ``eta``
+that balances a 40 m outdoor scene with an 8 m LiDAR pins a robot to the spot in a 2 m
+indoor corridor, where 181 hit points lie within a metre. The rule here picks ``eta``
+from what the robot meets where it starts, in three parts:
+
+    A    = xi * min(|X_g - X_0|, rho0)       the attraction at the start (eq. 1), or one
+                                              sensor range from the goal when it is farther
+    P_0  = |F_rep(X_0)| / eta                the push of the robot's own first scan (from X_0,
+                                              facing the goal), per unit eta
+    W(c) = sum over the rays k with |phi_k| < 90 deg and r_k = c / cos(phi_k) < rho0 of
+           (1 / r_k - 1 / rho0) / r_k^2 * cos(phi_k)
+                                              the push of a straight wall faced squarely at the
+                                              start's clearance c, per unit eta (the map's scale)
+    eta  = A / (SAFETY * max(P_0, W(c))),    SAFETY = 2
+
+with ``c`` the shortest of 360 rays from the start (1 deg apart, within ``rho0``), clipped
+to ``[res / 2, rho0 / 2]`` (``res`` the map's resolution) and ``phi_k`` the sensor's ray
+angles from the heading. So the strongest push at the start, whether from what the robot
+sees ahead (``P_0``) or from the nearest obstacle in any direction turned to face it
+(``W(c)``), is at most half the pull towards the goal: the robot starts towards the goal
+and keeps a margin for the obstacles it meets on the way. The clip to ``rho0 / 2`` gives a
+start in the open a scale (a wall at half the range); the floor at half a cell keeps a
+start on a cell's edge finite.
+
+Last, the first :data:`WARNING_STEPS` steps are simulated (no predictors: they never
+steer): while they end farther from the goal than the start, ``eta`` is halved (at most
+:data:`MAX_HALVINGS` times). The rule's ``eta`` therefore never draws the warning below.
+On the bundled office map (a 3 m LiDAR with 181 rays, the start 0.5 m below the corridor's
+wall: ``W(0.5)`` = 438 against ``P_0`` = 1.8, ``A`` = 3) the rule gives 0.0034 (the scenario
+sets 0.1 by hand: the robot drives into the alcove either way); on the TurtleBot3 arena (a
+5 m LiDAR, pillars 1.1 m apart) 0.0004-0.004, the smallest for a start 0.25 m from a
+pillar. (The former rule clipped ``c`` to at least ``rho0 / 4`` and compared the wall with
+``xi * rho0``: 0.2 on that arena, where the robot turned back at its first step.)
+
+``lmcore.scenarios.scenario`` uses the rule for a ROS map scenario that leaves ``apf.eta`` out
+(scenarios on a blank map keep method.md's default, 10). When the first steps move away
+from the goal, :func:`moving_away_warning` names a smaller ``eta`` that has been tried:
+with the value it prints, the first steps get closer to the goal.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+import math
+
+import numpy as np
+
+from lmcore.config import ApfParams, Lidar, StuckParams, VehicleParams
+from lmcore.method.forces import repulsive_force
+from lmcore.method.sensor import cast_rays, hit_points, scan
+from lmcore.method.simulator import simulate
+
+__all__ = ["EtaChoice", "wall_push", "start_clearance", "scan_push", "moves_away",
+           "eta_for_map", "suggested_eta", "moving_away_warning"]
+
+#: Rays of the clearance scan: 360, 1 deg apart.
+CLEARANCE_RAYS = 360
+
+#: Steps after which the warning checks whether the robot got any closer to the goal.
+WARNING_STEPS = 5
+
+#: The rule's margin: the strongest push at the start is at most 1/SAFETY of the pull.
+SAFETY = 2.0
+
+#: Most halvings of eta while the first steps move away from the goal.
+MAX_HALVINGS = 30
+
+
+@dataclass(frozen=True)
+class EtaChoice:
+    """The rule's ``eta`` and the numbers it came from (module docstring).
+
+    Attributes
+    ----------
+    eta : float
+        The chosen gain, after the halvings.
+    formula : float
+        ``A / (SAFETY * max(P_0, W(c)))``, before them.
+    attraction : float
+        ``A`` (units of ``xi`` times metres).
+    scan_push : float
+        ``P_0`` in 1/m^2.
+    clearance : float
+        ``c`` in metres, after clipping.
+    wall : float
+        ``W(c)`` in 1/m^2.
+    halvings : int
+        How many times ``formula`` was halved.
+    """
+
+    eta: float
+    formula: float
+    attraction: float
+    scan_push: float
+    clearance: float
+    wall: float
+    halvings: int
+
+
+def wall_push(clearance: float, lidar: Lidar) -> float:
+    """``W(c)``: eq. 1's repulsion per unit ``eta`` from a wall faced squarely at ``c`` metres.
+
+    Parameters
+    ----------
+    clearance : float
+        Distance ``c`` in metres from the robot to the wall, ``0 < c < rho0``.
+    lidar : Lidar
+        Its ray angles (relative to the heading, which faces the wall) and ``rho0``.
+
+    Returns
+    -------
+    float
+        ``sum_k (1/r_k - 1/rho0) / r_k^2 * cos(phi_k)`` over the rays that hit the wall
+        within ``rho0`` (``r_k = c / cos(phi_k)``), in 1/m^2 (force per unit ``eta``).
+    """
+    rho0 = lidar.rho0
+    phi = lidar.relative_angles()
+    cos_phi = np.cos(phi)
+    ahead = cos_phi > 1e-12
+    r = clearance / cos_phi[ahead]
+    near = r < rho0
+    # eq. 1 per hit point: (1/d - 1/rho0) / d^2 along (X - p)/d; its part along the normal is cos(phi).
+    return float(np.sum((1.0 / r[near] - 1.0 / rho0) / r[near] ** 2 * cos_phi[ahead][near]))
+
+
+def start_clearance(grid, start, rho0: float) -> float:
+    """Distance in metres from ``start`` to the nearest occupied cell, at most ``rho0``.
+
+    Parameters
+    ----------
+    grid : OccupancyGrid
+        The map the robot drives in (``occupied`` only).
+    start : array_like, shape (2,)
+        Start ``(x, y)`` in metres.
+    rho0 : float
+        Sensor range in metres.
+
+    Returns
+    -------
+    float
+        The shortest of :data:`CLEARANCE_RAYS` rays (``rho0`` when none hits).
+    """
+    angles = np.arange(CLEARANCE_RAYS) * (2.0 * math.pi / CLEARANCE_RAYS)
+    ranges = cast_rays(grid, np.asarray(start, dtype=float), angles, rho0)
+    return float(min(np.min(ranges), rho0))
+
+
+def scan_push(grid, start, goal, lidar: Lidar) -> float:
+    """``P_0``: ``|F_rep|`` per unit ``eta`` of the first scan, from ``start`` facing ``goal``.
+
+    Parameters
+    ----------
+    grid : OccupancyGrid
+    start, goal : array_like, shape (2,)
+        ``X_0`` and ``X_g`` in metres; the heading at ``t = 0`` faces the goal (method.md §1).
+    lidar : Lidar
+
+    Returns
+    -------
+    float
+        ``|sum_p (1/d - 1/rho0) / d^2 * (X_0 - p)/d|`` over the scan's hit points (eq. 1 with
+        ``eta = 1``), in 1/m^2; 0 when the scan sees nothing within ``rho0``.
+    """
+    start = np.asarray(start, dtype=float)
+    goal = np.asarray(goal, dtype=float)
+    heading = math.atan2(goal[1] - start[1], goal[0] - start[0])
+    ranges = scan(grid, start, heading, lidar)
+    points = hit_points(start, lidar.angles(heading), ranges)
+    return float(np.hypot(*repulsive_force(start, points, 1.0, lidar.rho0)))
+
+
+def _moved_away(positions: np.ndarray, goal, steps: int):
+    """``(k, before, after)`` when step ``k = min(steps, len - 1)`` ends farther from ``goal``
+    than ``positions[0]`` (distances in metres), else None."""
+    k = min(steps, len(positions) - 1)
+    if k < 1:
+        return None
+    goal = np.asarray(goal, dtype=float)
+    before = float(np.hypot(*(positions[0] - goal)))
+    after = float(np.hypot(*(positions[k] - goal)))
+    return (k, before, after) if after > before else None
+
+
+def moves_away(grid, start, goal, apf: ApfParams, lidar: Lidar,
+               stuck: StuckParams = StuckParams(), steps: int = WARNING_STEPS,
+               vehicle: VehicleParams = VehicleParams()) -> bool:
+    """Whether the first ``steps`` steps of the episode end farther from the goal than the start.
+
+    Parameters
+    ----------
+    grid : OccupancyGrid
+    start, goal : array_like, shape (2,)
+        In metres.
+    apf : ApfParams
+    lidar : Lidar
+    stuck : StuckParams
+        The episode's stuck detector (it may end the episode within ``steps``).
+    steps : int
+    vehicle : VehicleParams
+        The episode's vehicle model, so that the trial drives as the run will.
+
+    Returns
+    -------
+    bool
+        The test of :func:`moving_away_warning`, on a ``steps``-step simulation without
+        predictors (they only observe, so the first steps are those of the full episode).
+    """
+    episode = simulate(grid, start, goal, apf=apf, lidar=lidar, max_steps=steps, stuck=stuck,
+                       vehicle=vehicle)
+    return _moved_away(episode.positions(), goal, steps) is not None
+
+
+def eta_for_map(grid, start, goal, lidar: Lidar, apf: ApfParams = ApfParams(),
+                stuck: StuckParams = StuckParams(),
+                vehicle: VehicleParams = VehicleParams()) -> EtaChoice:
+    """The rule's ``eta`` (module docstring) for a robot going from ``start`` to ``goal``.
+
+    Parameters
+    ----------
+    grid : OccupancyGrid
+        The map as the robot drives it.
+    start, goal : array_like, shape (2,)
+        ``X_0`` and ``X_g`` in metres.
+    lidar : Lidar
+    apf : ApfParams
+        ``xi`` and the step (its ``eta`` is ignored).
+    stuck : StuckParams
+        The episode's stuck detector, for the first-steps test.
+    vehicle : VehicleParams
+        The episode's vehicle model, for the first-steps test.
+
+    Returns
+    -------
+    EtaChoice
+    """
+    rho0 = lidar.rho0
+    start = np.asarray(start, dtype=float)
+    goal = np.asarray(goal, dtype=float)
+    attraction = apf.xi * min(float(np.hypot(*(goal - start))), rho0)
+    clearance = min(max(start_clearance(grid, start, rho0), grid.resolution / 2.0), rho0 / 2.0)
+    wall = wall_push(clearance, lidar)
+    push = scan_push(grid, start, goal, lidar)
+    formula = attraction / (SAFETY * max(push, wall))
+    eta, halvings = formula, 0
+    while halvings < MAX_HALVINGS and moves_away(grid, start, goal, replace(apf, eta=eta),
+                                                 lidar, stuck, vehicle=vehicle):
+        eta, halvings = eta / 2.0, halvings + 1
+    return EtaChoice(eta, formula, attraction, push, clearance, wall, halvings)
+
+
+def suggested_eta(scenario) -> float:
+    """A smaller ``eta``, as :func:`moving_away_warning` prints it, whose first steps approach.
+
+    Parameters
+    ----------
+    scenario : Scenario
+
+    Returns
+    -------
+    float
+        Starting from the smaller of the rule's ``eta`` and half the scenario's, halved
+        until the value rounded to two significant digits (the value printed) passes
+        :func:`moves_away` (at most :data:`MAX_HALVINGS` times).
+    """
+    where = (scenario.grid, scenario.start, scenario.goal)
+    rule = eta_for_map(*where, scenario.lidar, scenario.apf, scenario.stuck, scenario.vehicle).eta
+    eta = min(rule, scenario.apf.eta / 2.0)
+    for _ in range(MAX_HALVINGS):
+        printed = float(f"{eta:.2g}")
+        if not moves_away(*where, replace(scenario.apf, eta=printed), scenario.lidar,
+                          scenario.stuck, vehicle=scenario.vehicle):
+            break
+        eta /= 2.0
+    return printed
+
+
+def moving_away_warning(scenario, episode, steps: int = WARNING_STEPS) -> str | None:
+    """A one-line warning when the first ``steps`` steps end farther from the goal than the start.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    episode : Episode
+    steps : int
+        How many steps to look at (fewer when the episode is shorter).
+
+    Returns
+    -------
+    str or None
+        The warning, naming the gains to change and an ``eta`` (:func:`suggested_eta`) with
+        which the first steps get closer to the goal; None when the robot got closer (or the
+        episode ended at once).
+    """
+    away = _moved_away(episode.positions(), scenario.goal, steps)
+    if away is None:
+        return None
+    k, before, after = away
+    suggested = suggested_eta(scenario)
+    return (f"the first {k} steps move away from the goal ({before:.2f} m -> {after:.2f} m): "
+            f"repulsion dominates; lower apf.eta (now {scenario.apf.eta:.3g}) or sensor.range "
+            f"(now {scenario.lidar.range:g} m): with --set apf.eta={suggested:g} the first "
+            "steps get closer to the goal")
