@@ -5,8 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from lmcore.predictors.baselines import _method1_predicts_fast, method1_predicts, method2_horizon, passage_gaps
-from lmcore.config import Lidar, Method1Params
+from lmcore.predictors.method2 import method2_horizon
+from lmcore.predictors.method1 import _method1_predicts_fast, method1_predicts, passage_gaps
+from lmcore.config import Lidar
+from lmcore.predictors.method1 import Method1Params
 from lmcore.method.sensor import scan
 from lmcore.method.world import Rectangle, empty_grid, rasterize
 

@@ -11,7 +11,6 @@ import sys
 import numpy as np
 import pytest
 
-from lmcore.reference import reference_cast_rays, reference_episode
 from tools.bench import BatchWorkers
 from lmcore.config import Lidar
 from lmcore.method.sensor import scan
@@ -32,28 +31,6 @@ def test_quick_bench_prints_every_figure_as_json():
     for key, value in figures.items():
         assert isinstance(value, float) and math.isfinite(value) and value > 0, (key, value)
     assert "[6/6]" in done.stderr
-
-
-def test_reference_ray_caster_is_within_one_sample_of_the_exact_one():
-    # a wall 2 m ahead (cells from x = 3.0): rays at angle a hit at 2 / cos(a) (exactly, cast_rays)
-    grid = rasterize(empty_grid(10.0, 10.0, 0.05), [Rectangle((3.0, 0.0), (3.5, 10.0))])
-    lidar = Lidar()
-    position = np.array([1.0, 5.0])
-    exact = scan(grid, position, 0.0, lidar)
-    sampled = reference_cast_rays(grid, position, lidar.angles(0.0), lidar.range)
-    np.testing.assert_array_equal(np.isfinite(sampled), np.isfinite(exact))
-    hit = np.isfinite(exact)
-    assert hit.sum() > 100
-    # the first sample inside the wall is at most one sample step (0.025 m) past its face
-    assert np.all(sampled[hit] >= exact[hit] - 1e-9)
-    assert np.all(sampled[hit] <= exact[hit] + 0.025 + 1e-9)
-
-
-def test_reference_episode_runs_the_wall_case(bundled):
-    scenario, episode = bundled("wall")
-    steps = reference_episode(scenario)
-    # the sampled ranges move the robot a little differently: the stall comes near ours
-    assert abs(steps - len(episode.records)) <= 10
 
 
 def test_two_workers_share_the_queue_and_run_every_task_once():

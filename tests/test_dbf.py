@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from lmcore.config import MAX_AREA_CELLS, ApfParams, DbfParams, Lidar, sector_resolution
+from lmcore.config import ApfParams, Lidar
+from lmcore.predictors.dbf import MAX_AREA_CELLS, DbfParams, sector_resolution
 from lmcore.predictors.dbf import (AreaRaster, DbfPredictor, bayes_update, force_along, group_a_points,
                         occupied_ratio, project_local_minimum, sector_mask)
 from lmcore.analysis.experiment import run_scenario

@@ -16,11 +16,12 @@ from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 
-from lmcore.predictors import baselines, dbf
+from lmcore.predictors import dbf, method1, method2
 from lmcore.method import forces, simulator
-from lmcore.predictors.baselines import (_method1_predicts_fast, _method2_horizon_fast, method1_predicts,
-                              method2_horizon)
-from lmcore.config import Lidar, Method1Params
+from lmcore.predictors.method2 import _method2_horizon_fast, method2_horizon
+from lmcore.predictors.method1 import _method1_predicts_fast, method1_predicts
+from lmcore.config import Lidar
+from lmcore.predictors.method1 import Method1Params
 from lmcore.predictors.dbf import (AreaRaster, _aoi_cells, _aoi_fast, _brent_root, _cast_fast,
                         _force_along_kernel, _force_along_lower_bound, _parallel_angle,
                         _project_local_minimum_fast, _recognize_fast, aoi_mask, force_along,
@@ -28,7 +29,7 @@ from lmcore.predictors.dbf import (AreaRaster, _aoi_cells, _aoi_fast, _brent_roo
 from lmcore.analysis.experiment import default_predictors
 from lmcore.fastpath import Warmup
 from lmcore.method.forces import angle_between, attractive_force, repulsive_force, total_force
-from lmcore.method.sensor import _PreparedGrid, _relative_angles, cast_rays, hit_points, scan
+from lmcore.method.sensor import PreparedGrid, Scanner, relative_angles, cast_rays, hit_points, scan
 from lmcore.method.simulator import WorldContext, _blocked, _blocked_checker, _forces, simulate
 from lmcore.method.world import Circle, Rectangle, empty_grid, rasterize
 
@@ -77,8 +78,8 @@ def test_scan_points_is_scan_then_hit_points(seed, x, y, heading, n, rho0):
     # the simulator's one call per step: angles, ranges and S(t) as the readable calls give
     grid = _random_world(seed % 7)
     lidar = Lidar(n_rays=n, range=rho0)
-    angles, ranges, points = _PreparedGrid(grid).scan_points(x, y, heading,
-                                                             _relative_angles(lidar), rho0)
+    angles, ranges, points = PreparedGrid(grid).scan_points(x, y, heading,
+                                                             relative_angles(lidar), rho0)
     assert same(angles, heading + lidar.relative_angles())
     assert same(ranges, scan(grid, (x, y), heading, lidar))
     expected = hit_points((x, y), heading + lidar.relative_angles(), ranges)
@@ -443,9 +444,17 @@ def _reference_cast(context, position, angle, max_range):
     return float(cast_rays(context.grid, position, np.array([angle]), max_range)[0])
 
 
+def _reference_sense(scanner, x, y, heading):
+    # one scan and its hit points, the readable way: (angles, ranges, points)
+    position = np.array((x, y))
+    angles = scanner.lidar.angles(heading)
+    ranges = scan(scanner.grid.grid, position, heading, scanner.lidar)
+    return angles, ranges, hit_points(position, angles, ranges)
+
+
 def _with_readable_references(monkeypatch):
     # the simulator: scan + hit_points, eq. 1 in NumPy, grid.cell_of for the move
-    monkeypatch.setattr(simulator, "_sense_fast", simulator._sense)
+    monkeypatch.setattr(Scanner, "sense", _reference_sense)
     monkeypatch.setattr(simulator, "_forces", _reference_forces)
     monkeypatch.setattr(simulator, "_blocked_checker",
                         lambda grid: lambda x, y: _blocked(grid, np.array([x, y])))
@@ -457,8 +466,8 @@ def _with_readable_references(monkeypatch):
     monkeypatch.setattr(dbf, "_cast_fast", _reference_cast)
     monkeypatch.setattr(dbf, "_parallel_angle", lambda f_att, f_rep: angle_between(f_att, -f_rep))
     # Methods I and II
-    monkeypatch.setattr(baselines, "_method1_predicts_fast", method1_predicts)
-    monkeypatch.setattr(baselines, "_method2_horizon_fast",
+    monkeypatch.setattr(method1, "_method1_predicts_fast", method1_predicts)
+    monkeypatch.setattr(method2, "_method2_horizon_fast",
                         lambda context, position, f_tot, rho0: method2_horizon(
                             context.grid, position, f_tot, rho0))
 
@@ -519,7 +528,7 @@ def test_warm_up_calls_are_the_numpy_versions(monkeypatch):
     u, pts, goal = _ray_case(0.3, 3.0, 60, 1)
     args = (np.array([0.3, -0.2]), u, goal, pts, 1.0, 20.0, 8.0, 0.1, 6.0)
     assert _project_local_minimum_fast(*args) == project_local_minimum(*args)
-    for warmup in (baselines._METHOD1_WARMUP, simulator._FORCES_WARMUP, dbf._SEARCH_WARMUP):
+    for warmup in (method1._METHOD1_WARMUP, simulator._FORCES_WARMUP, dbf._SEARCH_WARMUP):
         assert warmup.left == warmup.calls - 1  # each took the NumPy version once
     Warmup.restart()
 

@@ -78,7 +78,7 @@ def test_episodes_are_the_same_without_numba():
 def test_no_numba_environment_variable():
     env = dict(os.environ, LMCORE_NO_NUMBA="1")
     done = subprocess.run([sys.executable, "-c", "from lmcore import fastpath\nfrom lmcore.method import forces, sensor\n"
-                           "print(fastpath.HAVE_NUMBA, type(forces._repulsive_force_kernel))"],
+                           "print(fastpath.HAVE_NUMBA, type(forces.repulsive_force_xy))"],
                           env=env, capture_output=True, text=True, timeout=120)
     assert done.stdout.split() == ["False", "<class", "'function'>"], done.stderr
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from lmcore.scenarios import limits
-from lmcore.config import sector_resolution
+from lmcore.predictors.dbf import sector_resolution
 from lmcore.analysis.experiment import run_scenario
 from lmcore.scenarios.scenario import ScenarioError, bundled_scenarios, scenario_from_dict, scenario_schema
 from lmcore.method.world import OccupancyGrid, Rectangle, Segment, empty_grid, rasterize

@@ -21,8 +21,10 @@ import pytest
 import yaml
 
 import lmcore
-from lmcore.config import (ApfParams, DbfParams, Lidar, Method1Params, Method2Params, StuckParams,
-                           sector_resolution)
+from lmcore.config import ApfParams, Lidar, StuckParams
+from lmcore.predictors.dbf import DbfParams, sector_resolution
+from lmcore.predictors.method2 import Method2Params
+from lmcore.predictors.method1 import Method1Params
 from lmcore.scenarios.limits import MAX_AREA_SNAPSHOT_CELLS, MAX_RAY_READINGS, MAX_STEPS, area_cells
 from lmcore.scenarios.scenario import (
     Scenario,
@@ -111,7 +113,23 @@ def test_schema_is_a_valid_draft_2020_12_schema_shipped_in_the_package():
     Draft202012Validator.check_schema(schema)
     assert schema["$schema"] == "https://json-schema.org/draft/2020-12/schema"
     shipped = Path(lmcore.__file__).parent / "scenarios" / "schema" / "scenario.schema.json"
-    assert json.loads(shipped.read_text(encoding="utf-8")) == schema
+    robot = json.loads(shipped.read_text(encoding="utf-8"))
+    # the shipped file holds the robot's sections; each predictor's comes from the registry
+    from lmcore.predictors import predictors
+
+    placed = {spec.section: spec.schema for spec in predictors()}
+    assert placed[("predictor",)] == schema["properties"]["predictor"]
+    for path, fragment in placed.items():
+        node = schema["properties"]
+        for key in path[:-1]:
+            node = node[key]["properties"]
+        assert node[path[-1]] == fragment
+    assert {k: v for k, v in schema["properties"].items()
+            if k not in {p[0] for p in placed}} == robot["properties"]
+    assert {k: v for k, v in schema.items() if k != "properties"} == {
+        k: v for k, v in robot.items() if k != "properties"}
+    assert list(schema["properties"])[:9] == ["version", "name", "description", "map", "start",
+                                              "goal", "apf", "sensor", "predictor"]
 
 
 def test_schema_uses_no_format_and_rfc3987_syntax_is_left_importable():

@@ -3,7 +3,7 @@
 Expected ranges are computed by hand in the comments. Grids are built with a small stand-in
 class (the sensor only reads ``occupied``, ``resolution`` and ``origin``), so these tests do
 not depend on lmcore.method.world. Three implementations answer: the kernel of ``cast_rays`` (what it
-runs at its first call on an array), the episode kernel of a ``_PreparedGrid`` (free-space map;
+runs at its first call on an array), the episode kernel of a ``PreparedGrid`` (free-space map;
 ``cast_rays`` and ``scan`` take it from their second call on an array) and the plain-Python
 reference; the two kernels must agree to the bit, with each other and (on random worlds) with
 the reference.
@@ -20,8 +20,8 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from lmcore.config import Lidar
-from lmcore.method.sensor import (_FREE_SPACE_CACHE, FREE_BLOCK_SHIFT, _PreparedGrid,
-                           _free_space_map, _ray_window, _relative_angles, _same_cells,
+from lmcore.method.sensor import (_FREE_SPACE_CACHE, FREE_BLOCK_SHIFT, PreparedGrid,
+                           _free_space_map, _ray_window, relative_angles, _same_cells,
                            cast_rays, cast_rays_reference, hit_points, scan)
 
 RES = 0.05  # m per cell, the project default
@@ -48,8 +48,8 @@ def same(a, b) -> bool:
 
 
 def prepared(grid, origin, angles, max_range):
-    """The ranges of the episode kernel (a _PreparedGrid of ``grid``, built now)."""
-    return _PreparedGrid(grid).cast_rays(origin, angles, max_range)
+    """The ranges of the episode kernel (a PreparedGrid of ``grid``, built now)."""
+    return PreparedGrid(grid).cast_rays(origin, angles, max_range)
 
 
 def both(grid, origin, angles_deg, max_range):
@@ -631,7 +631,7 @@ def test_fast_equals_reference_on_a_large_world():
 
 
 # ----------------------------------------------------------------------------- episode kernel
-# A _PreparedGrid (one per episode) skips free space with a free-space map and walks the rest
+# A PreparedGrid (one per episode) skips free space with a free-space map and walks the rest
 # exactly: its ranges must be those of cast_rays and of the reference, to the bit.
 
 
@@ -690,9 +690,9 @@ def test_prepared_grid_scan_points_is_scan_and_hit_points():
     for _ in range(15):
         rasterise_circle(g, rng.uniform(0, 20, 2), rng.uniform(0.2, 1.5))
     g.occupied[100:110, 20:380] = True
-    pg = _PreparedGrid(g)
+    pg = PreparedGrid(g)
     for lidar in (Lidar(), Lidar(fov_deg=360.0, n_rays=90, range=8.0), Lidar(range=math.inf)):
-        rel = _relative_angles(lidar)
+        rel = relative_angles(lidar)
         for _ in range(40):
             x, y = rng.uniform(-1.0, 21.0, 2)
             heading = float(rng.uniform(-4.0, 4.0))

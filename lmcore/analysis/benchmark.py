@@ -46,22 +46,58 @@ import traceback
 
 import numpy as np
 
+from lmcore.predictors import predictors, spec
 from lmcore.scenarios.files import write_atomically
 from lmcore.analysis.scoring import CATEGORIES, score_alarm
 from lmcore.analysis.worlds import (FAMILIES, OFFICE_ETA_SCALE, WorldRanges, episode_seed, generate_world,
                      world_scenario)
 
-__all__ = ["METHODS", "GAMMAS", "CASE_RANGES", "CASE_ETAS", "COLUMNS", "RunConfig", "Task",
+__all__ = ["METHODS", "RUN_AS", "VARIANTS", "methods", "method_colours", "scored_methods",
+           "GAMMAS", "CASE_RANGES", "CASE_ETAS", "COLUMNS", "RunConfig", "Task",
            "simulate_task", "run_task", "run_chunk", "gamma_alarm_steps", "calibration",
            "bootstrap_summary", "summarize_rows", "read_rows", "run_benchmark", "RunResult",
            "BenchmarkError", "format_table", "compare_schedulers"]
 
-#: The predictors scored, in display order, with their labels.
-METHODS = {"method1": "Method I", "method2": "Method II",
-           "dbf": "DBF (our hypothesis life)", "dbf_literal": "DBF (paper's literal life)"}
+#: How the benchmark runs a registered predictor when not with the scenario's parameters:
+#: name -> (label, change of its parameters). The DBF runs with our hypothesis life.
+RUN_AS = {"dbf": ("DBF (our hypothesis life)",
+                  lambda p: replace(p, recheck_parallel=True, drop_when_passed=True))}
 
-#: The Bayesian predictors (their rows carry belief traces reduced to :data:`GAMMAS`).
-DBF_METHODS = ("dbf", "dbf_literal")
+#: Runs of a registered predictor with other parameters, scored as methods of their own:
+#: name -> (the registered predictor, label, colour, change of its parameters).
+VARIANTS = {"dbf_literal": ("dbf", "DBF (paper's literal life)", "#7b4173",
+                            lambda p: replace(p, recheck_parallel=False, drop_when_passed=False))}
+
+
+def methods() -> dict[str, str]:
+    """The methods scored, in display order, with their labels: every registered predictor
+    (:mod:`lmcore.predictors`), then the :data:`VARIANTS`."""
+    out = {s.name: RUN_AS.get(s.name, (s.label,))[0] for s in predictors()}
+    out.update({name: v[1] for name, v in VARIANTS.items()})
+    return out
+
+
+def method_colours() -> dict[str, str]:
+    """Each method's colour: the registry's, and the variants' own."""
+    out = {s.name: s.colour for s in predictors()}
+    out.update({name: v[2] for name, v in VARIANTS.items()})
+    return out
+
+
+def scored_methods() -> tuple[str, ...]:
+    """The methods with a per-step score (the DBF's ``bel_lm``): their rows carry the score
+    trace reduced to the first crossing of every threshold of :data:`GAMMAS`."""
+    return tuple(m for m in methods() if _registered(m).score is not None)
+
+
+def _registered(method: str):
+    """The registered predictor a method runs."""
+    return spec(VARIANTS[method][0] if method in VARIANTS else method)
+
+
+#: The methods of the bundled run (the registry's built-in ones and the variants), for
+#: readers of ``data/results``; the code reads :func:`methods`.
+METHODS = methods()
 
 #: Thresholds of the gamma curves.
 GAMMAS = tuple(round(0.05 * k, 2) for k in range(1, 20)) + (0.99,)
@@ -216,26 +252,30 @@ def _scenario_of(task: Task, config: RunConfig):
         extra = {k: v for k, v in world.params.items()
                  if k not in ("sensor_range", "eta", "fov_deg", "rays", "step", "distance")}
         return world_scenario(world), extra
-    from lmcore.config import Method2Params
     from lmcore.scenarios.scenario import bundled_scenarios, load_scenario
 
     sc = load_scenario(bundled_scenarios()[task.family.split(":", 1)[1]])
     sc = sc.with_changes(apf=replace(sc.apf, eta=task.eta),
                          lidar=replace(sc.lidar, range=task.sensor_range),
-                         method2=Method2Params(lambda_stagnation=task.sensor_range))
+                         method2=replace(sc.method2, lambda_stagnation=task.sensor_range))
     return sc, {}
 
 
 def _predictors(scenario, gamma: float) -> dict:
-    from lmcore.predictors.baselines import Method1Predictor, Method2Predictor
-    from lmcore.predictors.dbf import DbfPredictor
-
-    ours = replace(scenario.dbf, gamma=gamma, recheck_parallel=True, drop_when_passed=True)
-    literal = replace(ours, recheck_parallel=False, drop_when_passed=False)
-    return {"method1": Method1Predictor(scenario.method1),
-            "method2": Method2Predictor(scenario.method2),
-            "dbf": DbfPredictor(ours, keep_areas=False),
-            "dbf_literal": DbfPredictor(literal, keep_areas=False)}
+    """Every method's predictor for one episode: the registered ones (as :data:`RUN_AS`
+    says) and the :data:`VARIANTS`, the thresholded ones at ``gamma``."""
+    made = {}
+    for method in methods():
+        base = _registered(method)
+        params = scenario.params(base.name)
+        if method in VARIANTS:
+            params = VARIANTS[method][3](RUN_AS.get(base.name, (None, lambda p: p))[1](params))
+        elif method in RUN_AS:
+            params = RUN_AS[method][1](params)
+        if base.threshold is not None:
+            params = replace(params, **{base.threshold: gamma})
+        made[method] = base.make(params, keep_areas=False)
+    return made
 
 
 def simulate_task(task: Task, config: RunConfig):
@@ -245,7 +285,7 @@ def simulate_task(task: Task, config: RunConfig):
     -------
     scenario : Scenario
     episode : Episode
-        Its ``predictors`` are keyed by :data:`METHODS`.
+        Its ``predictors`` are keyed by :func:`methods`.
     world_params : dict
         The family's own drawn parameters (e.g. ``gap_width``).
     """
@@ -276,7 +316,7 @@ def run_task(task: Task, config: RunConfig) -> list[dict]:
         predictors = ep.predictors
     except Exception as err:  # recorded with its seed, never silently dropped
         message = f"{type(err).__name__}: {err}".replace("\n", " ")[:300]
-        return [{**base, "method": m, "class": "error", "error": message} for m in METHODS]
+        return [{**base, "method": m, "class": "error", "error": message} for m in methods()]
     base.update(sensor_range=scenario.lidar.range, eta=scenario.apf.eta,
                 fov_deg=scenario.lidar.fov_deg, rays=scenario.lidar.n_rays,
                 step=scenario.apf.step,
@@ -286,7 +326,7 @@ def run_task(task: Task, config: RunConfig) -> list[dict]:
                 outcome=ep.outcome, steps=ep.steps, stuck_step=ep.stuck_step,
                 stuck_reason=ep.stuck_reason)
     rows = []
-    for name in METHODS:
+    for name in methods():
         alarm = predictors[name].alarm
         score = score_alarm(None if alarm is None else alarm.step, ep.stuck_step,
                             config.horizon)
@@ -294,9 +334,10 @@ def run_task(task: Task, config: RunConfig) -> list[dict]:
                "belief": None if alarm is None or alarm.belief is None
                else round(float(alarm.belief), 6),
                "lead": score.lead, "class": score.category}
-        if name in DBF_METHODS:
+        score_attr = _registered(name).score
+        if score_attr is not None:
             recs = predictors[name].records
-            beliefs = np.array([r.bel_lm for r in recs], dtype=float)
+            beliefs = np.array([getattr(r, score_attr) for r in recs], dtype=float)
             steps = [r.t for r in recs]
             row["gamma_alarms"] = ";".join("" if s is None else str(s)
                                            for s in gamma_alarm_steps(beliefs, steps))
@@ -360,7 +401,7 @@ def read_rows(path: str | os.PathLike) -> list[dict]:
     count: dict[str, int] = {}
     for r in rows:
         count[r["episode"]] = count.get(r["episode"], 0) + 1
-    return [r for r in rows if count[r["episode"]] == len(METHODS)]
+    return [r for r in rows if count[r["episode"]] == len(methods())]
 
 
 def _write_atomic(path: Path, data: str | bytes) -> None:
@@ -490,29 +531,30 @@ def summarize_rows(rows: list[dict], config: RunConfig) -> dict:
     The rows are sorted by episode first, so the summary does not depend on the order the
     episodes finished in; the bootstrap draws from a generator seeded with the run seed.
     """
-    rows = sorted(rows, key=lambda r: (int(r["episode"]), list(METHODS).index(r["method"])))
+    order = {m: i for i, m in enumerate(methods())}
+    rows = sorted(rows, key=lambda r: (int(r["episode"]), order[r["method"]]))
     by_ep: dict[int, dict] = {}
     for r in rows:
         by_ep.setdefault(int(r["episode"]), {})[r["method"]] = r
-    errors = [{"episode": e, "seed": m["method1"]["seed"], "family": m["method1"]["family"],
-               "error": m["method1"]["error"]}
-              for e, m in by_ep.items() if m["method1"]["class"] == "error"]
-    good = {e: m for e, m in by_ep.items() if m["method1"]["class"] != "error"}
-    random_eps = [m for m in good.values() if m["method1"]["kind"] == "random"]
+    errors = [{"episode": e, "seed": m[next(iter(m))]["seed"], "family": m[next(iter(m))]["family"],
+               "error": m[next(iter(m))]["error"]}
+              for e, m in by_ep.items() if m[next(iter(m))]["class"] == "error"]
+    good = {e: m for e, m in by_ep.items() if m[next(iter(m))]["class"] != "error"}
+    random_eps = [m for m in good.values() if m[next(iter(m))]["kind"] == "random"]
     code = {c: k for k, c in enumerate(CATEGORIES)}
     H = config.horizon
 
     def arrays(eps):
-        cats = {m: np.array([e[m]["class"] for e in eps]) for m in METHODS}
+        cats = {m: np.array([e[m]["class"] for e in eps]) for m in methods()}
         cats = {m: np.array([code[c] for c in v], dtype=int) for m, v in cats.items()}
-        leads = {m: np.array([_num(e[m]["lead"]) for e in eps]) for m in METHODS}
+        leads = {m: np.array([_num(e[m]["lead"]) for e in eps]) for m in methods()}
         return cats, leads
 
     summary: dict = {"config": config.to_json(),
                      "episodes": {"random": len([m for m in by_ep.values()
-                                                 if m["method1"]["kind"] == "random"]),
+                                                 if m[next(iter(m))]["kind"] == "random"]),
                                   "case": len([m for m in by_ep.values()
-                                               if m["method1"]["kind"] == "case"]),
+                                               if m[next(iter(m))]["kind"] == "case"]),
                                   "errors": len(errors)},
                      "errors": errors}
     rng = np.random.default_rng(np.random.SeedSequence([config.seed, 0xB007]))
@@ -522,14 +564,14 @@ def summarize_rows(rows: list[dict], config: RunConfig) -> dict:
     # per family: outcomes and the figures (no intervals: the headline carries them)
     fams = {}
     for fam in config.families:
-        eps = [e for e in random_eps if e["method1"]["family"] == fam]
+        eps = [e for e in random_eps if e[next(iter(e))]["family"] == fam]
         c, l = arrays(eps)
         outcomes: dict[str, int] = {}
         reasons: dict[str, int] = {}
         for e in eps:
-            outcomes[e["method1"]["outcome"]] = outcomes.get(e["method1"]["outcome"], 0) + 1
-            if e["method1"]["stuck_reason"]:
-                why = e["method1"]["stuck_reason"]
+            outcomes[e[next(iter(e))]["outcome"]] = outcomes.get(e[next(iter(e))]["outcome"], 0) + 1
+            if e[next(iter(e))]["stuck_reason"]:
+                why = e[next(iter(e))]["stuck_reason"]
                 reasons[why] = reasons.get(why, 0) + 1
         fams[fam] = {"episodes": len(eps), "outcomes": dict(sorted(outcomes.items())),
                      "stuck_reasons": dict(sorted(reasons.items())),
@@ -537,12 +579,12 @@ def summarize_rows(rows: list[dict], config: RunConfig) -> dict:
                                               "lead_q3"), _figures(c[m], l[m])))
                                  | {"counts": {cc: int(np.sum(c[m] == k))
                                                for k, cc in enumerate(CATEGORIES)}}
-                                 for m in METHODS} if eps else {}}
+                                 for m in methods()} if eps else {}}
     summary["families"] = fams
 
     # gamma curves from the reduced traces, never by re-simulating
     curves = {}
-    for m in DBF_METHODS:
+    for m in scored_methods():
         steps = [_gamma_steps(e[m]) for e in random_eps]
         stuck = [None if e[m]["stuck_step"] == "" else int(e[m]["stuck_step"])
                  for e in random_eps]
@@ -560,7 +602,7 @@ def summarize_rows(rows: list[dict], config: RunConfig) -> dict:
 
     # calibration: the belief at the alarm, and the peak belief of each episode
     cal = {}
-    for m in DBF_METHODS:
+    for m in scored_methods():
         fired = [e[m] for e in random_eps if e[m]["alarm_step"] != ""]
         hit = [r["class"] == "hit" for r in fired]  # a stall within H steps of the alarm
         peaks = [e[m] for e in random_eps if e[m]["peak_belief"] != ""]
@@ -574,9 +616,9 @@ def summarize_rows(rows: list[dict], config: RunConfig) -> dict:
     sens = {}
     ranges, etas = config.ranges.sensor_range, config.ranges.eta
     for fam in config.families:
-        eps = [e for e in random_eps if e["method1"]["family"] == fam]
+        eps = [e for e in random_eps if e[next(iter(e))]["family"] == fam]
         grid = {}
-        for m in METHODS:
+        for m in methods():
             recall = np.full((len(ranges), len(etas)), math.nan)
             lead = np.full_like(recall, math.nan)
             count = np.zeros_like(recall)
@@ -596,11 +638,11 @@ def summarize_rows(rows: list[dict], config: RunConfig) -> dict:
         sens[fam] = grid
     cases = {}
     for case in CASES:
-        eps = [e for e in good.values() if e["method1"]["family"] == f"case:{case}"]
+        eps = [e for e in good.values() if e[next(iter(e))]["family"] == f"case:{case}"]
         if not eps:
             continue
         table = {}
-        for m in METHODS:
+        for m in methods():
             lead = np.full((len(CASE_RANGES), len(CASE_ETAS)), math.nan)
             stall = np.full_like(lead, math.nan)
             for e in eps:
@@ -623,7 +665,7 @@ def summarize_rows(rows: list[dict], config: RunConfig) -> dict:
         cases[case] = table
     fam_gamma = {}
     for fam in config.families:
-        eps = [e for e in random_eps if e["method1"]["family"] == fam]
+        eps = [e for e in random_eps if e[next(iter(e))]["family"] == fam]
         rec = []
         for j in range(len(GAMMAS)):
             sc = [score_alarm(_gamma_steps(e["dbf"])[j],
@@ -651,7 +693,7 @@ def format_table(summary: dict) -> str:
 
     lines = [["method", "precision %", "recall %", "median lead (steps)", "hit", "early",
               "false", "miss", "quiet"]]
-    for m, label in METHODS.items():
+    for m, label in methods().items():
         s = summary["methods"][m]
         c = s["counts"]
         lines.append([label, iv(s["precision"], True), iv(s["recall"], True),
@@ -682,7 +724,7 @@ def _local_results(chunks, config_json, jobs):
     # where spawned ones import everything again (~2-5 s each on a busy machine); fork where
     # the platform has it (Linux), spawn elsewhere.
     from lmcore.method import simulator  # noqa: F401
-    from lmcore.predictors import baselines, dbf  # noqa: F401  (imported before the fork)
+    from lmcore.predictors import dbf, method1, method2  # noqa: F401  (imported before the fork)
 
     method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
     ctx = multiprocessing.get_context(method)
@@ -711,7 +753,7 @@ def _result_or_errors(fut, chunk):
         message = f"worker failed: {type(err).__name__}: {err}".replace("\n", " ")[:300]
         return [[{"episode": t.episode, "kind": t.kind, "index": t.index, "seed": t.seed,
                   "family": t.family, "method": m, "class": "error", "error": message}
-                 for m in METHODS] for t in chunk], 0.0
+                 for m in methods()] for t in chunk], 0.0
 
 
 @dataclass
@@ -852,7 +894,8 @@ def run_benchmark(config: RunConfig, out: str | os.PathLike, jobs: int = 1,
     seconds = time.perf_counter() - t0
 
     rows = read_rows(log)
-    rows.sort(key=lambda r: (int(r["episode"]), list(METHODS).index(r["method"])))
+    order = {m: i for i, m in enumerate(methods())}
+    rows.sort(key=lambda r: (int(r["episode"]), order[r["method"]]))
     _write_atomic(log, _header() + "".join(_csv_text([r]) for r in rows))
     summary = summarize_rows(rows, config)
     _write_atomic(out / "summary.json", json.dumps(summary, indent=1, sort_keys=True) + "\n")

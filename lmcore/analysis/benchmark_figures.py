@@ -12,16 +12,20 @@ import math
 import numpy as np
 from matplotlib.figure import Figure
 
+from lmcore.analysis import benchmark
+
 __all__ = ["WIDTH", "headline_figure", "gamma_figure", "calibration_figure",
            "sensitivity_figure", "cases_figure", "cases_gamma_figure", "outcomes_figure", "all_figures"]
 
 #: Figure width in inches (950 px at 100 dpi).
 WIDTH = 9.5
 
-_LABELS = {"method1": "Method I", "method2": "Method II", "dbf": "DBF (our life)",
-           "dbf_literal": "DBF (literal life)"}
-_COLORS = {"method1": "#1f77b4", "method2": "#ff7f0e", "dbf": "#9467bd",
-           "dbf_literal": "#8c564b"}
+
+def _labels() -> dict:
+    """Each method's label for a figure: the benchmark's (:func:`lmcore.analysis.benchmark.methods`),
+    with "hypothesis " dropped to fit a tick."""
+    return {m: label.replace("hypothesis ", "").replace("paper's ", "")
+            for m, label in benchmark.methods().items()}
 
 
 def _nan(v):
@@ -38,10 +42,10 @@ def headline_figure(summary: dict) -> Figure:
                                      (100, 100, 1)):
         for k, m in enumerate(methods):
             v, lo, hi = (_nan(x) * scale for x in summary["methods"][m][key])
-            ax.bar(k, v, color=_COLORS[m])
+            ax.bar(k, v, color=benchmark.method_colours()[m])
             if math.isfinite(lo) and math.isfinite(hi):
                 ax.errorbar(k, v, yerr=[[v - lo], [hi - v]], color="k", capsize=4)
-        ax.set_xticks(range(len(methods)), [_LABELS[m] for m in methods], rotation=25,
+        ax.set_xticks(range(len(methods)), [_labels()[m] for m in methods], rotation=25,
                       ha="right", fontsize=8)
         ax.set_title(title, fontsize=10)
     n = summary["episodes"]["random"]
@@ -58,8 +62,8 @@ def gamma_figure(summary: dict) -> Figure:
     for m, curve in summary["gamma_curves"].items():
         g = [c["gamma"] for c in curve]
         for ax, key in zip(axes, ("precision", "recall", "lead_median")):
-            ax.plot(g, [_nan(c[key]) for c in curve], "o-", ms=3, color=_COLORS[m],
-                    label=_LABELS[m])
+            ax.plot(g, [_nan(c[key]) for c in curve], "o-", ms=3, color=benchmark.method_colours()[m],
+                    label=_labels()[m])
     for ax, title in zip(axes, ("precision", "recall", "median lead (steps)")):
         ax.axvline(gamma, color="0.5", ls=":", lw=1)
         ax.set_xlabel("gamma")
@@ -79,8 +83,8 @@ def calibration_figure(summary: dict) -> Figure:
             bins = [b for b in cal[key]["bins"] if b["n"]]
             ece = cal[key]["ece"]
             ax.plot([b["mean_belief"] for b in bins], [b["stall_fraction"] for b in bins],
-                    "o-", color=_COLORS[m],
-                    label=f"{_LABELS[m]}: ECE {'n/a' if ece is None else f'{ece:.2f}'}, "
+                    "o-", color=benchmark.method_colours()[m],
+                    label=f"{_labels()[m]}: ECE {'n/a' if ece is None else f'{ece:.2f}'}, "
                           f"n={cal[key]['n']}")
         ax.set_xlim(0, 1)
         ax.set_ylim(-0.02, 1.02)
@@ -141,7 +145,7 @@ def sensitivity_figure(summary: dict, method: str = "dbf", key: str = "recall") 
         ax.set_axis_off()
     what = ("share of stalls caught within H steps" if key == "recall"
             else "median lead (steps) of the alarms that came within H steps")
-    fig.suptitle(f"{_LABELS[method]}: {what}", fontsize=10)
+    fig.suptitle(f"{_labels()[method]}: {what}", fontsize=10)
     return fig
 
 
@@ -180,7 +184,7 @@ def cases_figure(summary: dict) -> Figure:
         t = sens["cases"][case]
         for ax, m in zip(row, methods):
             _heat(ax, t[m]["lead"], etas, ranges, lambda v: f"{v:.0f}", 0, 100, "magma")
-            ax.set_title(f"{case}: {_LABELS[m]}", fontsize=8)
+            ax.set_title(f"{case}: {_labels()[m]}", fontsize=8)
             ax.set_xlabel("eta", fontsize=7)
             ax.set_ylabel("range (m)", fontsize=7)
         _heat(row[-1], t["dbf"]["stuck_step"], etas, ranges, lambda v: f"{v:.0f}", None, None,
@@ -206,11 +210,11 @@ def outcomes_figure(summary: dict) -> Figure:
     ax1.set_title("outcome per family", fontsize=10)
     ax1.legend(fontsize=7)
     width = 0.2
-    for k, m in enumerate(_LABELS):
+    for k, m in enumerate(benchmark.methods()):
         rec = [_nan(fams[f]["methods"][m]["recall"]) if fams[f]["methods"] else math.nan
                for f in names]
-        ax2.bar(np.arange(len(names)) + (k - 1.5) * width, rec, width, color=_COLORS[m],
-                label=_LABELS[m])
+        ax2.bar(np.arange(len(names)) + (k - 1.5) * width, rec, width, color=benchmark.method_colours()[m],
+                label=_labels()[m])
     ax2.set_xticks(range(len(names)), names, rotation=25, fontsize=8)
     ax2.set_title("recall per family", fontsize=10)
     ax2.legend(fontsize=7)

@@ -7,19 +7,20 @@ import json
 import math
 from pathlib import Path
 
-from lmcore.predictors.baselines import Method1Predictor, Method2Predictor
-from lmcore.predictors.dbf import DbfPredictor
 from lmcore.method.simulator import Episode, simulate
+from lmcore.predictors import predictors
 
-__all__ = ["METHODS", "default_predictors", "run_scenario", "paper_table1",
+__all__ = ["methods", "default_predictors", "run_scenario", "paper_table1",
            "Table1Row", "table1", "format_table1", "with_vehicle_model", "with_obstacle_ii"]
 
-#: Predictor names in display order, with their labels in the paper's Table 1.
-METHODS = {"method1": "Method I", "method2": "Method II", "dbf": "DBF (the paper's method)"}
+def methods() -> dict[str, str]:
+    """Every registered predictor's name and label, in display order
+    (:func:`lmcore.predictors.predictors`)."""
+    return {s.name: s.label for s in predictors()}
 
 
 def default_predictors(scenario, gamma: float | None = None, keep_areas: bool = True) -> dict:
-    """The three predictors with the scenario's parameters.
+    """Every registered predictor (:mod:`lmcore.predictors`) with the scenario's parameters.
 
     Parameters
     ----------
@@ -32,19 +33,21 @@ def default_predictors(scenario, gamma: float | None = None, keep_areas: bool = 
     Returns
     -------
     dict of str to Predictor
-        ``{"dbf": ..., "method1": ..., "method2": ...}``.
+        ``{"method1": ..., "method2": ..., "dbf": ...}`` and any registered predictor, by
+        name, in display order.
     """
-    dbf_params = scenario.dbf if gamma is None else replace(scenario.dbf, gamma=gamma)
-    return {
-        "dbf": DbfPredictor(dbf_params, keep_areas=keep_areas),
-        "method1": Method1Predictor(scenario.method1),
-        "method2": Method2Predictor(scenario.method2),
-    }
+    made = {}
+    for spec in predictors():
+        params = scenario.params(spec.name)
+        if gamma is not None and spec.name == "dbf":
+            params = replace(params, gamma=gamma)
+        made[spec.name] = spec.make(params, keep_areas=keep_areas)
+    return made
 
 
 def run_scenario(scenario, gamma: float | None = None, keep_areas: bool = True,
                  halt_on: str | None = None) -> Episode:
-    """Simulate one scenario with the three predictors observing.
+    """Simulate one scenario with every registered predictor observing.
 
     Parameters
     ----------
@@ -163,10 +166,11 @@ def format_table1(rows: list[Table1Row]) -> str:
         b = f" (belief {r.belief:.2f})" if r.belief is not None else ""
         return f"{r.detection}{b}"
 
+    labels = {s.name: s.label for s in predictors()}
     header = ["method"] + [f"{c}: paper" for c in cases] + [f"{c}: ours" for c in cases]
     lines = [header]
     for m in methods:
-        lines.append([METHODS.get(m, m)]
+        lines.append([labels.get(m, m)]
                      + [cell(by[(c, m)], False) for c in cases]
                      + [cell(by[(c, m)], True) for c in cases])
     stall = ["stall step"] + [str(by[(c, methods[0])].paper_stall) for c in cases] + [

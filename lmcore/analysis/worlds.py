@@ -449,32 +449,43 @@ def world_scenario(world: World, validate: bool = False):
     -------
     Scenario
     """
-    from lmcore.config import ApfParams, Lidar, Method2Params, VehicleParams
     from lmcore.scenarios.scenario import data_dir, scenario_from_dict
+    from lmcore.scenarios.sections import params_from_json, sections
 
     base_dir = data_dir() / "scenarios"
     d = world.data
     if validate and world.family != "office":
         return scenario_from_dict(d, source=f"<{d['name']}>", base_dir=base_dir)
+
+    def given(sec) -> bool:  # the world's data sets this section
+        node = d
+        for key in sec.path:
+            if not isinstance(node, dict) or key not in node:
+                return False
+            node = node[key]
+        return True
+
+    # the sections the world sets, through the one JSON <-> config table
+    chosen = [sec for sec in sections() if given(sec)]
+    predictor_params = {sec.attr: params_from_json(d, sec) for sec in chosen if sec.predictor}
     changes = dict(
         name=d["name"], description=d["description"],
         start=np.array(d["start"], dtype=float), goal=np.array(d["goal"], dtype=float),
-        apf=ApfParams(**d["apf"]),
-        lidar=Lidar(fov_deg=d["sensor"]["fov_deg"], n_rays=d["sensor"]["rays"],
-                    range=d["sensor"]["range"]),
-        method2=Method2Params(**d["baselines"]["method2"]),
-        vehicle=VehicleParams(**d["vehicle"]), max_steps=d["max_steps"])
+        **{sec.attr: params_from_json(d, sec) for sec in chosen if not sec.predictor},
+        max_steps=d["max_steps"])
     if world.family == "office":  # the map is loaded once per process
         office = _office_scenario(base_dir)
+        changes["predictor_params"] = {**office.predictor_params, **predictor_params}
         return office.with_changes(**changes) if validate else replace(office, **changes)
     from lmcore.scenarios.scenario import Scenario
     from lmcore.method.world import empty_grid, obstacle_from_dict, rasterize
 
+    defaults = {sec.attr: sec.params() for sec in sections() if sec.predictor}
     m = d["map"]
     base = empty_grid(m["width"], m["height"], m["resolution"])
     obstacles = [obstacle_from_dict(o) for o in m["obstacles"]]
     return Scenario(grid=rasterize(base, obstacles), base_grid=base, obstacles=obstacles,
-                    **changes)
+                    predictor_params={**defaults, **predictor_params}, **changes)
 
 
 @functools.lru_cache(maxsize=1)

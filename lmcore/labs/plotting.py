@@ -17,6 +17,8 @@ import numpy as np
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 
+from lmcore.predictors import spec
+
 __all__ = [
     "COLORS",
     "new_figure",
@@ -97,7 +99,7 @@ COLORS = {
     "ua": "#bcbd22",
     "x_lm": "#e377c2",
     "group_a": "#8c564b",
-    "belief": "#9467bd",
+    "belief": spec("dbf").colour,  # the DBF's colour in the registry
     "gamma": "#7f7f7f",
     "stall": "#d62728",
 }
@@ -727,7 +729,7 @@ def draw_force_along(ax, hypothesis, goal, apf, rho0: float, s_max: float | None
 def _sector_hits(position, angles, ranges, goal_direction, beta):
     """Angles, ranges and points of the hits within ``+-beta`` of the goal direction,
     with the sector's first and last ray angles (the geometry behind
-    :func:`lmcore.predictors.baselines.passage_gaps`, in its order: by angle to the goal direction)."""
+    :func:`lmcore.predictors.method1.passage_gaps`, in its order: by angle to the goal direction)."""
     wrapped = np.mod(np.asarray(angles) - goal_direction + np.pi, 2 * np.pi) - np.pi
     in_sector = np.abs(wrapped) <= beta + 1e-12
     order = np.argsort(wrapped[in_sector], kind="stable")
@@ -759,7 +761,7 @@ def draw_method1(ax, position, angles, ranges, goal, params, rho0: float):
         ``sector``, ``hits``, ``gaps`` (a LineCollection: the between-hit gaps, then the two
         edge chords), ``widest`` (float, metres; ``nan`` with no hit).
     """
-    from lmcore.predictors.baselines import passage_gaps
+    from lmcore.predictors.method1 import passage_gaps
 
     position = np.asarray(position, dtype=float)
     goal_dir = float(np.arctan2(goal[1] - position[1], goal[0] - position[0]))

@@ -17,7 +17,8 @@ from __future__ import annotations
 import numpy as np
 from lmcore.fastpath import hypot, njit
 
-__all__ = ["attractive_force", "repulsive_force", "total_force", "angle_between", "unit"]
+__all__ = ["attractive_force", "repulsive_force", "total_force", "angle_between", "unit",
+           "repulsive_force_xy", "as_points"]
 
 
 def attractive_force(position: np.ndarray, goal: np.ndarray, xi: float) -> np.ndarray:
@@ -107,14 +108,14 @@ def total_force(
 
     Notes
     -----
-    ``F_rep`` comes from the compiled :func:`_repulsive_force_kernel`, ``F_att`` from the same
+    ``F_rep`` comes from the compiled :func:`repulsive_force_xy`, ``F_att`` from the same
     float arithmetic in Python: the values of ``attractive_force(position, goal, xi)``,
     ``repulsive_force(position, points, eta, rho0)`` and their sum, to the bit.
     """
     x, y = float(position[0]), float(position[1])
     xi = float(xi)
     att_x, att_y = xi * (float(goal[0]) - x), xi * (float(goal[1]) - y)
-    rep_x, rep_y = _repulsive_force_kernel(x, y, _as_points(points), float(eta), float(rho0))
+    rep_x, rep_y = repulsive_force_xy(x, y, as_points(points), float(eta), float(rho0))
     return (np.array((att_x, att_y)), np.array((rep_x, rep_y)),
             np.array((att_x + rep_x, att_y + rep_y)))
 
@@ -128,8 +129,25 @@ def total_force(
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _repulsive_force_kernel(x, y, points, eta, rho0):
-    """``(F_rep_x, F_rep_y)`` of eq. 1 at ``(x, y)``; accelerates :func:`repulsive_force`."""
+def repulsive_force_xy(x, y, points, eta, rho0):
+    """:func:`repulsive_force` on plain floats, compiled: the simulator's fast path.
+
+    Parameters
+    ----------
+    x, y : float
+        Robot position ``X(t)`` in metres.
+    points : numpy.ndarray, shape (k, 2)
+        Obstacle points in metres, C-contiguous float64 (see :func:`as_points`).
+    eta : float
+        Repulsive gain.
+    rho0 : float
+        Influence distance in metres.
+
+    Returns
+    -------
+    tuple of float
+        ``(F_rep_x, F_rep_y)``, bit for bit the components of :func:`repulsive_force`.
+    """
     fx = 0.0
     fy = 0.0
     for i in range(points.shape[0]):
@@ -143,8 +161,9 @@ def _repulsive_force_kernel(x, y, points, eta, rho0):
     return fx, fy
 
 
-def _as_points(points) -> np.ndarray:
-    """``points`` as a C-contiguous float64 (k, 2) array (no copy when it already is one)."""
+def as_points(points) -> np.ndarray:
+    """``points`` (array_like, metres) as a C-contiguous float64 array of shape (k, 2), as the
+    compiled kernels take it (no copy when it already is one)."""
     if (type(points) is not np.ndarray or points.dtype != np.float64 or points.ndim != 2
             or not points.flags.c_contiguous):
         points = np.ascontiguousarray(np.asarray(points, dtype=float).reshape(-1, 2))

@@ -38,7 +38,7 @@ tested reference: read it first). The kernel skips the cell-by-cell decisions in
 (see the comment above ``_cast_one``) but computes every range with the reference's
 arithmetic, so the two agree bit for bit in practice; the tests require 1e-9 m.
 
-An episode casts its rays through a :class:`_PreparedGrid` instead, built once per episode:
+An episode casts its rays through a :class:`PreparedGrid` instead, built once per episode:
 with a free-space map of the grid, a ray jumps over free space and walks the rest with the
 kernel's filter and exact walk (see the comment above ``_free_space_map``); the same ranges
 as the reference, to the bit, at ~8 us instead of ~33 us for a 181-ray scan of 5 m on the
@@ -62,7 +62,8 @@ import numpy as np
 from lmcore.config import Lidar
 from lmcore.fastpath import njit
 
-__all__ = ["cast_rays", "cast_rays_reference", "scan", "hit_points", "AXIS_SNAP", "CORNER_TOL",
+__all__ = ["cast_rays", "cast_rays_reference", "scan", "hit_points", "Scanner", "PreparedGrid",
+           "relative_angles", "checked_origin", "AXIS_SNAP", "CORNER_TOL",
            "ORIGIN_SNAP"]
 
 #: Direction components smaller than this (in absolute value) are treated as exactly 0.
@@ -352,10 +353,10 @@ def _cast_rays_kernel(occupied, resolution, map_x, map_y, x, y, angles, angle_of
 
 
 # --------------------------------------------------------------------------------------------
-# Fast kernel of an episode (numba), through a _PreparedGrid: free space is skipped exactly.
+# Fast kernel of an episode (numba), through a PreparedGrid: free space is skipped exactly.
 #
 # The simulator and the predictors cast all their rays on one grid for a whole episode, so
-# it pays to look at the grid once: _PreparedGrid builds a free-space map (_free_space_map),
+# it pays to look at the grid once: PreparedGrid builds a free-space map (_free_space_map),
 # the chessboard distance in blocks of 8 x 8 cells to the nearest block holding an occupied
 # cell. From it, _free_reach finds how far a ray certainly runs in free space, hopping from
 # the free square around one point to the free square around the point where the ray leaves
@@ -629,7 +630,7 @@ def _scan_free_kernel(occupied, blocks, shift, n_block_cols, resolution, map_x, 
                       heading, rel_angles, max_range, angles, ranges, points):
     """:func:`cast_rays` of the rays at ``rel_angles + heading`` from ``(x, y)`` (m), with the
     free-space map ``blocks``, ``shift``, ``n_block_cols``; accelerates the scans and extra
-    rays of an episode (:class:`_PreparedGrid`).
+    rays of an episode (:class:`PreparedGrid`).
 
     Fills ``angles`` with the world angles and ``ranges`` with their ranges (m) and returns
     the number ``k`` of finite ones; with ``points`` of shape (n, 2) (n rays), fills
@@ -706,10 +707,11 @@ def _scan_on_map(occupied, blocks, n_block_cols, resolution, x0, y0, x, y, headi
     return hits.shape[0]
 
 
-class _PreparedGrid:
+class PreparedGrid:
     """A grid as the kernels take it, with its free-space map (:func:`_free_space_map`).
 
-    Built once per episode (:attr:`lmcore.method.simulator.WorldContext._prepared_grid`) and shared
+    Built once per episode (inside the :class:`Scanner` of
+    :attr:`lmcore.method.simulator.WorldContext.scanner`) and shared
     by the simulator and the predictors: their scans and extra rays then skip free space
     (:func:`_scan_free_kernel`; from an origin outside the map they fall back to
     :func:`cast_rays`'s kernel). The map is of the grid's ``occupied`` array as it is when
@@ -741,7 +743,7 @@ class _PreparedGrid:
 
     def cast_rays(self, origin_xy, angles, max_range, out=None):
         """:func:`cast_rays` on this grid (the same arguments, checks and ranges)."""
-        x, y, max_range = _checked_scalars(origin_xy, max_range)
+        x, y, max_range = checked_origin(origin_xy, max_range)
         angles = _as_angles(angles)
         out = _check_out(out, angles.shape[0])
         self._scan(x, y, 0.0, angles, max_range, np.empty(angles.shape[0]), out, _NO_POINTS)
@@ -772,6 +774,63 @@ class _PreparedGrid:
         k = self._scan(x, y, heading, rel_angles, max_range, angles, ranges, points)
         return angles, ranges, points[:k]  # a view of this step's own buffer
 
+
+
+class Scanner:
+    """The robot's LiDAR set up on one map: what an episode senses with (method.md section 2).
+
+    It owns the sensor's set-up, so that nobody else repeats it: the grid prepared for the
+    kernels (:class:`PreparedGrid`, with its free-space map) and the sensor's ray angles
+    relative to the heading (:func:`relative_angles`). The simulator builds one per episode
+    (:attr:`lmcore.method.simulator.WorldContext.scanner`) and the predictors cast their own
+    rays through it.
+
+    Parameters
+    ----------
+    grid : OccupancyGrid
+        The map (see :func:`cast_rays`).
+    lidar : Lidar
+        Field of view, ray count and range ``rho0``.
+
+    Attributes
+    ----------
+    grid : PreparedGrid
+    lidar : Lidar
+    range : float
+        ``rho0`` in metres.
+    """
+
+    __slots__ = ("grid", "lidar", "range", "_rel_angles")
+
+    def __init__(self, grid, lidar: Lidar):
+        self.grid = PreparedGrid(grid)
+        self.lidar = lidar
+        self.range = float(lidar.range)
+        self._rel_angles = relative_angles(lidar)
+
+    def check_origin(self, x: float, y: float) -> None:
+        """Raise ValueError unless ``(x, y)`` (metres) is a finite ray origin (what
+        :func:`scan` checks)."""
+        checked_origin((x, y), self.range)
+
+    def sense(self, x: float, y: float, heading: float):
+        """One scan from ``(x, y)`` (metres) with heading ``heading`` (radians).
+
+        Returns
+        -------
+        angles : numpy.ndarray, shape (n_rays,)
+            ``lidar.angles(heading)``, radians.
+        ranges : numpy.ndarray, shape (n_rays,)
+            ``scan(grid, (x, y), heading, lidar)``, metres (``inf``: no return).
+        points : numpy.ndarray, shape (k, 2)
+            ``hit_points((x, y), angles, ranges)``, metres.
+        """
+        return self.grid.scan_points(x, y, heading, self._rel_angles, self.range)
+
+    def cast(self, x: float, y: float, angle: float, max_range: float) -> float:
+        """Range in metres of one ray from ``(x, y)`` at ``angle`` (radians), at most
+        ``max_range`` (``inf``: no return): :meth:`PreparedGrid.cast`."""
+        return self.grid.cast(x, y, angle, max_range)
 
 
 def _kernel_grid(grid):
@@ -809,9 +868,26 @@ def _check_out(out, n):
     return out
 
 
-def _checked_scalars(origin_xy, max_range):
-    """``(x, y, max_range)`` as floats, or ValueError for a non-finite origin or a negative or
-    NaN range."""
+def checked_origin(origin_xy, max_range):
+    """A ray origin and range as the kernels take them, checked.
+
+    Parameters
+    ----------
+    origin_xy : array_like, shape (2,)
+        Ray origin ``(x, y)`` in metres.
+    max_range : float
+        Range in metres (``inf`` allowed).
+
+    Returns
+    -------
+    tuple of float
+        ``(x, y, max_range)``.
+
+    Raises
+    ------
+    ValueError
+        For a non-finite origin or a negative or NaN range.
+    """
     x, y = float(origin_xy[0]), float(origin_xy[1])
     max_range = float(max_range)
     if not (math.isfinite(x) and math.isfinite(y)):
@@ -824,7 +900,7 @@ def _checked_scalars(origin_xy, max_range):
 def _run_kernel(grid, origin_xy, angles, angle_offset, max_range, out):
     """Validate the scalars and run the kernel (the shared body of cast_rays and scan)."""
     occupied, resolution, x0, y0 = _kernel_grid(grid)
-    x, y, max_range = _checked_scalars(origin_xy, max_range)
+    x, y, max_range = checked_origin(origin_xy, max_range)
     out = _check_out(out, angles.shape[0])
     free = _free_space_map_for_rays(grid, occupied, resolution, x0, y0, x, y, max_range)
     if free is not None:  # the episode kernel: the same ranges, free space skipped
@@ -883,8 +959,10 @@ def _cached_relative_angles(lidar: Lidar) -> np.ndarray:
     return np.ascontiguousarray(lidar.relative_angles(), dtype=np.float64)
 
 
-def _relative_angles(lidar) -> np.ndarray:
-    """``lidar.relative_angles()``, computed once per (frozen, hashable) Lidar."""
+def relative_angles(lidar) -> np.ndarray:
+    """``lidar.relative_angles()`` (radians, shape (n_rays,)), computed once per (frozen,
+    hashable) :class:`~lmcore.config.Lidar`; C-contiguous float64, as the kernels take it.
+    Treat it as read-only: it is shared."""
     # Lidar.relative_angles() costs ~9 us (np.linspace), a quarter of a scan.
     try:
         return _cached_relative_angles(lidar)
@@ -918,7 +996,7 @@ def scan(grid, position, heading, lidar: Lidar, out=None):
     """
     # heading is added inside the kernel: the same float sum as Lidar.angles(heading), without
     # the temporary array.
-    return _run_kernel(grid, position, _relative_angles(lidar), heading, lidar.range, out)
+    return _run_kernel(grid, position, relative_angles(lidar), heading, lidar.range, out)
 
 
 def hit_points(position, angles, ranges):

@@ -29,8 +29,8 @@ import numpy as np
 
 from lmcore.config import ApfParams, Lidar, StuckParams, VehicleParams
 from lmcore.fastpath import Warmup
-from lmcore.method.forces import _as_points, _repulsive_force_kernel, repulsive_force
-from lmcore.method.sensor import _PreparedGrid, _checked_scalars, _relative_angles, hit_points, scan
+from lmcore.method.forces import as_points, repulsive_force_xy, repulsive_force
+from lmcore.method.sensor import Scanner
 from lmcore.method.vehicle import vehicle_step
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -132,10 +132,11 @@ class WorldContext:
     lidar: Lidar
 
     @cached_property
-    def _prepared_grid(self) -> _PreparedGrid:
-        """The grid prepared for the ray-casting kernels, built on first use and shared by
-        the simulator and the predictors for the episode (see ``sensor._PreparedGrid``)."""
-        return _PreparedGrid(self.grid)
+    def scanner(self) -> Scanner:
+        """The robot's LiDAR on this map (:class:`lmcore.method.sensor.Scanner`), built on
+        first use and shared by the simulator and the predictors for the episode: a
+        predictor casts an extra ray with ``context.scanner.cast(x, y, angle, max_range)``."""
+        return Scanner(self.grid, self.lidar)
 
 
 @runtime_checkable
@@ -285,7 +286,7 @@ def simulate(
     max_turn = math.radians(vehicle.max_turn_deg)
     cos_reverse = math.cos(math.radians(stuck.reverse_deg))
     min_progress = stuck.min_progress_fraction * stuck.window * delta
-    rel_angles = _relative_angles(lidar)
+    scanner = context.scanner
     blocked = _blocked_checker(grid)
 
     records: list[StepRecord] = []
@@ -298,9 +299,9 @@ def simulate(
             outcome = "goal"
             break
         if t == 0:  # what scan() checks (later positions are finite: see _blocked_checker)
-            _checked_scalars((x, y), rho0)
-        # sense: angles = heading + rel_angles, ranges = scan(...), points = S(t)
-        angles, ranges, points = _sense_fast(context, x, y, heading, rel_angles, rho0)
+            scanner.check_origin(x, y)
+        # sense: angles = lidar.angles(heading), ranges = scan(...), points = S(t)
+        angles, ranges, points = scanner.sense(x, y, heading)
         att_x, att_y, rep_x, rep_y = _forces(x, y, goal_x, goal_y, points, xi, eta, rho0)
         tot_x, tot_y = att_x + rep_x, att_y + rep_y  # F_tot = F_att + F_rep (eq. 1)
         record = StepRecord(t, np.array((x, y)), heading, angles, ranges, points,
@@ -362,21 +363,8 @@ def _swept_collision(context, x, y, next_x, next_y) -> str | None:
     length = math.hypot(next_x - x, next_y - y)
     if length == 0.0:
         return None
-    hit = context._prepared_grid.cast(x, y, math.atan2(next_y - y, next_x - x), length)
+    hit = context.scanner.cast(x, y, math.atan2(next_y - y, next_x - x), length)
     return "collision" if hit < length else None
-
-
-def _sense(context, x, y, heading, rel_angles, rho0):
-    """One scan and its hit points, the readable way: ``(angles, ranges, points)``."""
-    position = np.array((x, y))
-    angles = heading + rel_angles
-    ranges = scan(context.grid, position, heading, context.lidar)
-    return angles, ranges, hit_points(position, angles, ranges)
-
-
-def _sense_fast(context, x, y, heading, rel_angles, rho0):
-    """:func:`_sense` in one compiled call on the episode's prepared grid (the same values)."""
-    return context._prepared_grid.scan_points(x, y, heading, rel_angles, rho0)
 
 
 def _forces(x, y, goal_x, goal_y, points, xi, eta, rho0):
@@ -387,7 +375,7 @@ def _forces(x, y, goal_x, goal_y, points, xi, eta, rho0):
         rep_x, rep_y = repulsive_force(np.array((x, y)), points, eta, rho0)
         rep_x, rep_y = float(rep_x), float(rep_y)
     else:
-        rep_x, rep_y = _repulsive_force_kernel(x, y, _as_points(points), eta, rho0)
+        rep_x, rep_y = repulsive_force_xy(x, y, as_points(points), eta, rho0)
     return xi * (goal_x - x), xi * (goal_y - y), rep_x, rep_y
 
 

@@ -21,9 +21,9 @@ paper's. In short:
 
 Areas are measured on a raster of ``area_resolution`` metres laid over the AOI's bounding
 box. By default its cell is the coarsest (at most 0.1 m) that measures one sensing sector's
-area within 1 % of ``rho0^2 fov / 2`` (:func:`lmcore.config.sector_resolution`): 0.1 m for
+area within 1 % of ``rho0^2 fov / 2`` (:func:`lmcore.predictors.dbf.sector_resolution`): 0.1 m for
 the bundled 8 m, 180-degree sensor, finer for short ranges and narrow sectors. A sensor whose
-sector that raster cannot resolve is rejected (:meth:`lmcore.config.DbfParams.area_problem`),
+sector that raster cannot resolve is rejected (:meth:`lmcore.predictors.dbf.DbfParams.area_problem`),
 so the AOI always holds cells and ``L_t`` is always defined.
 
 **Hypothesis life.** Algorithm 1 never drops a hypothesis. Two drop rules of ours can be
@@ -40,12 +40,15 @@ import math
 
 import numpy as np
 
-from lmcore.config import DbfParams
 from lmcore.fastpath import Warmup, hypot, njit
-from lmcore.method.forces import _as_points, repulsive_force
+from lmcore.method.forces import as_points, repulsive_force
 from lmcore.method.simulator import Alarm, StepRecord, WorldContext
 
 __all__ = [
+    "SCHEMA",
+    "DbfParams",
+    "MAX_AREA_CELLS",
+    "sector_resolution",
     "occupied_ratio",
     "project_local_minimum",
     "group_a_points",
@@ -57,6 +60,141 @@ __all__ = [
     "DbfRecord",
     "DbfPredictor",
 ]
+
+
+#: The JSON Schema of this predictor's section of a scenario file (``predictor``); bounds that
+#: are stated limits name them (``x-limit``, :mod:`lmcore.scenarios.limits`).
+SCHEMA = {
+    "description": "Dynamic Bayesian filtering predictor (Algorithm 1).",
+    "type": "object",
+    "additionalProperties": False,
+    "properties": {
+        "gamma": {"description": "Alarm threshold on bel_LM.", "type": "number",
+                  "exclusiveMinimum": 0, "maximum": 1},
+        "parallel_tol_deg": {"description": "Trigger tolerance in degrees.", "type": "number",
+                             "minimum": 0, "maximum": 180},
+        "recheck_parallel": {"type": "boolean"},
+        "area_resolution": {
+            "description": "Raster cell size in metres for SA, AOI and RA (extension); null "
+                           "means the coarsest cell, at most 0.1 m, that measures one sensing "
+                           "sector within 1 %; the raster of one hypothesis has at most 1e6 "
+                           "cells.",
+            "type": ["number", "null"], "exclusiveMinimum": 0, "maximum": 1e6,
+            "x-limit": {"maximum": "MAX_COORDINATE"}},
+        "occlusion": {"description": "Clip sensing sectors by the ray ranges (extension).",
+                      "type": "boolean"},
+        "drop_when_passed": {
+            "description": "Drop the hypothesis once the robot is more than one step past X_lm "
+                           "(extension; Algorithm 1 never drops one).",
+            "type": "boolean"},
+    },
+}
+
+
+#: The largest area raster over one sensing sector's bounding square (2 rho0 x 2 rho0),
+#: in cells: ~26 bytes a cell for the AOI, RA and their cell lists, ~100 MB at the limit.
+MAX_AREA_CELLS = 4_000_000
+
+#: The coarsest area raster cell, metres (the raster the project has always used).
+MAX_AREA_RESOLUTION = 0.1
+
+#: The finest area raster cell, metres: a sensor whose sector needs finer cells (a range
+#: under ~0.05 mm) is rejected, as its raster would be one of cells of no size.
+MIN_AREA_RESOLUTION = 1e-6
+
+
+def sector_resolution(rho0: float, fov: float) -> float:
+    """The default area raster cell: the coarsest, at most 0.1 m, that measures one sensing
+    sector's area ``rho0^2 fov / 2`` within 1 %.
+
+    A raster count errs by the cells cut by the sector's boundary, so its relative error
+    grows with the cell size times perimeter / area. Measured over random placements and
+    headings (tests/test_dbf.py), ``res = area / (16 perimeter)`` keeps it under 1 % over the
+    whole range the scenario schema allows (the worst seen is about 0.15 res perimeter /
+    area); the perimeter is ``rho0 fov + 2 rho0`` (the arc and both radii; the arc alone for a
+    full circle).
+
+    Parameters
+    ----------
+    rho0 : float
+        Sensor range in metres.
+    fov : float
+        Field of view in radians, in (0, 2 pi].
+
+    Returns
+    -------
+    float
+        Cell size in metres.
+    """
+    # area / (16 perimeter) with rho0 taken out of both (no underflow of rho0^2):
+    # (rho0^2 fov / 2) / (16 rho0 (fov + 2)) = rho0 fov / (32 (fov + 2)), rho0 / 32 for a circle
+    full = fov >= 2.0 * math.pi
+    return min(MAX_AREA_RESOLUTION, rho0 * (1.0 / 32.0 if full else fov / (32.0 * (fov + 2.0))))
+
+
+@dataclass(frozen=True)
+class DbfParams:
+    """Dynamic Bayesian filtering predictor (Algorithm 1, method.md section 5).
+
+    Parameters
+    ----------
+    gamma : float
+        Alarm threshold on ``bel_LM``, in (0, 1].
+    parallel_tol_deg : float
+        Trigger when the angle between ``F_att`` and ``-F_rep`` is at most this (degrees).
+    recheck_parallel : bool
+        Drop the hypothesis when that angle exceeds ``2 * parallel_tol_deg`` (our
+        extension; Algorithm 1 never re-checks).
+    drop_when_passed : bool
+        Drop the hypothesis once the robot has moved more than ``Delta`` past ``X_lm``
+        along ``u`` (our extension). With both drop rules ``False`` a hypothesis lives to
+        the end of the episode: the paper's literal Algorithm 1.
+    area_resolution : float or None
+        Cell size in metres of the raster on which SA, AOI and RA are measured; ``None``
+        (the default) picks the coarsest cell, at most 0.1 m, that measures one sensing
+        sector within 1 % (:func:`lmcore.predictors.dbf.default_area_resolution`).
+    occlusion : bool
+        Clip sensing sectors by the rays' ranges (option; the default is the geometric
+        footprint).
+    """
+
+    gamma: float = 0.85
+    parallel_tol_deg: float = 2.0
+    recheck_parallel: bool = True
+    area_resolution: float | None = None
+    occlusion: bool = False
+    drop_when_passed: bool = True
+
+    def resolution_for(self, lidar: "Lidar") -> float:
+        """The area raster's cell size in metres for this sensor: ``area_resolution``, or
+        when that is ``None`` the default :func:`sector_resolution` of the sensor."""
+        if self.area_resolution is not None:
+            return float(self.area_resolution)
+        return sector_resolution(lidar.range, lidar.fov)
+
+    def area_problem(self, lidar: "Lidar") -> str | None:
+        """Why the area raster cannot measure this sensor's sector within 1 %, or None.
+
+        Two reasons: an ``area_resolution`` coarser than :func:`sector_resolution`, or a
+        raster of more than :data:`MAX_AREA_CELLS` cells over one sector's bounding square
+        (a very narrow or very long sector). Without this check a narrow sector could hold
+        no raster cell at all, and ``L_t = |RA ∩ AOI| / |AOI|`` would divide by zero.
+        """
+        needed = sector_resolution(lidar.range, lidar.fov)
+        res = self.resolution_for(lidar)
+        sensor = f"a sensor of range {lidar.range:g} m and field of view {lidar.fov_deg:g} deg"
+        if self.area_resolution is not None and res > needed * (1.0 + 1e-9):
+            return (f"{res:g} m cells cannot measure the sensing sector of {sensor} within "
+                    f"1 % (at most {needed:.3g} m; leave area_resolution out for that value)")
+        if res < MIN_AREA_RESOLUTION:
+            return (f"{sensor} needs area cells of {res:.3g} m, finer than the "
+                    f"{MIN_AREA_RESOLUTION:g} m the area raster allows")
+        cells = (2.0 * lidar.range / res) ** 2
+        if cells > MAX_AREA_CELLS:
+            return (f"{sensor} needs area cells of {res:.3g} m, {cells:,.0f} over one sector's "
+                    f"bounding square, more than the {MAX_AREA_CELLS:,} the area raster allows")
+        return None
+
 
 _NEG_INF = float("-inf")
 
@@ -199,7 +337,7 @@ def _first_sign_change(f, args: tuple, h: float, s_max: float) -> tuple[int, flo
 def _force_along_kernel(s, x0, y0, ux, uy, gx, gy, points, xi, eta, rho0):
     """``F_tot(X_t0 + s u) . u`` with scalar arguments; accelerates :func:`force_along`.
 
-    Eq. 1 is written out here rather than calling ``forces._repulsive_force_kernel``: numba's
+    Eq. 1 is written out here rather than calling ``forces.repulsive_force_xy``: numba's
     on-disk cache would not notice a change to a kernel of another module.
     """
     x = x0 + s * ux
@@ -331,7 +469,7 @@ def _project_local_minimum_fast(x_t0, u, goal, points, xi, eta, rho0, step, s_ma
     else:
         f = _force_along_kernel
         args = (float(x_t0[0]), float(x_t0[1]), float(u[0]), float(u[1]), float(goal[0]),
-                float(goal[1]), _as_points(points), float(xi), float(eta), float(rho0))
+                float(goal[1]), as_points(points), float(xi), float(eta), float(rho0))
         found, s_lo, s_hi = _bracket_sign_change_kernel(*args, step / 2.0, float(s_max))
     if found == 0:
         return None
@@ -769,7 +907,7 @@ def _recognize_fast(hyp, position, heading, rho0, fov, ranges=None, ray_angles=N
 def _cast_fast(context, position, angle, max_range) -> float:
     """``cast_rays(context.grid, position, [angle], max_range)[0]`` on the episode's prepared
     grid (one compiled scalar call, the same range)."""
-    return context._prepared_grid.cast(float(position[0]), float(position[1]), float(angle),
+    return context.scanner.cast(float(position[0]), float(position[1]), float(angle),
                                        float(max_range))
 
 
@@ -983,7 +1121,7 @@ class DbfPredictor:
         ------
         ValueError
             When the area raster cannot measure the sensor's sector within 1 %
-            (:meth:`lmcore.config.DbfParams.area_problem`).
+            (:meth:`lmcore.predictors.dbf.DbfParams.area_problem`).
         """
         problem = self.params.area_problem(context.lidar)
         if problem is not None:

@@ -9,9 +9,11 @@ scenario key                    :class:`Scenario` attribute
 ==============================  ===========================================
 ``apf``                         ``apf`` (:class:`~lmcore.config.ApfParams`)
 ``sensor`` (``rays``)           ``lidar`` (:class:`~lmcore.config.Lidar`, ``n_rays``)
-``predictor``                   ``dbf`` (:class:`~lmcore.config.DbfParams`)
-``baselines.method1``           ``method1`` (:class:`~lmcore.config.Method1Params`)
-``baselines.method2``           ``method2`` (:class:`~lmcore.config.Method2Params`)
+``predictor``                   ``dbf`` (:class:`~lmcore.predictors.dbf.DbfParams`)
+``baselines.method1``           ``method1`` (:class:`~lmcore.predictors.method1.Method1Params`)
+``baselines.method2``           ``method2`` (:class:`~lmcore.predictors.method2.Method2Params`)
+a registered predictor's        its name (its ``params``; :mod:`lmcore.predictors`)
+section
 ``stuck``                       ``stuck`` (:class:`~lmcore.config.StuckParams`)
 ``vehicle``                     ``vehicle`` (:class:`~lmcore.config.VehicleParams`)
 ``halt_on_prediction``          ``halt_on_prediction``
@@ -44,16 +46,10 @@ import numpy as np
 
 import lmcore
 from lmcore.scenarios import limits
-from lmcore.config import (
-    ApfParams,
-    DbfParams,
-    Lidar,
-    Method1Params,
-    Method2Params,
-    StuckParams,
-    VehicleParams,
-    sector_resolution,
-)
+from lmcore.config import ApfParams, Lidar, StuckParams, VehicleParams
+from lmcore.predictors import predictors
+from lmcore.predictors.dbf import DbfParams, sector_resolution
+from lmcore.scenarios.sections import params_from_json, params_to_json, section, sections
 from lmcore.scenarios.gains import eta_for_map
 from lmcore.method.world import EDGE_TOL, OccupancyGrid, empty_grid, obstacle_from_dict, obstacle_to_dict, rasterize
 from lmcore.scenarios.rosmap import MapWarning, MapError, load_ros_map
@@ -160,9 +156,11 @@ class Scenario:
         Start and goal positions [x, y] in metres (float64).
     apf : ApfParams
     lidar : Lidar
-    dbf : DbfParams
-    method1 : Method1Params
-    method2 : Method2Params
+    predictor_params : dict of str to dataclass
+        Every registered predictor's parameters by its name (:mod:`lmcore.predictors`),
+        also read as attributes: ``scenario.dbf`` (``DbfParams``), ``scenario.method1``,
+        ``scenario.method2``; a predictor registered after the scenario was built gets its
+        defaults (:meth:`params`).
     stuck : StuckParams
     vehicle : VehicleParams
     halt_on_prediction : bool
@@ -195,9 +193,7 @@ class Scenario:
     goal: np.ndarray
     apf: ApfParams = ApfParams()
     lidar: Lidar = Lidar()
-    dbf: DbfParams = DbfParams()
-    method1: Method1Params = Method1Params()
-    method2: Method2Params = Method2Params()
+    predictor_params: Mapping = field(default_factory=dict)
     stuck: StuckParams = StuckParams()
     vehicle: VehicleParams = VehicleParams()
     halt_on_prediction: bool = False
@@ -205,6 +201,26 @@ class Scenario:
     path: Path | None = None
     ros_map_path: Path | None = None
     unknown: str = "free"
+
+    def __getattr__(self, name: str):
+        # scenario.dbf, scenario.method1, ...: a registered predictor's parameters
+        if not name.startswith("__"):
+            params = self.__dict__.get("predictor_params")
+            if params is not None and name in params:
+                return params[name]
+            if params is not None and name in {s.name for s in predictors()}:
+                return self.params(name)
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    def params(self, name: str):
+        """The parameters of the registered predictor ``name`` (its defaults when the
+        scenario was built before it was registered)."""
+        params = self.predictor_params.get(name)
+        if params is None:
+            from lmcore.predictors import spec
+
+            params = spec(name).params()
+        return params
 
     def with_changes(self, **changes: Any) -> "Scenario":
         """A copy with some fields replaced, re-validated like a loaded file.
@@ -218,7 +234,8 @@ class Scenario:
         **changes
             Any field but ``grid`` (which is computed), e.g. ``start=[1.0, 2.0]``,
             ``obstacles=[*s.obstacles, Circle((3.0, 3.0), 0.5)]``,
-            ``dbf=replace(s.dbf, gamma=0.9)``.
+            ``dbf=replace(s.dbf, gamma=0.9)`` (a registered predictor's name sets its
+            parameters).
 
         Returns
         -------
@@ -233,6 +250,11 @@ class Scenario:
         """
         if "grid" in changes:
             raise TypeError("grid is computed from base_grid and obstacles: change those instead")
+        names = {s.name for s in predictors()}
+        moved = {k: changes.pop(k) for k in list(changes) if k in names}
+        if moved:  # dbf=..., method1=...: a predictor's parameters
+            changes["predictor_params"] = {**self.predictor_params,
+                                           **changes.get("predictor_params", {}), **moved}
         new = replace(self, **changes)
         reload_ros_map = "ros_map" in changes and "base_grid" not in changes
         regrid = bool({"obstacles", "base_grid", "ros_map", "unknown"} & changes.keys())
@@ -293,79 +315,6 @@ def _grids_equal(a: object, b: object) -> bool:
 
 
 # ---------------------------------------------------------------------------------------------
-# Sections <-> configuration dataclasses
-# ---------------------------------------------------------------------------------------------
-
-# (JSON path of the section, Scenario attribute, class, {json key: (class field, converter)})
-_SECTIONS: list[tuple[tuple[str, ...], str, type, dict[str, tuple[str, Callable]]]] = [
-    (
-        ("apf",),
-        "apf",
-        ApfParams,
-        {"xi": ("xi", float), "eta": ("eta", float), "step": ("step", float)},
-    ),
-    (
-        ("sensor",),
-        "lidar",
-        Lidar,
-        {"fov_deg": ("fov_deg", float), "rays": ("n_rays", int), "range": ("range", float)},
-    ),
-    (
-        ("predictor",),
-        "dbf",
-        DbfParams,
-        {
-            "gamma": ("gamma", float),
-            "parallel_tol_deg": ("parallel_tol_deg", float),
-            "recheck_parallel": ("recheck_parallel", bool),
-            "area_resolution": ("area_resolution", float),
-            "occlusion": ("occlusion", bool),
-            "drop_when_passed": ("drop_when_passed", bool),
-        },
-    ),
-    (
-        ("baselines", "method1"),
-        "method1",
-        Method1Params,
-        {"beta_deg": ("beta_deg", float), "w_pass": ("w_pass", float),
-         "edge_runs": ("edge_runs", bool)},
-    ),
-    (
-        ("baselines", "method2"),
-        "method2",
-        Method2Params,
-        {"lambda_stagnation": ("lambda_stagnation", lambda v: None if v is None else float(v))},
-    ),
-    (
-        ("stuck",),
-        "stuck",
-        StuckParams,
-        {
-            "reverse_deg": ("reverse_deg", float),
-            "window": ("window", int),
-            "min_progress_fraction": ("min_progress_fraction", float),
-        },
-    ),
-    (
-        ("vehicle",),
-        "vehicle",
-        VehicleParams,
-        {
-            "model": ("model", str),
-            "max_turn_deg": ("max_turn_deg", float),
-            "goal_tolerance": ("goal_tolerance", float),
-        },
-    ),
-]
-
-
-def _section(data: Mapping, keys: tuple[str, ...]) -> Mapping:
-    for key in keys:
-        data = data.get(key, {})
-    return data
-
-
-# ---------------------------------------------------------------------------------------------
 # Public functions
 # ---------------------------------------------------------------------------------------------
 
@@ -411,12 +360,35 @@ def _schema_text() -> str:
 
 
 def scenario_schema() -> dict:
-    """The JSON Schema (draft 2020-12) of scenario version 1, as a fresh dictionary."""
-    return json.loads(_schema_text())
+    """The JSON Schema (draft 2020-12) of scenario version 1, as a fresh dictionary.
+
+    The robot's sections come from ``lmcore/scenarios/schema/scenario.schema.json``; every
+    registered predictor's section is its ``schema`` (:mod:`lmcore.predictors`), placed at
+    its ``section`` path, after ``sensor``.
+    """
+    schema = json.loads(_schema_text())
+    props = schema["properties"]
+    placed: dict = {}
+    for spec in sorted(predictors(), key=lambda s: s.section[0] != "predictor"):
+        target = placed
+        for key in spec.section[:-1]:
+            target = target.setdefault(key, {"type": "object", "additionalProperties": False,
+                                              "properties": {}})["properties"]
+        target[spec.section[-1]] = json.loads(json.dumps(spec.schema))
+    keys = list(props)
+    at = keys.index("sensor") + 1
+    schema["properties"] = {**{k: props[k] for k in keys[:at]}, **placed,
+                            **{k: props[k] for k in keys[at:]}}
+    return schema
 
 
-@functools.lru_cache(maxsize=1)
 def _validator() -> Draft202012Validator:
+    return _validator_for(tuple(s.name for s in predictors()))
+
+
+@functools.lru_cache(maxsize=4)
+def _validator_for(_registered: tuple) -> Draft202012Validator:
+    # one validator per set of registered predictors (their sections are part of the schema)
     return Draft202012Validator(scenario_schema())
 
 
@@ -573,15 +545,12 @@ def scenario_to_dict(scenario: Scenario) -> dict:
         "start": [float(v) for v in np.asarray(s.start).reshape(-1)],
         "goal": [float(v) for v in np.asarray(s.goal).reshape(-1)],
     }
-    for keys, attr, _cls, mapping in _SECTIONS:
-        params = getattr(s, attr)
+    for sec in sections():
+        params = s.params(sec.attr) if sec.predictor else getattr(s, sec.attr)
         target = out
-        for key in keys[:-1]:
+        for key in sec.path[:-1]:
             target = target.setdefault(key, {})
-        target[keys[-1]] = {
-            json_key: (None if getattr(params, name) is None else conv(getattr(params, name)))
-            for json_key, (name, conv) in mapping.items()
-        }
+        target[sec.path[-1]] = params_to_json(params, sec)
     out["halt_on_prediction"] = bool(s.halt_on_prediction)
     out["max_steps"] = int(s.max_steps)
     return out
@@ -693,7 +662,7 @@ def _build(
 
     start = np.array(data["start"], dtype=float)
     goal = np.array(data["goal"], dtype=float)
-    apf = ApfParams(**_params(data, ("apf",)))
+    apf = params_from_json(data, section("apf"))
     distance = float(np.hypot(*(goal - start)))
     if distance <= apf.step:
         problems.append(
@@ -719,8 +688,10 @@ def _build(
     if problems:
         raise ScenarioError(_format(source, problems))
 
-    params = {attr: cls(**_params(data, keys)) for keys, attr, cls, _ in _SECTIONS}
-    if ros_map is not None and "eta" not in _section(data, ("apf",)):
+    params = {sec.attr: params_from_json(data, sec) for sec in sections() if not sec.predictor}
+    params["predictor_params"] = {sec.attr: params_from_json(data, sec)
+                                  for sec in sections() if sec.predictor}
+    if ros_map is not None and "eta" not in data.get("apf", {}):
         # a ROS map without apf.eta: the rule of lmcore.scenarios.gains, not method.md's 10 (outdoor scale)
         choice = eta_for_map(grid, start, goal, params["lidar"], params["apf"], params["stuck"],
                              params["vehicle"])
@@ -749,17 +720,17 @@ def _fidelity_problems(data: Mapping, distance: float) -> list[tuple[JsonPath, s
 
     The goal must lie farther from the start than the goal tolerance (else the episode ends
     before it starts), and the DBF's area raster must measure one sensing sector within 1 %
-    (:meth:`lmcore.config.DbfParams.area_problem`: a sector too narrow for it could hold no
+    (:meth:`lmcore.predictors.dbf.DbfParams.area_problem`: a sector too narrow for it could hold no
     cell, and ``L_t`` would divide by zero).
     """
     problems: list[tuple[JsonPath, str]] = []
-    vehicle = VehicleParams(**_params(data, ("vehicle",)))
+    vehicle = params_from_json(data, section("vehicle"))
     if vehicle.goal_tolerance is not None and distance <= vehicle.goal_tolerance:
         problems.append((("vehicle", "goal_tolerance"),
                          f"must be less than the distance from start to goal "
                          f"({_num(distance)} m; got {_num(vehicle.goal_tolerance)})"))
-    dbf = DbfParams(**_params(data, ("predictor",)))
-    problem = dbf.area_problem(Lidar(**_params(data, ("sensor",))))
+    dbf = params_from_json(data, section("dbf"))
+    problem = dbf.area_problem(params_from_json(data, section("lidar")))
     if problem is not None:
         where = "area_resolution" if dbf.area_resolution is not None else None
         problems.append((("predictor", where) if where else ("sensor", "fov_deg"), problem))
@@ -783,18 +754,6 @@ def _warn_unknown(source: str, base_grid, unknown: str, start, goal) -> None:
                 f"{source}: {key}: {_point(point.tolist())} is in unknown space of the ROS map, "
                 "driven as free (set map.unknown to \"occupied\" to refuse it)",
                 MapWarning, stacklevel=4)
-
-
-def _params(data: Mapping, keys: tuple[str, ...]) -> dict:
-    """Keyword arguments of a configuration dataclass from its (validated) JSON section."""
-    for section_keys, _attr, _cls, mapping in _SECTIONS:
-        if section_keys == keys:
-            section = _section(data, keys)
-            return {
-                mapping[k][0]: mapping[k][1](v) if v is not None else None
-                for k, v in section.items()
-            }
-    raise KeyError(keys)
 
 
 def _resolve(ros_map: str, base_dir: Path | None) -> Path:
@@ -910,7 +869,7 @@ def _limit_problems(data: Mapping) -> list[tuple[JsonPath, str]]:
     # a sector the raster cannot measure at all (its 1 % cell finer than the raster allows) is
     # DbfParams.area_problem's, reported in _fidelity_problems: one line, no raster to count
     unmeasurable = default_cell and DbfParams().area_problem(
-        Lidar(**_params(data, ("sensor",)))) is not None
+        params_from_json(data, section("lidar"))) is not None
     cells = 0 if unmeasurable else limits.area_cells(rho0, area_res)
     if cells > limits.MAX_AREA_CELLS and default_cell:
         # the sensor's own 1 % cell is too fine: the sensor is the culprit

@@ -1,31 +1,35 @@
 """Moving things in a scenario: the checks every lab applies before it re-simulates.
 
 A move that makes no sense (an obstacle dropped on the start, a goal dragged into a wall or
-off the map) raises :class:`~lmcore.labs.widgets.lab.Refused` with the reason.
+off the map) raises :class:`Refused` with the reason.
 """
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 
 from lmcore.scenarios.scenario import Scenario, ScenarioError
+from lmcore.scenarios.sections import section, with_value
 from .geometry import clean_coordinate, obstacle_kind, translate_obstacle
-from .lab import Refused
 from .readout import format_point
 
-__all__ = ["moved_obstacle", "moved_point", "param_notes", "with_param"]
+__all__ = ["Refused", "moved_obstacle", "moved_point", "param_notes", "with_param"]
 
-#: Slider name -> (Scenario attribute, its dataclass field, converter).
-_PARAMS = {
-    "gamma": ("dbf", "gamma", float),
-    "xi": ("apf", "xi", float),
-    "eta": ("apf", "eta", float),
-    "rho0": ("lidar", "range", float),
-    "fov_deg": ("lidar", "fov_deg", float),
-    "rays": ("lidar", "n_rays", int),
-    "max_turn_deg": ("vehicle", "max_turn_deg", float),
+
+class Refused(Exception):
+    """A user request the lab will not carry out; the message says why."""
+
+
+#: Slider name -> (the section's Scenario attribute, its JSON key): the scenario file's own
+#: names, converted by the one table of :mod:`lmcore.scenarios.sections`.
+SLIDERS = {
+    "gamma": ("dbf", "gamma"),
+    "xi": ("apf", "xi"),
+    "eta": ("apf", "eta"),
+    "rho0": ("lidar", "range"),
+    "fov_deg": ("lidar", "fov_deg"),
+    "rays": ("lidar", "rays"),
+    "max_turn_deg": ("vehicle", "max_turn_deg"),
 }
 
 
@@ -47,9 +51,9 @@ def with_param(scenario: Scenario, name: str, value) -> Scenario:
     ScenarioError
         When the changed scenario is invalid (e.g. beyond a stated limit).
     """
-    attr, field_name, convert = _PARAMS[name]
-    section = getattr(scenario, attr)
-    return scenario.with_changes(**{attr: replace(section, **{field_name: convert(value)})})
+    attr, json_key = SLIDERS[name]
+    return scenario.with_changes(**{attr: with_value(getattr(scenario, attr), section(attr),
+                                                     json_key, value)})
 
 
 def _extent_text(grid) -> str:

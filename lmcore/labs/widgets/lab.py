@@ -18,14 +18,13 @@ import matplotlib.pyplot as plt
 
 from lmcore.scenarios.scenario import ScenarioError
 
+from . import edits
+from .edits import Refused
+
 __all__ = ["Refused", "guarded", "LabBase", "make_slider", "weak_callback", "widen_to"]
 
 #: Colours of the status line, by level.
 _LEVEL_COLOURS = {"error": "#c62828", "warning": "#a15c00", "info": "#37474f"}
-
-
-class Refused(Exception):
-    """A user request the lab will not carry out; the message says why."""
 
 
 def guarded(default=None):
@@ -79,13 +78,11 @@ class LabBase:
         not hold exactly (a log slider cannot show ``eta = 0``), which must never be written
         back. When the change is refused, the slider goes back to the scene's value.
         """
-        from .edits import with_param  # edits needs Refused from here
-
         if self._syncing:
             return
         name = next(k for k, sl in self.sliders.items() if sl is change["owner"])
         try:
-            self._simulate(with_param(self.scenario, name, change["new"]))
+            self._simulate(edits.with_param(self.scenario, name, change["new"]))
         except BaseException:
             self._syncing = True
             try:

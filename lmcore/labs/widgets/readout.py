@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import html
 
-from lmcore.analysis.experiment import METHODS
+from lmcore.analysis.experiment import methods
 
 __all__ = ["key_step", "outcome_text", "format_point", "readout_html", "summary_text",
            "step_title", "caption_html"]
@@ -56,7 +56,7 @@ def format_point(p) -> str:
 def _readout_rows(episode) -> list[tuple[str, str, str, str]]:
     """(method, first alarm, belief at alarm, X_lm) for every method, in display order."""
     rows = []
-    for name, label in METHODS.items():
+    for name, label in methods().items():
         alarm = episode.predictions.get(name)
         if alarm is None:
             rows.append((label, "no alarm", "", ""))

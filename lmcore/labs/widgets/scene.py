@@ -9,7 +9,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 import numpy as np
 
-from lmcore.analysis.experiment import METHODS
+from lmcore.predictors import predictors
 from lmcore.labs.plotting import (
     COLORS,
     aoi_edge,
@@ -29,8 +29,12 @@ from .geometry import obstacle_distance
 
 __all__ = ["SceneView"]
 
-#: Method I and II alarm lines in the belief plot (the DBF one is COLORS["belief"]).
-_METHOD_COLOURS = {"method1": "#ff7f0e", "method2": "#8c564b"}
+
+def _other_predictors():
+    """The registered predictors other than the DBF, whose first alarms are drawn as
+    lines in the belief plot in their registry colour (the DBF's is COLORS["belief"])."""
+    return [s for s in predictors() if s.name != "dbf"]
+
 #: The vehicle at the inspected step: hollow, so the goal shows through at the last step.
 _VEHICLE_STYLE = dict(marker="o", ms=9, mfc="none", mec=COLORS["trajectory"], mew=2.0)
 
@@ -162,9 +166,8 @@ class SceneView:
         self.belief_artists = draw_belief(ax, [], gamma, stuck_step=0, alarm_step=0)
         if self.belief_legend != "axes":
             ax.get_legend().remove()
-        for name in ("method1", "method2"):
-            self.belief_artists[name] = ax.axvline(0, color=_METHOD_COLOURS[name], ls="-.",
-                                                   lw=1.2)
+        for spec in _other_predictors():
+            self.belief_artists[spec.name] = ax.axvline(0, color=spec.colour, ls="-.", lw=1.2)
         self.cursor = ax.axvline(0, color="k", lw=0.8, alpha=0.6)
         self.no_hypothesis = ax.text(0.5, 0.5, "no hypothesis: Algorithm 1 never started one",
                                      transform=ax.transAxes, ha="center", va="center",
@@ -186,9 +189,11 @@ class SceneView:
         lines += [(name, a.step if a is not None else None, label + " alarm at step {}")
                   for name, label, a in (
                       ("alarm", "DBF", dbf.alarm if dbf is not None else None),
-                      ("method1", METHODS["method1"], ep.predictions.get("method1")),
-                      ("method2", METHODS["method2"], ep.predictions.get("method2")))]
+                      *((s.name, s.label, ep.predictions.get(s.name))
+                        for s in _other_predictors()))]
         for key, step, label in lines:
+            if key not in art:  # a predictor registered after these artists were made
+                continue
             art[key].set_visible(step is not None)
             if step is not None:
                 art[key].set_xdata([step, step])
@@ -304,8 +309,8 @@ class SceneView:
                 Line2D([], [], color=COLORS["gamma"], ls="--", lw=1, label="gamma (threshold)"),
                 Line2D([], [], color=COLORS["stall"], lw=1, label="stuck step"),
                 Line2D([], [], color=COLORS["belief"], ls=":", lw=1.5, label="DBF alarm"),
-                *(Line2D([], [], color=_METHOD_COLOURS[name], ls="-.", lw=1.2,
-                         label=METHODS[name] + " alarm") for name in ("method1", "method2")),
+                *(Line2D([], [], color=spec.colour, ls="-.", lw=1.2, label=spec.label + " alarm")
+                  for spec in _other_predictors()),
             ]
         return h
 

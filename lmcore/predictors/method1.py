@@ -1,24 +1,19 @@
-"""The two comparison methods of the paper, as this project reconstructs them (method.md section 6).
+"""Method I (Szczepanski et al. 2021), as this project reconstructs it (method.md section 6).
 
-Neither source paper could be read in full; these are the readings the whole project uses,
-with their parameters exposed as options:
+Szczepanski et al. 2021 (*Energies* 14:6642, "APF supported by augmented reality") could not
+be read in full; this is the reading the whole project uses, with its parameters exposed as
+options. Look for a passage in the scan near the goal direction; predict a local minimum
+when the sector holds a hit and no gap is wide enough for the robot. The rays of the sector
+are taken in the order of their angle to the goal direction, so a sector that straddles the
+scan's seam (a 360-degree LiDAR, whose first and last rays are neighbours) joins neighbours,
+never rays half a turn apart.
 
-* **Method I** (Szczepanski et al. 2021, *Energies* 14:6642, "APF supported by augmented
-  reality"): look for a passage in the scan near the goal direction; predict a local minimum
-  when the sector holds a hit and no gap is wide enough for the robot. The rays of the
-  sector are taken in the order of their angle to the goal direction, so a sector that
-  straddles the scan's seam (a 360-degree LiDAR, whose first and last rays are neighbours)
-  joins neighbours, never rays half a turn apart.
-
-  **A departure from Szczepanski et al.** (option ``edge_runs``, on by default): besides the
-  gaps between neighbouring hits, the no-return runs at the two edges of the sector count as
-  gaps, measured as the chord ``2 r sin(dphi / 2)`` at the outermost hit. Their passages lie
-  between two obstacles; ours also open on a side where the scan sees nothing, which is why
-  Method I stays silent in front of the paper's wall (its ends fall out of the sector).
-  ``edge_runs: false`` is the stricter reading: only gaps between neighbouring hits.
-* **Method II** (Szczepanski et al. 2022, *IEEE Access*, "predictive artificial potential
-  field"): cast a ray along ``F_tot``; predict a local minimum when its horizon
-  ``lambda_horizon`` is shorter than ``lambda_stagnation / 2``.
+**A departure from Szczepanski et al.** (option ``edge_runs``, on by default): besides the
+gaps between neighbouring hits, the no-return runs at the two edges of the sector count as
+gaps, measured as the chord ``2 r sin(dphi / 2)`` at the outermost hit. Their passages lie
+between two obstacles; ours also open on a side where the scan sees nothing, which is why
+Method I stays silent in front of the paper's wall (its ends fall out of the sector).
+``edge_runs: false`` is the stricter reading: only gaps between neighbouring hits.
 """
 
 from __future__ import annotations
@@ -28,20 +23,52 @@ import math
 
 import numpy as np
 
-from lmcore.config import Method1Params, Method2Params
 from lmcore.fastpath import Warmup, njit
-from lmcore.method.sensor import cast_rays
 from lmcore.method.simulator import Alarm, StepRecord, WorldContext
 
-__all__ = [
-    "passage_gaps",
-    "method1_predicts",
-    "method2_horizon",
-    "Method1Record",
-    "Method2Record",
-    "Method1Predictor",
-    "Method2Predictor",
-]
+__all__ = ["SCHEMA", "Method1Params", "passage_gaps", "method1_predicts", "Method1Record",
+           "Method1Predictor"]
+
+
+#: The JSON Schema of this predictor's section of a scenario file (``baselines.method1``); bounds that
+#: are stated limits name them (``x-limit``, :mod:`lmcore.scenarios.limits`).
+SCHEMA = {
+    "description": "Method I (passage search), our reconstruction.",
+    "type": "object",
+    "additionalProperties": False,
+    "properties": {
+        "beta_deg": {"description": "Half-width in degrees of the searched sector.",
+                     "type": "number", "exclusiveMinimum": 0, "maximum": 180},
+        "w_pass": {"description": "Minimum passage width in metres.", "type": "number",
+                   "exclusiveMinimum": 0, "maximum": 1e6,
+                   "x-limit": {"maximum": "MAX_COORDINATE"}},
+        "edge_runs": {"description": "Count the no-return runs at the sector's edges as gaps "
+                                     "(our reading; false: only gaps between hits).",
+                      "type": "boolean"},
+    },
+}
+
+
+@dataclass(frozen=True)
+class Method1Params:
+    """Method I (passage search, Szczepanski et al. 2021), our reconstruction.
+
+    Parameters
+    ----------
+    beta_deg : float
+        Half-width in degrees of the sector around the goal direction that is searched.
+    w_pass : float
+        Minimum passage width in metres (robot width 0.5 m + 20 %).
+    edge_runs : bool
+        Count the no-return runs at the two edges of the sector as gaps (chords at the
+        outermost hits): our reading, a departure from Szczepanski et al., whose passages
+        lie between two obstacles. ``False`` is the stricter reading: only gaps between
+        angularly adjacent hits count.
+    """
+
+    beta_deg: float = 90.0
+    w_pass: float = 0.6
+    edge_runs: bool = True
 
 
 def _wrap(angle: np.ndarray) -> np.ndarray:
@@ -230,52 +257,12 @@ def _method1_predicts_fast(position, angles, ranges, goal, params=Method1Params(
     return widest < params.w_pass, widest
 
 
-def method2_horizon(grid, position: np.ndarray, f_tot: np.ndarray, rho0: float) -> float:
-    """Method II's horizon: the range of a ray cast from the robot along ``F_tot``.
-
-    Parameters
-    ----------
-    grid : OccupancyGrid
-        The world (the same ray caster as the LiDAR).
-    position : numpy.ndarray, shape (2,)
-        Robot position in metres.
-    f_tot : numpy.ndarray, shape (2,)
-        Total force; only its direction is used.
-    rho0 : float
-        Sensor range in metres.
-
-    Returns
-    -------
-    float
-        ``lambda_horizon`` in metres, ``inf`` when nothing is hit within ``rho0``.
-    """
-    direction = math.atan2(f_tot[1], f_tot[0])
-    return float(cast_rays(grid, position, np.array([direction]), rho0)[0])
-
-
-def _method2_horizon_fast(context, position, f_tot, rho0) -> float:
-    """:func:`method2_horizon` on the episode's prepared grid (one compiled scalar call, the
-    same range); ``context`` is the predictor's :class:`WorldContext`."""
-    direction = math.atan2(f_tot[1], f_tot[0])
-    return context._prepared_grid.cast(float(position[0]), float(position[1]), direction,
-                                       float(rho0))
-
-
 @dataclass
 class Method1Record:
     """Method I at one step: ``widest_gap`` in metres (``nan`` with no hit), ``predicted``."""
 
     t: int
     widest_gap: float
-    predicted: bool
-
-
-@dataclass
-class Method2Record:
-    """Method II at one step: ``horizon`` in metres (``inf`` with no hit), ``predicted``."""
-
-    t: int
-    horizon: float
     predicted: bool
 
 
@@ -308,46 +295,5 @@ class Method1Predictor:
             self.alarm = Alarm(step=record.t, message=(
                 f"Method I: no passage of {self.params.w_pass:.2f} m towards the goal "
                 f"(widest gap {widest:.2f} m)"))
-            return self.alarm
-        return None
-
-
-class Method2Predictor:
-    """Method II (horizon along ``F_tot``) as an observer of the simulator; a reconstruction.
-
-    Parameters
-    ----------
-    params : Method2Params
-        ``lambda_stagnation`` (``None``: the sensor range).
-    """
-
-    name = "method2"
-
-    def __init__(self, params: Method2Params = Method2Params()):
-        self.params = params
-        self.alarm: Alarm | None = None
-        self.records: list[Method2Record] = []
-        self.context: WorldContext | None = None
-
-    def reset(self, context: WorldContext) -> None:
-        """Forget everything and take the world of a new episode."""
-        self.context, self.alarm, self.records = context, None, []
-
-    @property
-    def lambda_stagnation(self) -> float:
-        """``lambda_stagnation`` in metres."""
-        lam = self.params.lambda_stagnation
-        return self.context.lidar.range if lam is None else lam
-
-    def observe(self, record: StepRecord) -> Alarm | None:
-        """Observe one step; returns the alarm if it fires at this step."""
-        horizon = _method2_horizon_fast(self.context, record.position, record.f_tot,
-                                        self.context.lidar.range)  # method2_horizon
-        predicted = horizon < self.lambda_stagnation / 2.0
-        self.records.append(Method2Record(record.t, horizon, predicted))
-        if predicted and self.alarm is None:
-            self.alarm = Alarm(step=record.t, message=(
-                f"Method II: horizon {horizon:.2f} m along F_tot is under "
-                f"lambda_stagnation/2 = {self.lambda_stagnation / 2.0:.2f} m"))
             return self.alarm
         return None
