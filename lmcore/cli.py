@@ -303,9 +303,10 @@ def _scenario_of(args):
 def cmd_reproduce(args) -> int:
     """``lmcore reproduce``: Table 1 beside the paper's numbers under both vehicle models,
     and an analogue of every figure of the paper."""
-    from lmcore.analysis.experiment import (format_table1, paper_table1, run_scenario, table1,
-                             with_obstacle_ii, with_vehicle_model)
-    from lmcore.labs.plotting import episode_figure, paper_figures
+    from lmcore.analysis.experiment import run_scenario
+    from lmcore.labs.paper import (format_table1, paper_figures, paper_table1, table1,
+                                   with_obstacle_ii, with_vehicle_model)
+    from lmcore.labs.plotting import episode_figure
     from lmcore.scenarios.scenario import data_dir, load_scenario
 
     reference = paper_table1()
@@ -357,7 +358,7 @@ def cmd_reproduce(args) -> int:
         _save_png(fig, out / name)
     written = [f"{c}.png" for c in episodes] + list(figures)
     print(f"\nfigures written to {out}/ ({', '.join(written)})")
-    print("open the lab: jupyter lab notebooks/  (after `source .venv/bin/activate`)")
+    print("open the lab: bash run.sh lab  (the notebooks in JupyterLab; the book: bash run.sh book)")
     return 0
 
 

@@ -102,6 +102,8 @@ def test_reproduce_prints_table1_and_writes_figures(tmp_path):
         assert (tmp_path / "res" / f"{case}.png").stat().st_size > 10_000
     # Table 1 under both vehicle models (the files drive the unicycle)
     assert "(wall: unicycle, hallway: unicycle)" in res.stdout
+    # the closing hint names the run script's lab, which works as root and headless
+    assert res.stdout.rstrip().splitlines()[-1].startswith("open the lab: bash run.sh lab")
     assert "(wall: holonomic, hallway: holonomic)" in res.stdout
     assert res.stdout.count("stall step               | 108") == 2
     # an analogue of every figure of the paper, each its own PNG, <= 960 px wide
@@ -111,5 +113,4 @@ def test_reproduce_prints_table1_and_writes_figures(tmp_path):
                  "fig5_methods", "fig6_belief"):
         with Image.open(tmp_path / "res" / f"{name}.png") as image:
             assert image.width <= 960 and image.height >= 300, name
-    assert "jupyter lab" in res.stdout
     assert "[1/2]" in res.stderr  # progress is shown

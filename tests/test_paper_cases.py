@@ -9,7 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from lmcore.analysis.experiment import format_table1, paper_table1, run_scenario, table1
+from lmcore.analysis.experiment import run_scenario
+from lmcore.labs.paper import format_table1, paper_table1, table1
 
 REFERENCE = paper_table1()
 

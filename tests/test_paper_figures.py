@@ -5,9 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from lmcore.analysis.experiment import paper_table1, run_scenario, with_obstacle_ii
-from lmcore.labs.plotting import (PAPER_FIGURE_WIDTH, draw_occupied_angle, new_figure, occupied_runs,
-                             paper_figures)
+from lmcore.analysis.experiment import run_scenario
+from lmcore.labs.paper import paper_table1, with_obstacle_ii
+from lmcore.labs.plotting import new_figure
+from lmcore.labs.paper import PAPER_FIGURE_WIDTH, draw_occupied_angle, occupied_runs, paper_figures
 from lmcore.method.simulator import StepRecord
 
 

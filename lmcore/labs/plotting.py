@@ -44,13 +44,7 @@ __all__ = [
     "draw_method2",
     "obstacle_patch",
     "draw_obstacles",
-    "PAPER_FIGURE_WIDTH",
-    "draw_vehicle",
-    "draw_apf_view",
-    "occupied_runs",
-    "draw_occupied_angle",
-    "draw_paper_steps",
-    "paper_figures",
+    "rgba",
     "NOTEBOOK_DPI",
     "NOTEBOOK_WIDTH_PX",
     "fit_notebook_figures",
@@ -334,11 +328,11 @@ def area_image(hypothesis, ra: np.ndarray | None = None, outline: str | None = N
     ra = hypothesis.ra if ra is None else ra
     ua = hypothesis.aoi & ~ra
     img = np.zeros(hypothesis.aoi.shape + (4,))
-    img[ra & hypothesis.aoi] = _rgba(COLORS["ra"], 0.35)
-    img[ua] = _rgba(COLORS["ua"], 0.45)
+    img[ra & hypothesis.aoi] = rgba(COLORS["ra"], 0.35)
+    img[ua] = rgba(COLORS["ua"], 0.45)
     if outline is not None:
         edge = aoi_edge(hypothesis.aoi) if outline_mask is None else outline_mask
-        img[edge] = _rgba(outline, 1.0)
+        img[edge] = rgba(outline, 1.0)
     return img
 
 
@@ -360,7 +354,8 @@ def aoi_edge(aoi: np.ndarray) -> np.ndarray:
     return aoi & ~inner
 
 
-def _rgba(color: str, alpha: float) -> tuple:
+def rgba(color: str, alpha: float) -> tuple:
+    """``color`` (any Matplotlib colour) as an RGBA tuple of floats in [0, 1] with ``alpha``."""
     from matplotlib.colors import to_rgba
 
     r, g, b, _ = to_rgba(color)
@@ -769,7 +764,7 @@ def draw_method1(ax, position, angles, ranges, goal, params, rho0: float):
     edge_runs = getattr(params, "edge_runs", True)
     gaps, n_hits = passage_gaps(position, angles, ranges, goal_dir, beta, edge_runs)
     artists = {"sector": draw_sector(ax, position, goal_dir, rho0, 2 * beta, fill=True,
-                                     facecolor=_rgba(COLORS["goal"], 0.08),
+                                     facecolor=rgba(COLORS["goal"], 0.08),
                                      edgecolor=COLORS["goal"], ls="--")}
     phi, r, pts, (a_first, a_last) = _sector_hits(position, angles, ranges, goal_dir, beta)
     artists["hits"] = ax.scatter(pts[:, 0], pts[:, 1], s=5, color=COLORS["hit"], zorder=5,
@@ -900,335 +895,6 @@ def draw_obstacles(ax, obstacles, **kwargs):
     for obstacle in obstacles:
         out.append(ax.add_patch(obstacle_patch(obstacle, **kwargs)))
     return out
-
-
-# --------------------------------------------------------------------------- paper figures
-# Added for `lmcore reproduce` (issue 9): an analogue of every figure of the paper, each
-# drawn by a function that takes an ax and returns its artists; paper_figures() lays them
-# out, one figure per paper figure, at most 8.5 in (935 px at the 110 dpi of reproduce) wide.
-
-#: Width in inches of the paper figures: 935 px at the 110 dpi ``lmcore reproduce`` saves at,
-#: under the ~960 px a notebook shows without scaling.
-PAPER_FIGURE_WIDTH = 8.5
-
-
-def draw_vehicle(ax, position, heading: float, size: float = 0.6, **kwargs):
-    """The vehicle as a triangle pointing along its heading (the LiDAR looks that way).
-
-    Parameters
-    ----------
-    position : array_like, shape (2,)
-        Metres.
-    heading : float
-        Radians.
-    size : float
-        Length of the triangle in metres.
-
-    Returns
-    -------
-    matplotlib.patches.Polygon
-    """
-    from matplotlib.patches import Polygon as PolygonPatch
-
-    p = np.asarray(position, dtype=float)
-    h = np.array([np.cos(heading), np.sin(heading)])
-    n = np.array([-h[1], h[0]])
-    corners = [p + 0.6 * size * h, p - 0.4 * size * h + 0.35 * size * n,
-               p - 0.4 * size * h - 0.35 * size * n]
-    kwargs.setdefault("facecolor", COLORS["trajectory"])
-    kwargs.setdefault("edgecolor", "k")
-    kwargs.setdefault("zorder", 8)
-    return ax.add_patch(PolygonPatch(corners, closed=True, label="vehicle", **kwargs))
-
-
-def draw_apf_view(ax, scenario, episode, step: int, labels=(), force_length: float = 3.0):
-    """Fig. 1 of the paper: a bird's-eye view of APF navigation.
-
-    The map, the path, the vehicle at ``step`` with its scan and ``F_att``, ``F_rep``,
-    ``F_tot``, the goal, and text labels for the obstacles.
-
-    Parameters
-    ----------
-    scenario : Scenario
-    episode : Episode
-    step : int
-        The step whose pose and forces are drawn.
-    labels : sequence of (str, (x, y))
-        Obstacle labels and where to write them (metres).
-    force_length : float
-        Length in metres of every force arrow: the arrows show directions only.
-
-    Returns
-    -------
-    dict of str to artist
-        ``grid``, ``path``, ``start``, ``goal``, ``scan`` (rays, hits), ``vehicle``,
-        ``forces``, ``labels`` (list).
-    """
-    record = episode.records[step]
-    path = episode.positions()
-    artists = {"grid": draw_grid(ax, scenario.grid),
-               "path": draw_trajectory(ax, path[: step + 1])}
-    (artists["later"],) = ax.plot(path[step:, 0], path[step:, 1], ":", lw=1.5,
-                                  color=COLORS["trajectory"], alpha=0.7, zorder=4,
-                                  label="later path")
-    artists["start"], artists["goal"] = draw_start_goal(ax, scenario.start, scenario.goal)
-    artists["scan"] = draw_scan(ax, record, scenario.lidar.range, every=4)
-    artists["vehicle"] = draw_vehicle(ax, record.position, record.heading)
-    # directions only, each force_length long: near the wall F_rep and F_tot are far
-    # smaller than F_att, and the angle between F_att and -F_rep is what the figure shows
-    keys = ("f_att", "f_rep", "f_tot")
-    vectors = [np.asarray(getattr(record, k), dtype=float) for k in keys]
-    units = [v / np.hypot(*v) * force_length if np.hypot(*v) > 0 else v * 0 for v in vectors]
-    artists["forces"] = ax.quiver(
-        [record.position[0]] * 3, [record.position[1]] * 3, [u[0] for u in units],
-        [u[1] for u in units], angles="xy", scale_units="xy", scale=1.0,
-        color=[COLORS[k] for k in keys], width=0.006, zorder=7)
-    artists["labels"] = [ax.annotate(text, xy, fontsize=9, ha="center", va="center",
-                                     color="k", zorder=9,
-                                     bbox={"boxstyle": "round", "fc": "w", "alpha": 0.8})
-                         for text, xy in labels]
-    return artists
-
-
-def occupied_runs(ranges) -> list[tuple[int, int]]:
-    """The runs of consecutive rays with a return, as ``(first, last)`` ray indices.
-
-    Parameters
-    ----------
-    ranges : numpy.ndarray, shape (n_rays,)
-        Metres, ``inf`` for no return.
-
-    Returns
-    -------
-    list of (int, int)
-        Inclusive index ranges, in ray order.
-    """
-    hit = np.isfinite(np.asarray(ranges))
-    runs, start = [], None
-    for i, h in enumerate(hit):
-        if h and start is None:
-            start = i
-        if not h and start is not None:
-            runs.append((start, i - 1))
-            start = None
-    if start is not None:
-        runs.append((start, len(hit) - 1))
-    return runs
-
-
-def draw_occupied_angle(ax, record, rho0: float, radius: float | None = None):
-    """Fig. 3 of the paper: the occupied-points angle ``alpha`` drawn as an angle.
-
-    Every run of rays with a return becomes a red wedge at the robot spanning those rays
-    (half a ray spacing beyond each end, so ``n`` rays span ``n`` spacings); their total
-    is ``alpha``, and ``a_t = alpha / pi`` is the fraction of rays with a return
-    (Definition 4). The free rays' angle is drawn grey.
-
-    Parameters
-    ----------
-    record : StepRecord
-    rho0 : float
-        Sensor range in metres.
-    radius : float, optional
-        Wedge radius in metres (default ``rho0 / 3``).
-
-    Returns
-    -------
-    dict of str to artist
-        ``fov`` (the whole field of view), ``wedges`` (list, one per occupied run),
-        ``hits``, ``text``; and ``a_t`` (float).
-    """
-    from matplotlib.patches import Wedge
-
-    from lmcore.predictors.dbf import occupied_ratio
-
-    radius = rho0 / 3 if radius is None else radius
-    angles = np.degrees(np.asarray(record.angles))
-    spacing = (angles[-1] - angles[0]) / (len(angles) - 1)
-    pos = tuple(record.position)
-    fov = Wedge(pos, radius, angles[0] - spacing / 2, angles[-1] + spacing / 2,
-                facecolor=_rgba(COLORS["gamma"], 0.15), edgecolor=COLORS["gamma"], lw=0.8,
-                zorder=3)
-    artists = {"fov": ax.add_patch(fov), "wedges": []}
-    for first, last in occupied_runs(record.ranges):
-        wedge = Wedge(pos, radius, angles[first] - spacing / 2, angles[last] + spacing / 2,
-                      facecolor=_rgba(COLORS["hit"], 0.45), edgecolor=COLORS["hit"], lw=1.0,
-                      zorder=4)
-        artists["wedges"].append(ax.add_patch(wedge))
-    pts = record.points if len(record.points) else np.zeros((0, 2))
-    artists["hits"] = ax.scatter(pts[:, 0], pts[:, 1], s=4, color=COLORS["hit"], zorder=5,
-                                 label="occupied points")
-    a_t = occupied_ratio(record.ranges)
-    artists["a_t"] = a_t
-    artists["text"] = ax.text(0.02, 0.98, f"step {record.t}: alpha = {a_t * 180:.0f} deg, "
-                              f"a_t = alpha/pi = {a_t:.2f}", transform=ax.transAxes,
-                              fontsize=8, va="top",
-                              bbox={"boxstyle": "round", "fc": "w", "alpha": 0.85})
-    return artists
-
-
-def draw_paper_steps(ax, alarm_step: int | None, stall_step: int | None):
-    """Fig. 6 of the paper, its numbers: the paper's alarm and stall steps as grey
-    vertical lines, beside ours drawn by :func:`draw_belief`.
-
-    Returns
-    -------
-    dict of str to artist
-        ``alarm`` and ``stall`` when given.
-    """
-    artists = {}
-    if alarm_step is not None:
-        artists["alarm"] = ax.axvline(alarm_step, color="0.35", ls=":", lw=1.5,
-                                      label=f"paper: alarm at step {alarm_step}")
-    if stall_step is not None:
-        artists["stall"] = ax.axvline(stall_step, color="0.35", ls="-", lw=1, alpha=0.7,
-                                      label=f"paper: stuck at step {stall_step}")
-    return artists
-
-
-def _zoom(ax, center, half_width: float, aspect: float = 0.8):
-    ax.set_xlim(center[0] - half_width, center[0] + half_width)
-    ax.set_ylim(center[1] - half_width * aspect, center[1] + half_width * aspect)
-
-
-def paper_figures(scenarios: dict, episodes: dict, reference: dict, obstacle_ii=None) -> dict:
-    """An analogue of every figure of the paper, one :class:`~matplotlib.figure.Figure` each.
-
-    Parameters
-    ----------
-    scenarios, episodes : dict
-        ``{"wall": ..., "hallway": ...}``: the paper's two cases and their episodes
-        (:func:`lmcore.analysis.experiment.run_scenario`, areas kept).
-    reference : dict
-        :func:`lmcore.analysis.experiment.paper_table1`.
-    obstacle_ii : tuple of (Scenario, Episode), optional
-        Fig. 1's scene: the wall case with a second obstacle; without it Fig. 1 shows the
-        wall case alone.
-
-    Returns
-    -------
-    dict of str to Figure
-        Keyed by file name: ``fig1_apf_view.png`` ... ``fig6_belief.png``.
-    """
-    figs = {}
-    wall, wall_ep = scenarios["wall"], episodes["wall"]
-    dbf = wall_ep.predictors["dbf"]
-    hyp = dbf.hypotheses[0]
-
-    # Fig. 1: the bird's-eye APF view, Obstacle II breaking the parallelism
-    fig, (ax,) = new_figure(PAPER_FIGURE_WIDTH * 0.75, 5.0)
-    scene, ep = obstacle_ii if obstacle_ii is not None else (wall, wall_ep)
-    events = [(r.t, r.events) for r in ep.predictors["dbf"].records if r.events]
-    broken = next((t for t, ev in events if "dropped_parallel" in ev), None)
-    step = broken if broken is not None else ep.steps
-    labels = [("Obstacle I", (12.0, 25.25))]
-    if obstacle_ii is not None:
-        ob = scene.obstacles[-1]
-        labels.append(("Obstacle II", (ob.center[0] + 1.0, ob.center[1] - 2.0)))
-    draw_apf_view(ax, scene, ep, step, labels)
-    _zoom(ax, (20.0, 19.0), 11.0)
-    angle = ep.predictors["dbf"].records[step].parallel_angle_deg
-    ax.set_title(f"Fig. 1: APF navigation, step {step}: angle(F_att, -F_rep) = {angle:.2f} deg"
-                 + (", Obstacle II breaks the parallelism" if broken is not None else ""),
-                 fontsize=9)
-    ax.text(0.98, 0.02, "arrows: directions of F_att (green), F_rep (red), F_tot (black)",
-            transform=ax.transAxes, ha="right", va="bottom", fontsize=7)
-    ax.legend(loc="lower left", fontsize=7)
-    figs["fig1_apf_view.png"] = fig
-
-    # Fig. 2: AOI, RA(X_t0), UA(X_t0) at t0 (wall case)
-    fig, (ax,) = new_figure(PAPER_FIGURE_WIDTH * 0.75, 5.0)
-    draw_grid(ax, wall.grid)
-    draw_areas(ax, hyp, dbf.records[hyp.t0].ra)
-    draw_hypothesis(ax, hyp)
-    heading_u = float(np.arctan2(hyp.u[1], hyp.u[0]))
-    draw_sector(ax, hyp.x_t0, heading_u, wall.lidar.range, wall.lidar.fov,
-                edgecolor=COLORS["ra"], lw=1.5, ls="-", label="SA(X_t0) = RA(X_t0)")
-    draw_sector(ax, hyp.x_lm, heading_u, wall.lidar.range, wall.lidar.fov,
-                edgecolor=COLORS["x_lm"], lw=1.0, ls="--", label="SA(X_lm)")
-    draw_vehicle(ax, hyp.x_t0, wall_ep.records[hyp.t0].heading)
-    _zoom(ax, (hyp.x_t0 + hyp.x_lm + wall.lidar.range * hyp.u) / 2, 10.0)  # the whole AOI
-    ax.set_title(f"Fig. 2: at t0 = {hyp.t0}, AOI (outline) = RA(X_t0) (cyan) + UA(X_t0) "
-                 "(olive)", fontsize=9)
-    ax.legend(loc="lower left", fontsize=7)
-    figs["fig2_areas.png"] = fig
-
-    # Fig. 3: the occupied-points angle alpha, both cases, at our alarm step
-    fig, axes = new_figure(PAPER_FIGURE_WIDTH, 4.2, ncols=2)
-    for ax, case in zip(axes, ("wall", "hallway")):
-        sc, ep = scenarios[case], episodes[case]
-        alarm = ep.predictions["dbf"]
-        record = ep.records[alarm.step if alarm is not None else ep.steps]
-        draw_grid(ax, sc.grid)
-        draw_scan(ax, record, sc.lidar.range, every=3)
-        draw_occupied_angle(ax, record, sc.lidar.range)
-        draw_vehicle(ax, record.position, record.heading)
-        _zoom(ax, record.position + np.array([0.0, 3.5]), 9.0, aspect=1.0)
-        ax.set_title(f"({'ab'[case == 'hallway']}) {reference['cases'][case]['label']}",
-                     fontsize=9)
-    fig.suptitle("Fig. 3: occupied-points angle alpha (red wedges), at the DBF alarm",
-                 fontsize=10)
-    figs["fig3_occupied_angle.png"] = fig
-
-    # Fig. 4: the two occupancy maps
-    fig, axes = new_figure(PAPER_FIGURE_WIDTH, 4.2, ncols=2)
-    for ax, case in zip(axes, ("wall", "hallway")):
-        sc, ep = scenarios[case], episodes[case]
-        draw_grid(ax, sc.grid)
-        draw_trajectory(ax, ep.positions(), alpha=0.8)
-        draw_start_goal(ax, sc.start, sc.goal)
-        ax.set_title(f"({'ab'[case == 'hallway']}) {reference['cases'][case]['label']}",
-                     fontsize=9)
-    axes[0].legend(loc="lower left", fontsize=7)
-    fig.suptitle("Fig. 4: the two occupancy maps (40 m x 40 m, 0.05 m cells)", fontsize=10)
-    figs["fig4_maps.png"] = fig
-
-    # Fig. 5: Methods I and II on their scans, each at the step it came closest to firing
-    fig, axes = new_figure(PAPER_FIGURE_WIDTH, 4.4, ncols=2)
-    hall, hall_ep = scenarios["hallway"], episodes["hallway"]
-    m1_records = [r for r in hall_ep.predictors["method1"].records if np.isfinite(r.widest_gap)]
-    rec = hall_ep.records[min(m1_records, key=lambda r: r.widest_gap).t]
-    draw_grid(axes[0], hall.grid)
-    m1 = draw_method1(axes[0], rec.position, rec.angles, rec.ranges, hall.goal, hall.method1,
-                      hall.lidar.range)
-    draw_vehicle(axes[0], rec.position, rec.heading)
-    _zoom(axes[0], rec.position + np.array([0.0, 4.0]), 9.0, aspect=1.0)
-    verdict = "no prediction" if m1["widest"] >= hall.method1.w_pass else "a prediction"
-    axes[0].set_title(f"(a) Method I, hallway, step {rec.t}:\nwidest gap {m1['widest']:.2f} m "
-                      f"vs w_pass {hall.method1.w_pass:g} m: {verdict}", fontsize=8)
-    m2 = wall_ep.predictors["method2"]
-    closest = min(m2.records, key=lambda r: r.horizon)
-    rec, horizon, lam = wall_ep.records[closest.t], closest.horizon, m2.lambda_stagnation
-    draw_grid(axes[1], wall.grid)
-    draw_method2(axes[1], rec.position, rec.f_tot, horizon, wall.lidar.range, lam)
-    draw_vehicle(axes[1], rec.position, rec.heading)
-    _zoom(axes[1], rec.position + np.array([0.0, 2.0]), 6.0, aspect=1.0)
-    axes[1].legend(loc="lower left", fontsize=7)
-    verdict = "no prediction" if horizon >= lam / 2 else "a prediction"
-    axes[1].set_title(f"(b) Method II, wall, step {rec.t}:\nhorizon {horizon:.2f} m vs "
-                      f"lambda_stagnation/2 = {lam / 2:g} m: {verdict}", fontsize=8)
-    fig.suptitle("Fig. 5: the two comparison methods, each at the step it came closest to "
-                 "firing", fontsize=10)
-    figs["fig5_methods.png"] = fig
-
-    # Fig. 6: the belief of both cases, the paper's alarm and stall beside ours
-    fig, axes = new_figure(PAPER_FIGURE_WIDTH, 3.8, ncols=2)
-    for ax, case in zip(axes, ("wall", "hallway")):
-        ep, ref = episodes[case], reference["cases"][case]
-        d = ep.predictors["dbf"]
-        alarm = d.alarm
-        draw_belief(ax, d.records, d.params.gamma, ep.stuck_step,
-                    alarm.step if alarm is not None else None)
-        draw_paper_steps(ax, ref["methods"]["dbf"]["step"], ref["stall_step"])
-        active = [r.t for r in d.records if r.active]
-        if active:
-            ax.set_xlim(max(0, active[0] - 5), max(ep.steps, ref["stall_step"]) + 3)
-        ax.legend(loc="upper left", fontsize=7)
-        ax.set_title(f"({'ab'[case == 'hallway']}) {ref['label']}", fontsize=9)
-    fig.suptitle("Fig. 6: belief in a local minimum (ours coloured, the paper's steps grey)",
-                 fontsize=10)
-    figs["fig6_belief.png"] = fig
-    return figs
 
 
 # --------------------------------------------------------------------------- static pictures

@@ -20,7 +20,7 @@ One time step ``t`` of :func:`simulate`:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cached_property
 import math
 from typing import TYPE_CHECKING, Protocol, runtime_checkable

@@ -40,7 +40,7 @@ from pathlib import Path
 import re
 import sys
 import warnings
-from typing import Any, Callable, Mapping
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -48,7 +48,10 @@ import lmcore
 from lmcore.scenarios import limits
 from lmcore.config import ApfParams, Lidar, StuckParams, VehicleParams
 from lmcore.predictors import predictors
-from lmcore.predictors.dbf import DbfParams, sector_resolution
+from lmcore.scenarios.problems import (DEFAULT_MAX_STEPS, GOT_MAX_CHARS, fidelity_problems, got_text,
+                                       limit_problems, map_problems, num_text,
+                                       obstacle_problems, point_text, ros_map_limits,
+                                       too_deep, too_many_obstacles)
 from lmcore.scenarios.sections import params_from_json, params_to_json, section, sections
 from lmcore.scenarios.gains import eta_for_map
 from lmcore.method.world import EDGE_TOL, OccupancyGrid, empty_grid, obstacle_from_dict, obstacle_to_dict, rasterize
@@ -95,10 +98,8 @@ __all__ = [
 
 SCENARIO_VERSION = 1
 DEFAULT_RESOLUTION = 0.05  # m per cell (method.md section 1)
-DEFAULT_MAX_STEPS = 1000
 MAX_CELLS = limits.MAX_MAP_CELLS  # a larger blank map is almost surely a unit mistake
 _ROOT = "(root)"
-_GOT_MAX_CHARS = 60
 
 JsonPath = tuple  # a JSON path: keys (str) and indices (int), e.g. ("map", "obstacles", 2)
 
@@ -440,7 +441,7 @@ def load_scenario(path: str | os.PathLike) -> Scenario:
     except RecursionError:
         raise ScenarioError(f"{source}: {_ROOT}: invalid JSON: nested too deeply") from None
     except ValueError as exc:  # e.g. an integer of more than 4300 digits (int_max_str_digits)
-        raise ScenarioError(f"{source}: {_ROOT}: invalid JSON: {_got(str(exc))}") from None
+        raise ScenarioError(f"{source}: {_ROOT}: invalid JSON: {got_text(str(exc))}") from None
     return _build(data, source=source, base_dir=file.parent, path=file, default_name=file.stem)
 
 
@@ -620,8 +621,8 @@ def _build(
     map_d = data.get("map") if isinstance(data, Mapping) else None
     obstacles = map_d.get("obstacles") if isinstance(map_d, Mapping) else None
     if isinstance(obstacles, (list, tuple)) and len(obstacles) > limits.MAX_OBSTACLES:
-        raise ScenarioError(_format(source, [_too_many_obstacles(len(obstacles))]))
-    deep = _too_deep(data, limits.MAX_JSON_DEPTH)
+        raise ScenarioError(_format(source, [too_many_obstacles(len(obstacles))]))
+    deep = too_deep(data, limits.MAX_JSON_DEPTH)
     if deep is not None:
         raise ScenarioError(_format(source, [deep]))
     data = _plain(data)
@@ -630,7 +631,7 @@ def _build(
         raise ScenarioError(_format(source, found))
 
     map_d = data["map"]
-    problems: list[tuple[JsonPath, str]] = _limit_problems(data)
+    problems: list[tuple[JsonPath, str]] = limit_problems(data)
 
     # The base grid: a ROS map or a blank grid.
     ros_map = map_d.get("ros_map")
@@ -650,7 +651,7 @@ def _build(
     for i, obstacle_d in enumerate(map_d.get("obstacles", [])):
         where: JsonPath = ("map", "obstacles", i)
         obstacle_d = _floatify(obstacle_d)
-        own = _obstacle_problems(obstacle_d, where)  # before the constructor's own checks
+        own = obstacle_problems(obstacle_d, where)  # before the constructor's own checks
         if not own:
             try:
                 obstacles.append(obstacle_from_dict(obstacle_d))
@@ -668,12 +669,12 @@ def _build(
         problems.append(
             (
                 ("goal",),
-                f"must be more than one step (apf.step = {_num(apf.step)} m) away from start "
-                f"(distance {_num(distance)} m)",
+                f"must be more than one step (apf.step = {num_text(apf.step)} m) away from start "
+                f"(distance {num_text(distance)} m)",
             )
         )
 
-    problems.extend(_fidelity_problems(data, distance))
+    problems.extend(fidelity_problems(data, distance))
 
     unknown = map_d.get("unknown", "free")
     if base_grid is not None:
@@ -681,7 +682,7 @@ def _build(
             checked_grid = rasterize(_driven_map(base_grid, unknown), [o for _i, o in sound])
         else:
             checked_grid = grid
-        problems.extend(_map_problems(base_grid, checked_grid, sound, start, goal))
+        problems.extend(map_problems(base_grid, checked_grid, sound, start, goal))
         if grid is None:
             grid = checked_grid
 
@@ -715,28 +716,6 @@ def _build(
     )
 
 
-def _fidelity_problems(data: Mapping, distance: float) -> list[tuple[JsonPath, str]]:
-    """Semantic checks of the goal tolerance and of the area raster against the sensor.
-
-    The goal must lie farther from the start than the goal tolerance (else the episode ends
-    before it starts), and the DBF's area raster must measure one sensing sector within 1 %
-    (:meth:`lmcore.predictors.dbf.DbfParams.area_problem`: a sector too narrow for it could hold no
-    cell, and ``L_t`` would divide by zero).
-    """
-    problems: list[tuple[JsonPath, str]] = []
-    vehicle = params_from_json(data, section("vehicle"))
-    if vehicle.goal_tolerance is not None and distance <= vehicle.goal_tolerance:
-        problems.append((("vehicle", "goal_tolerance"),
-                         f"must be less than the distance from start to goal "
-                         f"({_num(distance)} m; got {_num(vehicle.goal_tolerance)})"))
-    dbf = params_from_json(data, section("dbf"))
-    problem = dbf.area_problem(params_from_json(data, section("lidar")))
-    if problem is not None:
-        where = "area_resolution" if dbf.area_resolution is not None else None
-        problems.append((("predictor", where) if where else ("sensor", "fov_deg"), problem))
-    return problems
-
-
 def _driven_map(base_grid: OccupancyGrid, unknown: str) -> OccupancyGrid:
     """The base grid as the robot drives it: unknown cells occupied under ``"occupied"``."""
     if unknown == "occupied" and base_grid.unknown is not None:
@@ -751,7 +730,7 @@ def _warn_unknown(source: str, base_grid, unknown: str, start, goal) -> None:
     for key, point in (("start", start), ("goal", goal)):
         if base_grid.is_unknown(point):
             warnings.warn(
-                f"{source}: {key}: {_point(point.tolist())} is in unknown space of the ROS map, "
+                f"{source}: {key}: {point_text(point.tolist())} is in unknown space of the ROS map, "
                 "driven as free (set map.unknown to \"occupied\" to refuse it)",
                 MapWarning, stacklevel=4)
 
@@ -775,7 +754,7 @@ def _load_ros_map(written: str, yaml_path: Path, problems: list) -> OccupancyGri
     except OSError as exc:
         problems.append((where, f"cannot read the ROS map {yaml_path}: {exc.strerror or exc}"))
     else:
-        unusable = _ros_map_limits(grid)
+        unusable = ros_map_limits(grid)
         if unusable is None:
             return grid
         problems.append((where, f"invalid ROS map: {yaml_path}: {unusable}"))
@@ -791,14 +770,14 @@ def _blank_grid(map_d: Mapping, problems: list) -> OccupancyGrid | None:
         n = round(cells)
         if n < 1:
             problems.append(
-                (("map", key), f"must be at least one cell ({_num(res)} m) (got {_num(size)})")
+                (("map", key), f"must be at least one cell ({num_text(res)} m) (got {num_text(size)})")
             )
         elif abs(cells - n) > EDGE_TOL:  # the tolerance of empty_grid: it then makes n cells
             problems.append(
                 (
                     ("map", key),
-                    f"must be a whole number of {_num(res)} m cells "
-                    f"(got {_num(size)} = {cells:.6g} cells)",
+                    f"must be a whole number of {num_text(res)} m cells "
+                    f"(got {num_text(size)} = {cells:.6g} cells)",
                 )
             )
         counts.append(n)
@@ -809,174 +788,13 @@ def _blank_grid(map_d: Mapping, problems: list) -> OccupancyGrid | None:
         problems.append(
             (
                 ("map",),
-                f"a {_num(float(map_d['width']))} x {_num(float(map_d['height']))} m map at "
-                f"{_num(res)} m has {rows * cols:,} cells (more than {MAX_CELLS:,}): "
+                f"a {num_text(float(map_d['width']))} x {num_text(float(map_d['height']))} m map at "
+                f"{num_text(res)} m has {rows * cols:,} cells (more than {MAX_CELLS:,}): "
                 "use a coarser resolution (or check the units are metres)",
             )
         )
         return None
     return empty_grid(float(map_d["width"]), float(map_d["height"]), res)
-
-
-def _too_deep(value: Any, max_depth: int) -> tuple[JsonPath, str] | None:
-    """The first place where arrays and objects nest deeper than ``max_depth``, if any.
-
-    Iterative, so a file nested 100,000 deep costs no recursion (the checks after it recurse).
-    """
-    stack: list[tuple[Any, JsonPath]] = [(value, ())]
-    while stack:
-        item, where = stack.pop()
-        if len(where) > max_depth:
-            return where[:max_depth], f"nested more than {max_depth} arrays or objects deep"
-        if isinstance(item, (list, tuple)):
-            stack.extend((v, where + (i,)) for i, v in enumerate(item))
-        elif isinstance(item, dict) or (not isinstance(item, _SCALARS)
-                                        and isinstance(item, Mapping)):  # Mapping is slow
-            stack.extend((v, where + (str(k),)) for k, v in item.items())
-    return None
-
-
-_SCALARS = (str, int, float, type(None))
-
-
-def _limit_problems(data: Mapping) -> list[tuple[JsonPath, str]]:
-    """The stated limits (:mod:`lmcore.scenarios.limits`) that combine several values, each with its
-    own message; the single-value limits are the schema's bounds."""
-    found: list[tuple[JsonPath, str]] = []
-    name = data.get("name")
-    if name is not None and not name.isprintable():
-        found.append((("name",), f"must be printable text on one line (got {_got(name)})"))
-    eta = float(data.get("apf", {}).get("eta", ApfParams.eta))
-    if 0.0 < eta < limits.MIN_GAIN:
-        found.append(
-            (("apf", "eta"), f"must be 0 (no repulsion) or at least {_got(limits.MIN_GAIN)} "
-                             f"(got {_got(eta)}): smaller forces underflow")
-        )
-    rho0 = float(data.get("sensor", {}).get("range", Lidar.range))
-    step = float(data.get("apf", {}).get("step", ApfParams.step))
-    rays = int(data.get("sensor", {}).get("rays", Lidar.n_rays))
-    max_steps = int(data.get("max_steps", DEFAULT_MAX_STEPS))
-    fov_deg = float(data.get("sensor", {}).get("fov_deg", Lidar.fov_deg))
-    area_res = data.get("predictor", {}).get("area_resolution", DbfParams.area_resolution)
-    default_cell = area_res is None  # DbfParams.resolution_for: the 1 % cell of this sensor
-    area_res = sector_resolution(rho0, math.radians(fov_deg)) if default_cell else float(area_res)
-    if rho0 / step > limits.MAX_RANGE_STEPS:
-        found.append(
-            (("apf", "step"), f"must be at least sensor.range / {limits.MAX_RANGE_STEPS} = "
-                              f"{_num(rho0 / limits.MAX_RANGE_STEPS)} m (got {_num(step)}): the "
-                              "predictor builds one sensing sector per step within the range")
-        )
-    # a sector the raster cannot measure at all (its 1 % cell finer than the raster allows) is
-    # DbfParams.area_problem's, reported in _fidelity_problems: one line, no raster to count
-    unmeasurable = default_cell and DbfParams().area_problem(
-        params_from_json(data, section("lidar"))) is not None
-    cells = 0 if unmeasurable else limits.area_cells(rho0, area_res)
-    if cells > limits.MAX_AREA_CELLS and default_cell:
-        # the sensor's own 1 % cell is too fine: the sensor is the culprit
-        found.append(
-            (("sensor", "fov_deg"),
-             f"a sensor of range {_num(rho0)} m and field of view {_num(fov_deg)} deg needs "
-             f"area cells of {area_res:.3g} m (1 % of its sector): the area raster would "
-             f"have {cells:,} cells, more than {limits.MAX_AREA_CELLS:,}; widen the field "
-             "of view or shorten the range")
-        )
-    elif cells > limits.MAX_AREA_CELLS:
-        finest = 3.0 * rho0 / math.isqrt(limits.MAX_AREA_CELLS)
-        found.append(
-            (("predictor", "area_resolution"),
-             f"must be at least {_num(finest)} m for a {_num(rho0)} m sensor range (got "
-             f"{_num(area_res)}): the area raster would have {cells:,} cells, more than "
-             f"{limits.MAX_AREA_CELLS:,}")
-        )
-    elif max_steps * cells > limits.MAX_AREA_SNAPSHOT_CELLS:
-        found.append(
-            (("max_steps",),
-             f"must be at most {limits.MAX_AREA_SNAPSHOT_CELLS // cells:,} with an area raster "
-             f"of {cells:,} cells (got {max_steps:,}): max_steps x area raster cells is "
-             f"limited to {limits.MAX_AREA_SNAPSHOT_CELLS:,} (the predictor's per-step area "
-             "copies and hypotheses); "
-             + ("widen sensor.fov_deg or shorten sensor.range (the default area cell is 1 % "
-                "of the sensing sector)" if default_cell else
-                "use a coarser predictor.area_resolution or a shorter sensor.range"))
-        )
-    if max_steps * rays > limits.MAX_RAY_READINGS:
-        found.append(
-            (("max_steps",),
-             f"must be at most {limits.MAX_RAY_READINGS // rays:,} with {rays} rays (got "
-             f"{max_steps:,}): max_steps x sensor.rays is limited to "
-             f"{limits.MAX_RAY_READINGS:,} recorded ray readings")
-        )
-    return found
-
-
-def _ros_map_limits(grid: OccupancyGrid) -> str | None:
-    """What makes a loaded ROS map unusable under the stated limits, or None."""
-    if not limits.MIN_RESOLUTION <= grid.resolution <= limits.MAX_COORDINATE:
-        return (f"resolution must be in [{_got(limits.MIN_RESOLUTION)}, "
-                f"{_got(limits.MAX_COORDINATE)}] m (got {_got(grid.resolution)})")
-    if max(abs(float(v)) for v in grid.origin) > limits.MAX_COORDINATE:
-        return (f"origin must be within {_got(limits.MAX_COORDINATE)} m of (0, 0) "
-                f"(got {_point(grid.origin)})")
-    return None
-
-
-def _obstacle_problems(d: Mapping, where: JsonPath) -> list[tuple[JsonPath, str]]:
-    """Geometry checks of one obstacle that need no grid."""
-    kind = d["type"]
-    if kind == "rectangle":
-        lo, hi = d["min"], d["max"]
-        if not (lo[0] < hi[0] and lo[1] < hi[1]):
-            return [
-                (
-                    where + ("max",),
-                    f"must be greater than min on both axes (min {_point(lo)}, "
-                    f"max {_point(hi)})",
-                )
-            ]
-    elif kind == "polygon":
-        # Degenerate when all vertices lie on one line (a self-intersecting polygon may have
-        # zero signed area and still cover ground, so the rank is tested, not the area).
-        pts = np.asarray(d["points"], dtype=float)
-        centred = pts - pts.mean(axis=0)
-        scale = max(float(np.abs(centred).max()), 1.0)
-        if np.linalg.matrix_rank(centred, tol=1e-12 * scale) < 2:
-            return [(where + ("points",), "must not all lie on one line (the polygon has no area)")]
-    return []
-
-
-def _map_problems(base_grid, grid, sound, start, goal) -> list[tuple[JsonPath, str]]:
-    """Checks that need the rasterised grid: obstacles on the map, start and goal free."""
-    problems: list[tuple[JsonPath, str]] = []
-    xmin, xmax, ymin, ymax = grid.extent
-    covers = f"x in [{_num(xmin)}, {_num(xmax)}) and y in [{_num(ymin)}, {_num(ymax)})"
-    for i, obstacle in sound:
-        bx0, by0, bx1, by1 = obstacle.bounds()
-        if bx1 <= xmin or bx0 >= xmax or by1 <= ymin or by0 >= ymax:
-            problems.append(
-                (("map", "obstacles", i), f"lies entirely outside the map, which covers {covers}")
-            )
-    for key, point in (("start", start), ("goal", goal)):
-        got = _point(point.tolist())
-        if not bool(grid.contains(point)):
-            problems.append(((key,), f"outside the map, which covers {covers} (got {got})"))
-        elif bool(grid.is_occupied(point)):
-            problems.append(((key,), f"inside {_culprit(base_grid, sound, point)} (got {got})"))
-    return problems
-
-
-def _culprit(base_grid, sound, point) -> str:
-    """Name what occupies the cell of ``point``: an obstacle of the file or the ROS map."""
-    for i, o in sound:
-        if bool(np.asarray(o.contains(point[0], point[1])).any()):
-            return f"an obstacle (map.obstacles[{i}], a {type(o).__name__.lower()})"
-    if bool(base_grid.is_occupied(point)):
-        return "an occupied cell of the ROS map"
-    if bool(base_grid.is_unknown(point)):
-        return "unknown space of the ROS map (map.unknown is \"occupied\")"
-    for i, o in sound:  # the cell's centre, not the point, is inside the shape
-        if bool(rasterize(base_grid, [o]).is_occupied(point)):
-            return f"a cell occupied by map.obstacles[{i}] (a {type(o).__name__.lower()})"
-    return "an occupied cell"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1044,11 +862,11 @@ def _raw_problems(value: Any, path: JsonPath = ()) -> list[tuple[JsonPath, str]]
         for i, v in enumerate(value):
             found.extend(_raw_problems(v, path + (i,)))
     elif isinstance(value, float) and not math.isfinite(value):
-        found.append((path, f"must be a finite number (got {_got(value)})"))
+        found.append((path, f"must be a finite number (got {got_text(value)})"))
     elif isinstance(value, str) and _SURROGATE.search(value):
-        found.append((path, f"must be valid Unicode text (got {_got(value)}, a lone surrogate)"))
+        found.append((path, f"must be valid Unicode text (got {got_text(value)}, a lone surrogate)"))
     elif isinstance(value, int) and not isinstance(value, bool) and abs(value) > 1e300:
-        found.append((path, f"number too large (got {_got(value)})"))
+        found.append((path, f"number too large (got {got_text(value)})"))
     return found
 
 
@@ -1092,7 +910,7 @@ def _schema_problems(data: Any) -> list[tuple[JsonPath, str, str]]:
     found = [(w, m, e.validator) for e in _validator().iter_errors(rest) for w, m in _translate(e)]
     where = ("map", "obstacles")
     if len(obstacles) > limits.MAX_OBSTACLES:
-        return [*found, (*_too_many_obstacles(len(obstacles)), "maxItems")]
+        return [*found, (*too_many_obstacles(len(obstacles)), "maxItems")]
     known: dict[str, list[tuple[JsonPath, str, str]]] = {}
     for i, obstacle in enumerate(obstacles):
         key = json.dumps(obstacle, sort_keys=True, default=repr)
@@ -1103,11 +921,6 @@ def _schema_problems(data: Any) -> list[tuple[JsonPath, str, str]]:
                           for w, m in _translate(e)]
         found.extend((where + (i,) + w, m, v) for w, m, v in known[key])
     return found
-
-
-def _too_many_obstacles(count: int) -> tuple[JsonPath, str]:
-    return (("map", "obstacles"), f"must have at most {limits.MAX_OBSTACLES:,} obstacles, the "
-                                  f"stated limit lmcore.scenarios.limits.MAX_OBSTACLES (got {count:,})")
 
 
 def _structural_problems(data: Any) -> list[tuple[JsonPath, str]]:
@@ -1157,9 +970,9 @@ def _translate(error) -> list[tuple[JsonPath, str]]:
     if validator == "required":
         return [(where, f"missing required key '{k}'{hint}") for k in value if k not in instance]
 
-    got = f" (got {_got(instance)})"
+    got = f" (got {got_text(instance)})"
     if "x-message" in schema:
-        message = schema["x-message"].replace("{got}", _got(instance))
+        message = schema["x-message"].replace("{got}", got_text(instance))
     elif validator == "type":
         kinds = [value] if isinstance(value, str) else list(value)
         message = "must be " + " or ".join(_TYPE_PHRASES.get(k, k) for k in kinds) + got
@@ -1193,7 +1006,7 @@ def _bounds_message(schema: Mapping, violated: str) -> str:
     if limit is not None:
         op = {"minimum": ">=", "exclusiveMinimum": ">", "maximum": "<=",
               "exclusiveMaximum": "<"}[violated]
-        return (f"must be {op} {_num(schema[violated])}, the stated limit "
+        return (f"must be {op} {num_text(schema[violated])}, the stated limit "
                 f"lmcore.scenarios.limits.{limit.lstrip('-')}")
     if violated in ("minimum", "exclusiveMinimum") and "x-limit" in schema:
         schema = {violated: schema[violated]}  # the other bound is a limit: not this problem
@@ -1204,10 +1017,10 @@ def _bounds_message(schema: Mapping, violated: str) -> str:
         ("]", schema["maximum"]) if "maximum" in schema else None
     )
     if low and high:
-        return f"must be in {low[0]}{_got(low[1])}, {_got(high[1])}{high[0]}"
+        return f"must be in {low[0]}{got_text(low[1])}, {got_text(high[1])}{high[0]}"
     if low:
-        return f"must be {'>' if low[0] == '(' else '>='} {_got(low[1])}"
-    return f"must be {'<' if high[0] == ')' else '<='} {_got(high[1])}"
+        return f"must be {'>' if low[0] == '(' else '>='} {got_text(low[1])}"
+    return f"must be {'<' if high[0] == ')' else '<='} {got_text(high[1])}"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1249,33 +1062,15 @@ def _format(source: str, problems: list[tuple[JsonPath, str]]) -> list[str]:
     return lines
 
 
-def _got(value: Any) -> str:
-    """A value as the file would show it (JSON), shortened."""
-    try:
-        text = json.dumps(value, allow_nan=True)
-    except (TypeError, ValueError):
-        text = repr(value)
-    return text if len(text) <= _GOT_MAX_CHARS else text[: _GOT_MAX_CHARS - 3] + "..."
-
-
 _SURROGATE = re.compile("[\ud800-\udfff]")
 
 
 def _key(key: str) -> str:
     """A key for a message: ``'gama'``, or JSON-escaped and shortened when it is not plain
     printable text (a newline, a lone surrogate, 10 MB of it)."""
-    if key.isprintable() and not _SURROGATE.search(key) and len(key) <= _GOT_MAX_CHARS:
+    if key.isprintable() and not _SURROGATE.search(key) and len(key) <= GOT_MAX_CHARS:
         return f"'{key}'"
-    return _got(key)
-
-
-def _num(x: float) -> str:
-    """A float for a message: 40.0 -> 40, 0.05 -> 0.05, 40.050000000000004 -> 40.05."""
-    return f"{x:.10g}"
-
-
-def _point(p) -> str:
-    return "[" + ", ".join(_num(float(v)) for v in p) + "]"
+    return got_text(key)
 
 
 def _map_size(cells: int, res: float) -> float:
