@@ -107,11 +107,11 @@ def test_a_toy_predictor_runs_from_the_command_line(toy, capsys):
 
 
 def test_a_toy_predictor_gets_benchmark_rows_and_a_colour(toy):
-    from lmcore.analysis import benchmark
+    from lmcore.analysis import methods as scored
     from lmcore.analysis.benchmark import RunConfig, Task, run_task
 
-    assert list(benchmark.methods())[-2:] == ["toy", "dbf_literal"]
-    assert benchmark.method_colours()["toy"] == "#17becf"
+    assert list(scored.methods())[-2:] == ["toy", "dbf_literal"]
+    assert scored.method_colours()["toy"] == "#17becf"
     config = RunConfig(episodes=1, seed=3)
     rows = run_task(Task(episode=0, kind="random", index=0, seed=3, family="wall"), config)
     toy_rows = [r for r in rows if r["method"] == "toy"]

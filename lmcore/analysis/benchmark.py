@@ -46,7 +46,8 @@ import traceback
 
 import numpy as np
 
-from lmcore.predictors import predictors, spec
+from lmcore.analysis.methods import (RUN_AS, VARIANTS, method_colours, methods, registered,
+                                     scored_methods)
 from lmcore.scenarios.files import write_atomically
 from lmcore.analysis.scoring import CATEGORIES, score_alarm
 from lmcore.analysis.worlds import (FAMILIES, OFFICE_ETA_SCALE, WorldRanges, episode_seed, generate_world,
@@ -57,43 +58,6 @@ __all__ = ["METHODS", "RUN_AS", "VARIANTS", "methods", "method_colours", "scored
            "simulate_task", "run_task", "run_chunk", "gamma_alarm_steps", "calibration",
            "bootstrap_summary", "summarize_rows", "read_rows", "run_benchmark", "RunResult",
            "BenchmarkError", "format_table", "compare_schedulers"]
-
-#: How the benchmark runs a registered predictor when not with the scenario's parameters:
-#: name -> (label, change of its parameters). The DBF runs with our hypothesis life.
-RUN_AS = {"dbf": ("DBF (our hypothesis life)",
-                  lambda p: replace(p, recheck_parallel=True, drop_when_passed=True))}
-
-#: Runs of a registered predictor with other parameters, scored as methods of their own:
-#: name -> (the registered predictor, label, colour, change of its parameters).
-VARIANTS = {"dbf_literal": ("dbf", "DBF (paper's literal life)", "#7b4173",
-                            lambda p: replace(p, recheck_parallel=False, drop_when_passed=False))}
-
-
-def methods() -> dict[str, str]:
-    """The methods scored, in display order, with their labels: every registered predictor
-    (:mod:`lmcore.predictors`), then the :data:`VARIANTS`."""
-    out = {s.name: RUN_AS.get(s.name, (s.label,))[0] for s in predictors()}
-    out.update({name: v[1] for name, v in VARIANTS.items()})
-    return out
-
-
-def method_colours() -> dict[str, str]:
-    """Each method's colour: the registry's, and the variants' own."""
-    out = {s.name: s.colour for s in predictors()}
-    out.update({name: v[2] for name, v in VARIANTS.items()})
-    return out
-
-
-def scored_methods() -> tuple[str, ...]:
-    """The methods with a per-step score (the DBF's ``bel_lm``): their rows carry the score
-    trace reduced to the first crossing of every threshold of :data:`GAMMAS`."""
-    return tuple(m for m in methods() if _registered(m).score is not None)
-
-
-def _registered(method: str):
-    """The registered predictor a method runs."""
-    return spec(VARIANTS[method][0] if method in VARIANTS else method)
-
 
 #: The methods of the bundled run (the registry's built-in ones and the variants), for
 #: readers of ``data/results``; the code reads :func:`methods`.
@@ -266,7 +230,7 @@ def _predictors(scenario, gamma: float) -> dict:
     says) and the :data:`VARIANTS`, the thresholded ones at ``gamma``."""
     made = {}
     for method in methods():
-        base = _registered(method)
+        base = registered(method)
         params = scenario.params(base.name)
         if method in VARIANTS:
             params = VARIANTS[method][3](RUN_AS.get(base.name, (None, lambda p: p))[1](params))
@@ -334,7 +298,7 @@ def run_task(task: Task, config: RunConfig) -> list[dict]:
                "belief": None if alarm is None or alarm.belief is None
                else round(float(alarm.belief), 6),
                "lead": score.lead, "class": score.category}
-        score_attr = _registered(name).score
+        score_attr = registered(name).score
         if score_attr is not None:
             recs = predictors[name].records
             beliefs = np.array([getattr(r, score_attr) for r in recs], dtype=float)

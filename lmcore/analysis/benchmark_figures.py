@@ -12,7 +12,7 @@ import math
 import numpy as np
 from matplotlib.figure import Figure
 
-from lmcore.analysis import benchmark
+from lmcore.analysis import methods as scored
 
 __all__ = ["WIDTH", "headline_figure", "gamma_figure", "calibration_figure",
            "sensitivity_figure", "cases_figure", "cases_gamma_figure", "outcomes_figure", "all_figures"]
@@ -22,10 +22,10 @@ WIDTH = 9.5
 
 
 def _labels() -> dict:
-    """Each method's label for a figure: the benchmark's (:func:`lmcore.analysis.benchmark.methods`),
+    """Each method's label for a figure: the benchmark's (:func:`lmcore.analysis.methods.methods`),
     with "hypothesis " dropped to fit a tick."""
     return {m: label.replace("hypothesis ", "").replace("paper's ", "")
-            for m, label in benchmark.methods().items()}
+            for m, label in scored.methods().items()}
 
 
 def _nan(v):
@@ -42,7 +42,7 @@ def headline_figure(summary: dict) -> Figure:
                                      (100, 100, 1)):
         for k, m in enumerate(methods):
             v, lo, hi = (_nan(x) * scale for x in summary["methods"][m][key])
-            ax.bar(k, v, color=benchmark.method_colours()[m])
+            ax.bar(k, v, color=scored.method_colours()[m])
             if math.isfinite(lo) and math.isfinite(hi):
                 ax.errorbar(k, v, yerr=[[v - lo], [hi - v]], color="k", capsize=4)
         ax.set_xticks(range(len(methods)), [_labels()[m] for m in methods], rotation=25,
@@ -62,7 +62,7 @@ def gamma_figure(summary: dict) -> Figure:
     for m, curve in summary["gamma_curves"].items():
         g = [c["gamma"] for c in curve]
         for ax, key in zip(axes, ("precision", "recall", "lead_median")):
-            ax.plot(g, [_nan(c[key]) for c in curve], "o-", ms=3, color=benchmark.method_colours()[m],
+            ax.plot(g, [_nan(c[key]) for c in curve], "o-", ms=3, color=scored.method_colours()[m],
                     label=_labels()[m])
     for ax, title in zip(axes, ("precision", "recall", "median lead (steps)")):
         ax.axvline(gamma, color="0.5", ls=":", lw=1)
@@ -83,7 +83,7 @@ def calibration_figure(summary: dict) -> Figure:
             bins = [b for b in cal[key]["bins"] if b["n"]]
             ece = cal[key]["ece"]
             ax.plot([b["mean_belief"] for b in bins], [b["stall_fraction"] for b in bins],
-                    "o-", color=benchmark.method_colours()[m],
+                    "o-", color=scored.method_colours()[m],
                     label=f"{_labels()[m]}: ECE {'n/a' if ece is None else f'{ece:.2f}'}, "
                           f"n={cal[key]['n']}")
         ax.set_xlim(0, 1)
@@ -210,10 +210,10 @@ def outcomes_figure(summary: dict) -> Figure:
     ax1.set_title("outcome per family", fontsize=10)
     ax1.legend(fontsize=7)
     width = 0.2
-    for k, m in enumerate(benchmark.methods()):
+    for k, m in enumerate(scored.methods()):
         rec = [_nan(fams[f]["methods"][m]["recall"]) if fams[f]["methods"] else math.nan
                for f in names]
-        ax2.bar(np.arange(len(names)) + (k - 1.5) * width, rec, width, color=benchmark.method_colours()[m],
+        ax2.bar(np.arange(len(names)) + (k - 1.5) * width, rec, width, color=scored.method_colours()[m],
                 label=_labels()[m])
     ax2.set_xticks(range(len(names)), names, rotation=25, fontsize=8)
     ax2.set_title("recall per family", fontsize=10)
