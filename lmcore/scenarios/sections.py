@@ -79,7 +79,7 @@ def _predictor_section(spec) -> Section:
     keys = {}
     for f in fields(spec.params):
         annotation = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", "")
-        keys[f.name] = (f.name, _CONVERTERS.get(annotation.replace("Optional[", ""), _same))
+        keys[f.name] = (f.name, _CONVERTERS.get(annotation, _same))
     return Section(tuple(spec.section), spec.name, spec.params, keys, predictor=True)
 
 
