@@ -15,6 +15,10 @@ figure                 what is timed                                            
 ``drag_ms_p95``        a synthesised press / motion / release on the wall, until the     <= 100 ms
                        canvas holds the new picture (the explorer's blit, or a full
                        ``fig.canvas.draw()`` when it asks for one; see time_drags)
+``gamma_ms``           the explorer on the wall (Agg): the gamma slider set in code,    <= 30 ms
+                       until the readout and the alarm line show the new gamma and the
+                       canvas holds the picture (the stored belief trace re-scored,
+                       nothing simulated; see time_gamma)
 ``steps_per_s_1core``  simulated steps per second over the bundled scenarios, each       >= 20 000
                        run to its end with all predictors observing
                        (``run_scenario(scenario, keep_areas=False)``: no per-step copy of
@@ -80,6 +84,7 @@ TARGETS = {
     "episode_ms": ("<=", 20.0, "ms"),
     "drag_ms_median": ("<=", 50.0, "ms"),
     "drag_ms_p95": ("<=", 100.0, "ms"),
+    "gamma_ms": ("<=", 30.0, "ms"),
     "steps_per_s_1core": (">=", 20_000.0, "steps/s"),
     "steps_per_s_2cores": (">=", 1.7, "x one core"),  # relative to steps_per_s_1core
     "first_call_s": ("<=", 5.0, "s"),
@@ -89,7 +94,7 @@ TARGETS = {
     # last 5 / first 5; or their medians within one display frame (FRAME_MS), the
     # resolution of a canvas time (read at an animation frame)
     "browser_drag_trend": ("<=", 1.0, "last 5/first 5, or within a frame"),
-    "browser_gamma_ms": ("<=", 150.0, "ms"),
+    "browser_gamma_ms": ("<=", 60.0, "ms"),
     "kernel_idle_s": ("<=", 1.0, "s"),
 }
 #: The browser figures, in the order of the table.
@@ -130,6 +135,8 @@ class Figures:
     detail: dict
     #: The browser figures (:data:`BROWSER_KEYS`), empty when no Chromium is here.
     browser: dict = field(default_factory=dict)
+    #: A gamma change in the explorer, in process (:func:`time_gamma`), ms.
+    gamma_ms: float = math.nan
 
     def to_json(self) -> dict:
         """The object ``bash run.sh bench --json`` prints (with the browser figures when
@@ -138,6 +145,8 @@ class Figures:
                 "steps_per_s_2cores", "first_call_s", "reference_scan_us",
                 "reference_episode_ms", "first_call_warm_s")
         out = {k: float(getattr(self, k)) for k in keys}
+        if math.isfinite(self.gamma_ms):
+            out["gamma_ms"] = float(self.gamma_ms)
         out.update({k: float(self.browser[k]) for k in BROWSER_KEYS if k in self.browser})
         return out
 
@@ -266,6 +275,108 @@ def time_drags(drags: int, name: str = CASE) -> tuple[float, float, dict]:
         explorer.close()
     times = np.asarray(times) * 1e3
     return float(np.median(times)), float(np.percentile(times, 95)), detail
+
+
+#: The gamma values :func:`time_gamma` steps through, in turn: each differs from the last,
+#: and the DBF's alarm of the wall moves between them (step 98 at 0.85, later at 0.95).
+GAMMA_VALUES = (0.95, 0.5, 0.86, 0.3, 0.99, 0.85)
+
+
+def time_gamma(changes: int, name: str = CASE) -> tuple[float, dict]:
+    """Median milliseconds of one change of the explorer's gamma slider, to the picture.
+
+    The slider's value is set in code (what ipywidgets does on a key press or a release),
+    stepping through :data:`GAMMA_VALUES`. The time runs from the change until the readout
+    holds the new threshold and alarm and the canvas' buffer holds the finished picture:
+    the explorer's own redraw (a blit), or, when it asks for a full draw (``draw_idle``),
+    that one draw, as in :func:`time_drags`.
+
+    Checked outside the timing: after every change the readout names the new gamma and
+    the DBF alarm line stands at the alarm of the explorer's episode; after the warm-up
+    change and the last one that alarm is the one a re-simulation at that gamma raises
+    and the buffer equals a full redraw (:func:`_blit_matches_draw`); else a RuntimeError.
+
+    Parameters
+    ----------
+    changes : int
+        Timed changes (one more, first, warms the caches).
+    name : str
+        The bundled scenario the explorer opens.
+
+    Returns
+    -------
+    median_ms : float
+        Median milliseconds of a change (ms).
+    detail : dict
+        ``gamma_ms_p95`` (ms), ``gamma_handler_ms`` (median ms until the slider's observer
+        returned), ``gamma_draw_ms`` (median ms of the full draw when asked for) and
+        ``gamma_full_draws`` (how many of the timed changes asked for one).
+    """
+    import matplotlib
+
+    if matplotlib.get_backend().lower() != "agg":
+        matplotlib.use("Agg", force=True)
+
+    from lmcore.labs.widgets import Explorer
+
+    explorer = Explorer(name)
+    try:
+        canvas = explorer.fig.canvas
+        canvas.draw()
+        requested = []  # draw_idle calls, done once after the change (see time_drags)
+        canvas.draw_idle = lambda *args, **kwargs: requested.append(True)
+        slider = explorer.sliders["gamma"]
+        times, handler, draws = [], [], []
+        full_draws = 0
+        for k in range(changes + 1):  # the first change warms the caches; not counted
+            g = GAMMA_VALUES[k % len(GAMMA_VALUES)]
+            if abs(slider.value - g) < 1e-9:
+                g = GAMMA_VALUES[(k + 1) % len(GAMMA_VALUES)]
+            requested.clear()
+            t0 = time.perf_counter()
+            slider.value = g
+            t1 = time.perf_counter()
+            if requested:
+                canvas.draw()
+            t2 = time.perf_counter()
+            _check_gamma(explorer, g, resimulate=(k == 0 or k == changes))
+            if k == 0 or k == changes:
+                _blit_matches_draw(canvas)
+            if k > 0:
+                full_draws += bool(requested)
+                times.append(t2 - t0)
+                handler.append(t1 - t0)
+                if requested:
+                    draws.append(t2 - t1)
+    finally:
+        vars(explorer.fig.canvas).pop("draw_idle", None)
+        explorer.close()
+    times = np.asarray(times) * 1e3
+    detail = {"gamma_ms_p95": float(np.percentile(times, 95)),
+              "gamma_handler_ms": float(np.median(handler)) * 1e3,
+              "gamma_draw_ms": float(np.median(draws)) * 1e3 if draws else 0.0,
+              "gamma_full_draws": full_draws}
+    return float(np.median(times)), detail
+
+
+def _check_gamma(explorer, gamma: float, resimulate: bool) -> None:
+    """Raise unless the explorer shows ``gamma``: its readout and DBF alarm line; with
+    ``resimulate``, also that the alarm is a re-simulation's at that gamma."""
+    if explorer.last_error is not None or explorer.message_level == "error":
+        raise RuntimeError(f"the gamma change failed: {explorer.message}")
+    if f"gamma = {gamma:.2f}" not in explorer.readout.value:
+        raise RuntimeError(f"the readout does not show gamma = {gamma:.2f}")
+    alarm = explorer.episode.predictions["dbf"]
+    line = explorer.view.belief_artists["alarm"]
+    if (alarm is None) == line.get_visible() or (
+            alarm is not None and line.get_xdata()[0] != alarm.step):
+        raise RuntimeError(f"the alarm line does not show the DBF alarm {alarm}")
+    if resimulate:
+        fresh = run_scenario(explorer.scenario, gamma=gamma).predictions["dbf"]
+        if (fresh is None) != (alarm is None) or (
+                fresh is not None and (fresh.step, fresh.belief) != (alarm.step, alarm.belief)):
+            raise RuntimeError(f"the explorer shows the alarm {alarm}; a re-simulation at "
+                               f"gamma = {gamma} raises {fresh}")
 
 
 #: How far the blitted picture may be from a full redraw: at most this fraction of the
@@ -733,7 +844,7 @@ def measure(quick: bool = False) -> Figures:
     """Run every figure (``quick``: few repetitions, rough figures)."""
     reps = dict(scan=2_000 if quick else 20_000, ref_scan=20 if quick else 200,
                 episode=3 if quick else 30, ref_episode=1 if quick else 3,
-                drags=3 if quick else 40,
+                drags=3 if quick else 40, gammas=3 if quick else 40,
                 batch_steps=BATCH_STEPS_QUICK if quick else BATCH_STEPS,
                 batch_pairs=BATCH_PAIRS_QUICK if quick else BATCH_PAIRS,
                 first=1 if quick else 3)
@@ -750,9 +861,11 @@ def measure(quick: bool = False) -> Figures:
         scenarios[CASE], reps["episode"], reps["ref_episode"])
     detail.update(episode_steps=steps, reference_episode_steps=ref_steps)
 
-    _progress("[4/6] timing drags in the explorer ...")
+    _progress("[4/6] timing drags and gamma changes in the explorer ...")
     drag_median, drag_p95, drag_detail = time_drags(reps["drags"])
     detail.update(drag_detail)
+    gamma_ms, gamma_detail = time_gamma(reps["gammas"])
+    detail.update(gamma_detail)
 
     _progress("[5/6] timing the batch on 1 and 2 processes, and the control ...")
     one, two, batch_detail = time_batch(scenarios, reps["batch_pairs"], reps["batch_steps"])
@@ -781,7 +894,7 @@ def measure(quick: bool = False) -> Figures:
                    reference_episode_ms=ref_episode_ms, drag_ms_median=drag_median,
                    drag_ms_p95=drag_p95, steps_per_s_1core=one, steps_per_s_2cores=two,
                    first_call_s=cold_total, first_call_warm_s=warm_total, detail=detail,
-                   browser=browser)
+                   browser=browser, gamma_ms=gamma_ms)
 
 
 def time_browser(drags: int = 20, keys: int = 4) -> tuple[dict, str | None]:
@@ -861,6 +974,9 @@ def format_table(f: Figures) -> str:
                  target("drag_ms_median"), _met("drag_ms_median", f.drag_ms_median, 0)))
     rows.append(("drag, p95 (ms)", f"{f.drag_ms_p95:.1f}", "", "", target("drag_ms_p95"),
                  _met("drag_ms_p95", f.drag_ms_p95, 0)))
+    if math.isfinite(f.gamma_ms):
+        rows.append(("gamma change, median (ms)", f"{f.gamma_ms:.1f}", "", "",
+                     target("gamma_ms"), _met("gamma_ms", f.gamma_ms, 0)))
     rows.append(("batch, 1 core (steps/s)", f"{f.steps_per_s_1core:,.0f}", "", "",
                  target("steps_per_s_1core"),
                  _met("steps_per_s_1core", f.steps_per_s_1core, 0)))
@@ -912,6 +1028,11 @@ def format_table(f: Figures) -> str:
                  f"(re-rasterise, re-simulate, update artists, blit) {d['release_ms']:.1f}, "
                  f"full draw when asked for {d['draw_ms']:.1f} "
                  f"({d['drag_full_draws']} of the timed drags)")
+    if "gamma_handler_ms" in d:
+        lines.append(f"gamma change (median ms): the slider's observer (re-score, update artists, "
+                     f"blit) {d['gamma_handler_ms']:.1f}, full draw when asked for "
+                     f"{d['gamma_draw_ms']:.1f} ({d['gamma_full_draws']} of the timed changes); "
+                     f"p95 {d['gamma_ms_p95']:.1f}")
     if d.get("browser_skipped"):
         lines.append(f"browser figures: skipped ({d['browser_skipped']})")
     elif "browser_drag_ms" in d:

@@ -139,6 +139,10 @@ class _Server:
                    JUPYTER_CONFIG_DIR=str(self.root / "config"),
                    JUPYTER_RUNTIME_DIR=str(self.root / "runtime"))
         env.pop("JUPYTER_TOKEN", None)
+        # the kernels import tools.browser (drive_explorer asks them for the explorer's
+        # state): the repository's root, where tools/ lives, goes on their path
+        root = str(Path(__file__).resolve().parents[1])
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
         return env
 
     def _args(self) -> list[str]:

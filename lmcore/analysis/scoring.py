@@ -13,14 +13,18 @@ Per episode, the first alarm of each method counts (a real robot would stop ther
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import copy
+from dataclasses import dataclass, replace
 import math
 from typing import Iterable, Sequence
 
 import numpy as np
 
+from lmcore.method.simulator import Alarm, Episode
+
 __all__ = ["Score", "score_alarm", "score_episode", "Summary", "summarize",
-           "dbf_alarm_step", "gamma_sweep"]
+           "dbf_alarm_step", "gamma_sweep", "RescoreError", "rescore_dbf",
+           "rescored_episode"]
 
 CATEGORIES = ("hit", "early", "false_alarm", "miss", "quiet")
 
@@ -179,3 +183,148 @@ def gamma_sweep(episodes, gammas: Sequence[float], horizon: int = 50) -> list[Su
         out.append(summarize(score_alarm(dbf_alarm_step(b, g, t), stuck, horizon)
                              for b, t, stuck in traces))
     return out
+
+
+# --------------------------------------------------------------------------- another gamma
+class RescoreError(ValueError):
+    """A stored episode cannot say what the DBF would do at another ``gamma``: simulate
+    the scenario again at that ``gamma`` instead (``run_scenario(scenario, gamma=...)``).
+
+    Raised when the episode has no ``"dbf"`` predictor (or one without its world), and when
+    the DBF's alarm stopped the robot (``halt_on="dbf"``): the trajectory itself then
+    depends on ``gamma``.
+    """
+
+
+def _dbf_of(episode):
+    """The episode's DBF predictor, or :class:`RescoreError`."""
+    dbf = episode.predictors.get("dbf")
+    if dbf is None:
+        raise RescoreError("the episode has no 'dbf' predictor to re-score")
+    if getattr(dbf, "context", None) is None:
+        raise RescoreError("the episode's DBF predictor never saw an episode (no context)")
+    return dbf
+
+
+def _halted_by_dbf(episode, dbf) -> bool:
+    """Whether the DBF's alarm may be what stopped the episode (outcome ``halted`` at the
+    DBF's alarm step): then its records end at that alarm."""
+    return (episode.outcome == "halted" and dbf.alarm is not None
+            and dbf.alarm.step == episode.steps)
+
+
+def rescore_dbf(episode: Episode, gamma: float) -> Alarm | None:
+    """The alarm the DBF would have raised at threshold ``gamma``, from the stored records.
+
+    Nothing in the Bayesian predictor but its alarm depends on ``gamma`` (it only observes),
+    so the belief trace it stored (``episode.predictors["dbf"].records``) answers every
+    ``gamma`` without simulating again: the alarm is at the first step whose hypothesis
+    lives with ``bel_LM >= gamma``, and every field is what
+    :class:`~lmcore.predictors.dbf.DbfPredictor` builds there (its ``_make_alarm``): the
+    same ``step``, ``belief``, ``x_lm``, ``steps_remaining`` and ``message``, equal to the
+    alarm of ``run_scenario(scenario, gamma=gamma)`` (tests/test_rescore.py).
+
+    Parameters
+    ----------
+    episode : Episode
+        An episode simulated with a ``"dbf"`` predictor observing
+        (:func:`lmcore.analysis.experiment.run_scenario`), at any ``gamma``.
+    gamma : float
+        The threshold on ``bel_LM``, in (0, 1] (dimensionless).
+
+    Returns
+    -------
+    Alarm or None
+        ``step`` (time step), ``belief`` (``bel_LM`` there), ``x_lm`` (metres, shape (2,),
+        a copy), ``steps_remaining`` (``ceil(|X_lm - X(t)| / Delta)`` steps) and
+        ``message``; None when no step reaches ``gamma``.
+
+    Raises
+    ------
+    RescoreError
+        When the stored trace cannot answer: no ``"dbf"`` predictor, or the episode was
+        stopped by the DBF's own alarm (``run_scenario(..., halt_on="dbf")``, or a scenario
+        with ``halt_on_prediction``; seen as the outcome ``"halted"`` at the DBF's alarm
+        step). Then the trace ends at the old alarm, and at another ``gamma`` the robot
+        would have stopped elsewhere or gone on: the re-scored episode would not be the
+        re-simulated one. Callers catch it and simulate again.
+
+    Notes
+    -----
+    An episode stopped by another predictor's alarm (``halt_on="method1"``) re-scores
+    exactly: its trajectory does not depend on ``gamma``. Which predictor halted is not
+    stored in an :class:`~lmcore.method.simulator.Episode`, so a halt at the DBF's own alarm
+    step is taken to be the DBF's. Only the stored records are read; the episode is not
+    changed. Cost: one pass over the records (~0.1 ms for a thousand steps).
+    """
+    dbf = _dbf_of(episode)
+    if _halted_by_dbf(episode, dbf):
+        raise RescoreError(
+            f"the episode was stopped by the DBF's alarm at step {episode.steps} "
+            "(halt_on='dbf'): at another gamma the trajectory differs; simulate again")
+    for rec in dbf.records:
+        if rec.active and rec.bel_lm >= gamma:
+            return _alarm_at(episode, dbf, rec, gamma)
+    return None
+
+
+def _alarm_at(episode, dbf, rec, gamma: float) -> Alarm:
+    """What ``DbfPredictor._make_alarm`` builds at the DBF record ``rec`` for ``gamma``
+    (the same expressions, in the same order)."""
+    position = episode.records[rec.t].position
+    steps_remaining = int(math.ceil(
+        float(np.hypot(*(rec.x_lm - position))) / dbf.context.apf.step - 1e-9))
+    return Alarm(
+        step=rec.t, belief=rec.bel_lm, x_lm=rec.x_lm.copy(), steps_remaining=steps_remaining,
+        message=(f"UGV is likely to get stuck in X_lm = ({rec.x_lm[0]:.2f}, "
+                 f"{rec.x_lm[1]:.2f}) with {gamma * 100:.0f} % confidence, "
+                 f"in about {steps_remaining} steps"),
+    )
+
+
+def rescored_episode(episode: Episode, gamma: float, halt_on: str | None = None) -> Episode:
+    """The episode as a simulation at threshold ``gamma`` would have given it, re-scored.
+
+    A copy of ``episode`` whose ``"dbf"`` predictor is a copy with ``params.gamma``,
+    ``alarm`` (:func:`rescore_dbf`) and the records' ``alarm`` flags of ``gamma``. The
+    trajectory, the ground truth, the other predictors, the DBF's beliefs and hypotheses
+    are the same objects as in ``episode`` (shared, not copied: nothing of them depends on
+    ``gamma``). ``episode`` itself is not changed.
+
+    Parameters
+    ----------
+    episode : Episode
+        An episode simulated with a ``"dbf"`` predictor observing.
+    gamma : float
+        The threshold on ``bel_LM``, in (0, 1] (dimensionless).
+    halt_on : str, optional
+        The ``halt_on`` the episode was simulated with (``run_scenario`` halts on
+        ``"dbf"`` when the scenario sets ``halt_on_prediction``); an Episode does not
+        record it.
+
+    Returns
+    -------
+    Episode
+        Equal, field by field, to ``run_scenario(scenario, gamma=gamma)`` (the records'
+        arrays are the same values).
+
+    Raises
+    ------
+    RescoreError
+        With ``halt_on="dbf"`` (the DBF's alarm stops the robot, so the trajectory depends
+        on ``gamma``), and whenever :func:`rescore_dbf` raises. Callers simulate again.
+    """
+    if halt_on == "dbf":
+        raise RescoreError("the DBF's alarm stops this episode (halt_on='dbf'): at another "
+                           "gamma the trajectory differs; simulate again")
+    dbf = _dbf_of(episode)
+    alarm = rescore_dbf(episode, gamma)
+    new = copy.copy(dbf)  # the same hypotheses and context; its own params, alarm, records
+    new.params = replace(dbf.params, gamma=gamma)
+    new.alarm = alarm
+    records = []
+    for rec in dbf.records:
+        flag = rec.active and rec.bel_lm >= gamma  # DbfPredictor.observe's alarm flag
+        records.append(rec if rec.alarm == flag else replace(rec, alarm=flag))
+    new.records = records
+    return replace(episode, predictors={**episode.predictors, "dbf": new})

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import fields, replace
+import math
 from pathlib import Path
 
 import ipywidgets as widgets
@@ -11,6 +12,7 @@ import lmcore
 
 from lmcore.config import VEHICLE_MODELS
 from lmcore.analysis.experiment import run_scenario
+from lmcore.analysis.scoring import RescoreError, rescored_episode
 from lmcore.scenarios.scenario import (
     Scenario,
     ScenarioError,
@@ -21,7 +23,7 @@ from lmcore.scenarios.scenario import (
 )
 from .blit import FigureBlitter
 from .drag import DragController
-from .edits import moved_obstacle, moved_point, param_notes
+from .edits import moved_obstacle, moved_point, param_notes, with_param
 from .lab import LabBase, Refused, guarded, make_slider, weak_callback, widen_to
 from .readout import (caption_html, key_step, outcome_text, readout_html, step_title,
                       summary_text)
@@ -48,10 +50,11 @@ class Explorer(LabBase):
         AOI / RA / UA, ``X_lm`` and Group A at the inspected step); right ``bel_LM(t)`` with
         the ``gamma`` line, the stall and every method's alarm.
     sliders : dict of str to ipywidgets slider
-        ``"gamma"``, ``"xi"``, ``"eta"``, ``"rho0"`` (sensor range, m), ``"fov_deg"``,
-        ``"rays"``, ``"max_turn_deg"`` (the unicycle's largest turn per step) re-simulate;
-        ``"step"`` chooses the inspected step (also ``step_slider``). All have
-        ``continuous_update=False``.
+        ``"xi"``, ``"eta"``, ``"rho0"`` (sensor range, m), ``"fov_deg"``, ``"rays"``,
+        ``"max_turn_deg"`` (the unicycle's largest turn per step) re-simulate; ``"gamma"``
+        (the DBF's alarm threshold) re-scores the episode's stored belief trace
+        (:meth:`set_gamma`); ``"step"`` chooses the inspected step (also ``step_slider``).
+        All have ``continuous_update=False``.
     vehicle : ipywidgets.ToggleButtons
         The vehicle model, ``"holonomic"`` or ``"unicycle"`` (``lmcore.method.vehicle``);
         re-simulates.
@@ -65,12 +68,14 @@ class Explorer(LabBase):
     status : ipywidgets.HTML
         Messages: refusals and errors in red, notes in amber.
     episode : Episode
-        The latest simulation of :meth:`to_scenario`.
+        The latest simulation of :meth:`to_scenario` (after a gamma change, the stored one
+        re-scored at that gamma: what a simulation at that gamma gives).
 
     Notes
     -----
     Every action has a method as well as a control (:meth:`move_obstacle`,
-    :meth:`move_start`, :meth:`move_goal`, :meth:`show_step`, :meth:`load`, :meth:`save`);
+    :meth:`move_start`, :meth:`move_goal`, :meth:`set_gamma`, :meth:`show_step`,
+    :meth:`load`, :meth:`save`);
     like the controls they never raise on a bad request: they return False (or None) and
     say why in ``status``, keeping the last valid scene.
     """
@@ -140,8 +145,9 @@ class Explorer(LabBase):
             self._set_scenario(load_scenario(bundled_scenarios()["wall"]))
             self._say(f"{problem} (showing 'wall' instead)", "error")
 
-        for name in ("gamma", "xi", "eta", "rho0", "fov_deg", "rays", "max_turn_deg"):
+        for name in ("xi", "eta", "rho0", "fov_deg", "rays", "max_turn_deg"):
             self.sliders[name].observe(weak_callback(self._on_param), names="value")
+        self.sliders["gamma"].observe(weak_callback(self._on_gamma), names="value")
         self.vehicle.observe(weak_callback(self._on_vehicle), names="value")
         self.step_slider.observe(weak_callback(self._on_step), names="value")
         self.dropdown.observe(weak_callback(self._on_dropdown), names="value")
@@ -302,7 +308,10 @@ class Explorer(LabBase):
     def _simulate(self, scenario: Scenario, reset_step: bool = True) -> None:
         """Simulate ``scenario``; only then adopt it. A failure while simulating changes
         nothing; one while drawing puts the last valid scene back before it propagates."""
-        episode = run_scenario(scenario)
+        self._adopt_or_restore(scenario, run_scenario(scenario), reset_step)
+
+    def _adopt_or_restore(self, scenario: Scenario, episode, reset_step: bool) -> None:
+        """:meth:`_adopt`; when drawing fails, the last valid scene is put back first."""
         old = (getattr(self, "scenario", None), getattr(self, "episode", None),
                self.step_slider.value)
         try:
@@ -372,6 +381,52 @@ class Explorer(LabBase):
         self._simulate(moved_point(self.scenario, "goal", float(x), float(y)))
         return True
 
+    @guarded(default=False)
+    def set_gamma(self, gamma: float) -> bool:
+        """Judge the DBF's alarm by the threshold ``gamma``, without simulating again.
+
+        Nothing in the Bayesian predictor but its alarm depends on ``gamma``, so the
+        episode's stored belief trace is re-scored
+        (:func:`lmcore.analysis.scoring.rescored_episode`): the readout, the ``gamma`` line,
+        the DBF's alarm line and the inspected step (the new alarm, as after any change)
+        follow, and ``to_scenario().dbf.gamma`` is ``gamma`` (the scene is not validated
+        again: nothing else in it changed). The gamma slider calls this (and shows
+        ``gamma``); only when the DBF's alarm stops the robot (the scenario's
+        ``halt_on_prediction``) does the trajectory depend on ``gamma``, and the scenario
+        is simulated again.
+
+        Parameters
+        ----------
+        gamma : float
+            The alarm threshold on ``bel_LM``, in (0, 1] (dimensionless).
+
+        Returns
+        -------
+        bool
+            False when refused (``status`` says why): ``gamma`` outside (0, 1].
+        """
+        gamma = float(gamma)
+        if not (math.isfinite(gamma) and 0.0 < gamma <= 1.0):
+            raise Refused(f"gamma must be in (0, 1] (got {gamma:g})")
+        s = self.scenario
+        try:
+            episode = rescored_episode(self.episode, gamma,
+                                       halt_on="dbf" if s.halt_on_prediction else None)
+        except RescoreError:  # the DBF's alarm stops the robot: the trajectory changes
+            self._simulate(with_param(s, "gamma", gamma))
+        else:
+            # the readout first: a browser shows it while the canvas is being redrawn
+            self.readout.value = readout_html(episode)
+            self._adopt_or_restore(_with_gamma(s, gamma), episode, reset_step=True)
+        slider = self.sliders["gamma"]
+        if slider.value != gamma:
+            self._syncing = True
+            try:
+                widen_to(slider, gamma)
+            finally:
+                self._syncing = False
+        return True
+
     @guarded(default=None)
     def show_step(self, t: int) -> int:
         """Inspect step ``t`` (clamped to the episode); returns the step shown."""
@@ -438,6 +493,22 @@ class Explorer(LabBase):
 
     # -- callbacks ---------------------------------------------------------------------------
     @guarded()
+    def _on_gamma(self, change) -> None:
+        """The gamma slider moved: re-score (:meth:`set_gamma`), answered by a blit (the
+        canvas is on screen: only the belief axes and the step's layers change); refused,
+        the slider goes back."""
+        if self._syncing:
+            return
+        with self._blitting():
+            done = self.set_gamma(change["new"])
+        if not done:
+            self._syncing = True
+            try:
+                change["owner"].value = change["old"]
+            finally:
+                self._syncing = False
+
+    @guarded()
     def _on_vehicle(self, change) -> None:
         """The vehicle model toggled: re-simulate with that model (max_turn_deg as the scene has it)."""
         if self._syncing:
@@ -469,3 +540,17 @@ class Explorer(LabBase):
 
     def _move_named(self, which: str, x: float, y: float) -> bool:
         return (self.move_start if which == "start" else self.move_goal)(x, y)
+
+
+def _with_gamma(scenario: Scenario, gamma: float) -> Scenario:
+    """``scenario`` with the DBF's ``gamma`` replaced, everything else the same objects.
+
+    A ``dataclasses.replace`` of the frozen scenario: no re-validation, no re-rasterising
+    (``Scenario.with_changes`` does both, ~ms); a ``gamma`` in (0, 1] is valid in any
+    scenario. The DBF's parameters are the field ``dbf`` or an entry of
+    ``predictor_params``, whichever the Scenario has.
+    """
+    dbf = replace(scenario.dbf, gamma=gamma)
+    if "dbf" in {f.name for f in fields(scenario)}:
+        return replace(scenario, dbf=dbf)
+    return replace(scenario, predictor_params={**scenario.predictor_params, "dbf": dbf})
