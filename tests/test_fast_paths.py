@@ -367,7 +367,11 @@ def test_method1_kernel_is_the_reference(seed, n, heading, fov_deg, beta_deg, w_
                                          hit_fraction):
     rng = np.random.default_rng(seed)
     fov = math.radians(fov_deg)
-    angles = heading + (np.linspace(-fov / 2, fov / 2, n) if n > 1 else np.zeros(1))
+    # rays as a LiDAR casts them (Lidar.relative_angles): a full circle does not cast its
+    # first direction twice (the kernel's stated precondition: less than a full turn)
+    full = fov >= 2 * math.pi
+    angles = heading + (np.linspace(-fov / 2, fov / 2, n, endpoint=not full) if n > 1
+                        else np.zeros(1))
     ranges = rng.uniform(0.05, 6.0, n)
     ranges[rng.random(n) >= hit_fraction] = np.inf
     position, goal = rng.uniform(-5, 5, 2), rng.uniform(-5, 5, 2)

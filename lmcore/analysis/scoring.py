@@ -21,6 +21,7 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from lmcore.method.simulator import Alarm, Episode
+from lmcore.predictors.dbf import dbf_alarm
 
 __all__ = ["Score", "score_alarm", "score_episode", "Summary", "summarize",
            "dbf_alarm_step", "gamma_sweep", "RescoreError", "rescore_dbf",
@@ -269,17 +270,9 @@ def rescore_dbf(episode: Episode, gamma: float) -> Alarm | None:
 
 
 def _alarm_at(episode, dbf, rec, gamma: float) -> Alarm:
-    """What ``DbfPredictor._make_alarm`` builds at the DBF record ``rec`` for ``gamma``
-    (the same expressions, in the same order)."""
-    position = episode.records[rec.t].position
-    steps_remaining = int(math.ceil(
-        float(np.hypot(*(rec.x_lm - position))) / dbf.context.apf.step - 1e-9))
-    return Alarm(
-        step=rec.t, belief=rec.bel_lm, x_lm=rec.x_lm.copy(), steps_remaining=steps_remaining,
-        message=(f"UGV is likely to get stuck in X_lm = ({rec.x_lm[0]:.2f}, "
-                 f"{rec.x_lm[1]:.2f}) with {gamma * 100:.0f} % confidence, "
-                 f"in about {steps_remaining} steps"),
-    )
+    """What the DBF builds at its record ``rec`` for ``gamma`` (its own function)."""
+    return dbf_alarm(rec.t, episode.records[rec.t].position, rec.x_lm, rec.bel_lm, gamma,
+                     dbf.context.apf.step)
 
 
 def rescored_episode(episode: Episode, gamma: float, halt_on: str | None = None) -> Episode:

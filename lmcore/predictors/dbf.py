@@ -964,6 +964,40 @@ def bayes_update(
     return float(log_b_lm - log_sum), float(log_b_n - log_sum)
 
 
+def dbf_alarm(t: int, position: np.ndarray, x_lm: np.ndarray, bel_lm: float, gamma: float,
+              step: float) -> Alarm:
+    """The DBF's alarm at step ``t`` (method.md section 5, "Alarm").
+
+    Parameters
+    ----------
+    t : int
+        The alarm's time step.
+    position : numpy.ndarray, shape (2,)
+        ``X(t)`` in metres.
+    x_lm : numpy.ndarray, shape (2,)
+        The hypothesis' ``X_lm`` in metres (copied into the alarm).
+    bel_lm : float
+        ``bel_LM(t)``, at least ``gamma``.
+    gamma : float
+        The threshold, in (0, 1].
+    step : float
+        The step ``Delta`` in metres.
+
+    Returns
+    -------
+    Alarm
+        With ``steps_remaining = ceil(|X_lm - X(t)| / Delta)`` and the paper's sentence
+        "UGV is likely to get stuck in X_lm with gamma*100 % confidence".
+    """
+    steps_remaining = int(math.ceil(float(np.hypot(*(x_lm - position))) / step - 1e-9))
+    return Alarm(
+        step=t, belief=bel_lm, x_lm=np.array(x_lm, dtype=float), steps_remaining=steps_remaining,
+        message=(f"UGV is likely to get stuck in X_lm = ({x_lm[0]:.2f}, "
+                 f"{x_lm[1]:.2f}) with {gamma * 100:.0f} % confidence, "
+                 f"in about {steps_remaining} steps"),
+    )
+
+
 @dataclass
 class Hypothesis:
     """A live local-minimum hypothesis: everything Algorithm 1's initialisation built.
@@ -1237,12 +1271,5 @@ class DbfPredictor:
         return a_t, l_t
 
     def _make_alarm(self, record: StepRecord, hyp: Hypothesis, bel_lm: float) -> Alarm:
-        steps_remaining = int(math.ceil(
-            float(np.hypot(*(hyp.x_lm - record.position))) / self.context.apf.step - 1e-9))
-        g = self.params.gamma
-        return Alarm(
-            step=record.t, belief=bel_lm, x_lm=hyp.x_lm.copy(), steps_remaining=steps_remaining,
-            message=(f"UGV is likely to get stuck in X_lm = ({hyp.x_lm[0]:.2f}, "
-                     f"{hyp.x_lm[1]:.2f}) with {g * 100:.0f} % confidence, "
-                     f"in about {steps_remaining} steps"),
-        )
+        return dbf_alarm(record.t, record.position, hyp.x_lm, bel_lm, self.params.gamma,
+                         self.context.apf.step)

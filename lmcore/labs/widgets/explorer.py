@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import fields, replace
+from dataclasses import replace
 import math
 from pathlib import Path
 
@@ -547,10 +547,7 @@ def _with_gamma(scenario: Scenario, gamma: float) -> Scenario:
 
     A ``dataclasses.replace`` of the frozen scenario: no re-validation, no re-rasterising
     (``Scenario.with_changes`` does both, ~ms); a ``gamma`` in (0, 1] is valid in any
-    scenario. The DBF's parameters are the field ``dbf`` or an entry of
-    ``predictor_params``, whichever the Scenario has.
+    scenario.
     """
     dbf = replace(scenario.dbf, gamma=gamma)
-    if "dbf" in {f.name for f in fields(scenario)}:
-        return replace(scenario, dbf=dbf)
     return replace(scenario, predictor_params={**scenario.predictor_params, "dbf": dbf})
