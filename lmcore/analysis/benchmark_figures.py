@@ -175,7 +175,7 @@ def cases_figure(summary: dict) -> Figure:
     before the stall; '-' = no alarm before it) and the stall step."""
     sens = summary["sensitivity"]
     cases = list(sens["cases"])
-    methods = ["method1", "method2", "dbf", "dbf_literal"]
+    methods = [m for m in scored.methods() if all(m in sens["cases"][c] for c in cases)]
     fig = Figure(figsize=(WIDTH, 2.5 * max(1, len(cases))), layout="constrained")
     axes = np.atleast_2d(fig.subplots(max(1, len(cases)), len(methods) + 1))
     etas = [f"{e:g}" for e in sens["case_etas"]]
