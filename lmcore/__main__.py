@@ -1,5 +1,14 @@
+import signal
 import sys
 
-from lmcore.cli import main
+try:
+    from lmcore.cli import main
+except KeyboardInterrupt:  # Ctrl-C while the command line's modules are imported
+    print("lmcore: interrupted", file=sys.stderr)
+    sys.exit(130)
 
-sys.exit(main())
+status = main()
+# The run has ended: a Ctrl-C now would only break the interpreter's shutdown (atexit
+# handlers, numba's threads) with "Exception ignored ... Traceback" after the run's output.
+signal.signal(signal.SIGINT, signal.SIG_IGN)
+sys.exit(status)

@@ -82,6 +82,18 @@ def _load(path: str):
         if len(err.problems) > len(lines):
             lines.append(f"... and {len(err.problems) - len(lines):,} more problems")
         raise UsageError("\n".join(lines)) from None
+    except (ValueError, RuntimeError, OSError) as err:
+        raise UsageError(f"{path}: map.ros_map: {_path_problem(err)}") from None
+
+
+def _path_problem(err: Exception) -> str:
+    """Why a ROS map path given by the user cannot be resolved, in words (the loader's
+    ``Path.resolve`` raises these for the path of ``map.ros_map``)."""
+    if isinstance(err, ValueError) and "null" in str(err):
+        return "the path holds a NUL character"
+    if isinstance(err, RuntimeError) or getattr(err, "errno", None) == errno.ELOOP:
+        return "the path is a loop of symbolic links"
+    return f"cannot resolve the path ({getattr(err, 'strerror', None) or err})"
 
 
 def _save_png(fig, path: Path) -> None:
@@ -236,8 +248,11 @@ def _with_map_warnings(function, *args):
 
 def _scenario_data(path: str) -> dict:
     """The JSON object of a scenario file, or the loader's one-line error."""
-    try:
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    from lmcore.scenarios.files import read_regular_text
+    from lmcore.scenarios.limits import MAX_SCENARIO_BYTES
+
+    try:  # the loader's reader: no FIFO, device or folder, at most MAX_SCENARIO_BYTES
+        data = json.loads(read_regular_text(path, MAX_SCENARIO_BYTES))
     except (OSError, ValueError, RecursionError):
         data = None
     if not isinstance(data, dict):
@@ -282,11 +297,15 @@ def _scenario_of(args):
                 raise UsageError(f"--set {'.'.join(path)}: {key} is not a section")
             target = target.setdefault(key, {})
         target[path[-1]] = value
-    eta_rule = "ros_map" in data.get("map", {}) and "eta" not in data.get("apf", {})
+    map_d, apf_d = data.get("map"), data.get("apf", {})  # any JSON after --set map=5
+    eta_rule = (isinstance(map_d, dict) and "ros_map" in map_d
+                and isinstance(apf_d, dict) and "eta" not in apf_d)
     try:
         scenario = scenario_from_dict(data, source=source, base_dir=base_dir)
     except ScenarioError as err:
         raise UsageError(str(err)) from None
+    except (ValueError, RuntimeError, OSError) as err:
+        raise UsageError(f"{source}: map.ros_map: {_path_problem(err)}") from None
     if eta_rule:
         print(f"lmcore run: apf.eta = {scenario.apf.eta:.3g} from the map's rule (lmcore.scenarios.gains; "
               "set it with --set apf.eta=...)", file=sys.stderr)
@@ -380,7 +399,8 @@ def _add_benchmark_parser(sub) -> None:
     positive = whole(1)
 
     b = sub.add_parser("benchmark", help="score the predictors on seeded random worlds")
-    b.add_argument("--episodes", type=positive, default=1000, help="random episodes (1000)")
+    b.add_argument("--episodes", type=positive, default=1000,
+                   help="random episodes (1000; at most 100,000 per run)")
     b.add_argument("--seed", type=whole(0), default=0, help="run seed (0)")
     b.add_argument("--jobs", type=positive, default=os.cpu_count() or 1,
                    help="local worker processes (default: the core count)")
@@ -394,6 +414,8 @@ def _add_benchmark_parser(sub) -> None:
                    help="keep the finished episodes in --out and run only the others")
     b.add_argument("--retry-errors", action="store_true",
                    help="with --resume: run the episodes recorded as errors again too")
+    b.add_argument("--overwrite", action="store_true",
+                   help="replace the episodes of a run already in --out (refused otherwise)")
     b.add_argument("--no-cases", action="store_true",
                    help="leave out the paper's wall and hallway over the sensitivity grid")
     b.add_argument("--compare-dask", type=positive, default=None, metavar="N",
@@ -411,7 +433,7 @@ def cmd_benchmark(args) -> int:
     try:
         result = run_benchmark(config, Path(args.out), jobs=args.jobs,
                                scheduler=args.scheduler, resume=args.resume,
-                               retry_errors=args.retry_errors)
+                               retry_errors=args.retry_errors, overwrite=args.overwrite)
     except BenchmarkError as err:
         raise UsageError(str(err)) from None
     except OSError as err:
@@ -455,6 +477,13 @@ def main(argv: list[str] | None = None) -> int:
         return _interrupted("lmcore")
     commands = {"run": cmd_run, "reproduce": cmd_reproduce,
                 "benchmark": cmd_benchmark}
+    _tolerant_stdout()
+    try:
+        os.getcwd()
+    except FileNotFoundError:  # numba's import, relative paths: all need it
+        print(f"lmcore {args.command}: error: the working folder no longer exists (it was "
+              "deleted); cd to an existing folder and run again", file=sys.stderr)
+        return 2
     try:
         with warnings.catch_warnings():
             # the stated limits keep NumPy's numbers finite; no stray warning may break the
@@ -476,6 +505,16 @@ def main(argv: list[str] | None = None) -> int:
         print(f"lmcore {args.command}: error: cannot write to standard output "
               f"({err.strerror or err})", file=sys.stderr)
         return 1
+
+
+def _tolerant_stdout() -> None:
+    """A character the terminal's encoding lacks (``PYTHONIOENCODING=ascii`` and a name
+    ``café``) is printed as ``\\xe9``, not a UnicodeEncodeError."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.reconfigure(errors="backslashreplace")
+        except (AttributeError, ValueError, OSError):
+            pass
 
 
 _STREAM_ERRNOS = {errno.ENOSPC, errno.EIO, errno.EDQUOT, errno.EFBIG, errno.EBADF, errno.EPIPE}

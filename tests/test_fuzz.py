@@ -44,6 +44,13 @@ NUMBER_PATHS = [
     ("map", "obstacles", 0, "center", 0), ("map", "obstacles", 0, "from", 0),
     ("map", "obstacles", 0, "to", 1), ("map", "obstacles", 0, "points", 0, 0),
 ]
+# Numbers beyond a float (OverflowError in float()), and one past int_max_str_digits.
+HUGE_INTEGERS = [10 ** 309, -(10 ** 400), 10 ** 4400]
+# map.ros_map values: a NUL, a symbolic link loop (made in the folder), control characters.
+HOSTILE_PATHS = ["a\0b.yaml", "loop.yaml", "new\nline.yaml", "\x1b[31mred.yaml", "\x00"]
+# --set of whole sections and of keys below a non-section.
+SECTION_SETTINGS = ["map=5", "map=null", "apf=5", "apf=[]", "sensor=null", "map.ros_map=7",
+                    "start=null", "name=null", "predictor=\"x\""]
 ROS_KEYS = ["resolution", "origin", "negate", "occupied_thresh", "free_thresh", "image", "mode"]
 
 
@@ -93,12 +100,17 @@ mutation = st.one_of(
               st.none()),
     st.tuples(st.just("ros"), st.sampled_from(ROS_KEYS),
               st.sampled_from(HOSTILE_NUMBERS + HOSTILE_OTHERS + [[0, 0, 0], [1e308, 0, 0],
-                                                                  [0, 0, 1], "../../etc/passwd"])),
+                                                                  [0, 0, 1], "../../etc/passwd"]
+                              + HUGE_INTEGERS + [[10 ** 400, 0, 0]])),
+    st.tuples(st.just("ros deep"), st.sampled_from([60, 5000, 50_000]), st.none()),
+    st.tuples(st.just("ros path"), st.sampled_from(HOSTILE_PATHS), st.none()),
+    st.tuples(st.just("set"), st.sampled_from(SECTION_SETTINGS), st.none()),
 )
 
 
 def _mutate(data, mutations, folder: Path):
-    ros = None
+    """``data`` mutated, and the extra command-line arguments the mutations ask for."""
+    ros, deep, args = None, None, []
     for kind, where, value in mutations:
         if kind in ("number", "other"):
             _set(data, where, value)
@@ -123,12 +135,25 @@ def _mutate(data, mutations, folder: Path):
             if ros is None:
                 ros = yaml.safe_load((data_dir() / "maps" / "office.yaml").read_text())
             ros[where] = value if value != "\ud800" else "\u00e9"  # YAML has no surrogates
+        elif kind == "ros deep":
+            deep = where
+        elif kind == "ros path" and isinstance(data.get("map"), dict):
+            if where == "loop.yaml" and not (folder / where).is_symlink():
+                os.symlink(where, folder / where)
+            data["map"] = {"ros_map": where}
+        elif kind == "set":
+            args += ["--set", where]
+    if deep is not None and ros is None:
+        ros = yaml.safe_load((data_dir() / "maps" / "office.yaml").read_text())
     if ros is not None:  # a mutated copy of the bundled ROS map beside the scenario
         shutil.copy(data_dir() / "maps" / "office.pgm", folder / "office.pgm")
-        (folder / "mutated.yaml").write_text(yaml.safe_dump(ros, allow_unicode=True))
+        text = yaml.safe_dump(ros, allow_unicode=True)
+        if deep is not None:
+            text += "deep: " + "[" * deep + "]" * deep + "\n"
+        (folder / "mutated.yaml").write_text(text)
         data["map"] = {"ros_map": "mutated.yaml"}
         data["start"], data["goal"] = data.get("start", [1, 1]), data.get("goal", [2, 2])
-    return data
+    return data, args
 
 
 def _limited():
@@ -166,10 +191,10 @@ def test_mutated_scenarios_keep_the_cli_contract(tmp_path_factory, name, mutatio
     data = json.loads(bundled_scenarios()[name].read_text())
     if "ros_map" in data.get("map", {}):  # the copy lives elsewhere: point at the bundled map
         data["map"]["ros_map"] = str(data_dir() / "maps" / "office.yaml")
-    data = _mutate(data, mutations, folder)
+    data, args = _mutate(data, mutations, folder)
     path = folder / "mutated.json"
     path.write_text(json.dumps(data, ensure_ascii=True))
-    res = subprocess.run([sys.executable, "-m", "lmcore", "run", str(path), "--json"],
+    res = subprocess.run([sys.executable, "-m", "lmcore", "run", str(path), "--json", *args],
                          capture_output=True, text=True, timeout=TIMEOUT, preexec_fn=_limited)
     outcome = check_contract(res, path)
     log = os.environ.get("LMCORE_FUZZ_LOG")

@@ -147,9 +147,24 @@ def _expanded_size(value, where: str, depth: int = 0, sizes: dict | None = None)
 
 def _map_number(value, key: str, where: str) -> float:
     """``value`` of ``key`` in the map YAML as a float; booleans are not numbers here."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise MapError(f"{where}: {key}: must be a finite number (got {value!r})")
-    return float(value)
+    try:
+        number = None if isinstance(value, bool) else float(value)
+    except (TypeError, ValueError, OverflowError):  # an integer above 1e308 overflows
+        number = None
+    if not isinstance(value, (int, float)) or number is None or not math.isfinite(number):
+        raise MapError(f"{where}: {key}: must be a finite number (got {_shown_value(value)})")
+    return number
+
+
+def _shown_value(value) -> str:
+    """``repr(value)`` for a message, shortened (an integer of 400 digits is not quoted whole)."""
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) > 1e308:
+        return "an integer beyond 1e308" if value > 0 else "an integer below -1e308"
+    try:
+        text = repr(value)
+    except ValueError:  # a list holding an integer of more than 4300 digits
+        return "a value too long to show"
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _one_line(text: str) -> str:
@@ -227,6 +242,11 @@ def read_map_yaml(yaml_path) -> RosMapMeta:
         meta = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise MapError(f"{where}: {_yaml_problem(exc)}") from None
+    except ValueError as exc:  # an integer of more than 4300 digits (int_max_str_digits)
+        raise MapError(f"{where}: invalid YAML: {_one_line(exc)}") from None
+    except RecursionError:  # [[[[... 50,000 deep: the parser recurses per level
+        raise MapError(f"{where}: invalid YAML: nested too deeply (a map YAML holds a dozen "
+                       "plain values)") from None
     if _expanded_size(meta, where) > _MAX_YAML_VALUES:
         raise MapError(f"{where}: more than {_MAX_YAML_VALUES:,} values once its aliases are "
                        "expanded (a map YAML holds a dozen)")
@@ -238,21 +258,21 @@ def read_map_yaml(yaml_path) -> RosMapMeta:
 
     resolution = _map_number(meta["resolution"], "resolution", where)
     if resolution <= 0:
-        raise MapError(f"{where}: resolution: must be > 0 (got {meta['resolution']!r})")
+        raise MapError(f"{where}: resolution: must be > 0 (got {_shown_value(meta['resolution'])})")
 
     origin = meta["origin"]
     if not isinstance(origin, list) or len(origin) != 3:
-        raise MapError(f"{where}: origin: expected [x, y, yaw] (got {origin!r})")
+        raise MapError(f"{where}: origin: expected [x, y, yaw] (got {_shown_value(origin)})")
     ox, oy, yaw = (_map_number(v, "origin", where) for v in origin)
 
     negate = meta["negate"]
     if not isinstance(negate, (bool, int)):  # nav2 reads an int, else a bool
-        raise MapError(f"{where}: negate: must be an integer or true/false (got {negate!r})")
+        raise MapError(f"{where}: negate: must be an integer or true/false (got {_shown_value(negate)})")
     occupied_thresh = _map_number(meta["occupied_thresh"], "occupied_thresh", where)
     free_thresh = _map_number(meta["free_thresh"], "free_thresh", where)
     for key, value in (("occupied_thresh", occupied_thresh), ("free_thresh", free_thresh)):
         if not 0.0 <= value <= 1.0:
-            raise MapError(f"{where}: {key}: must be in [0, 1] (got {meta[key]!r})")
+            raise MapError(f"{where}: {key}: must be in [0, 1] (got {_shown_value(meta[key])})")
     if free_thresh > occupied_thresh:
         raise MapError(
             f"{where}: free_thresh: must be <= occupied_thresh ({free_thresh} > {occupied_thresh})"
@@ -260,11 +280,11 @@ def read_map_yaml(yaml_path) -> RosMapMeta:
     mode = meta.get("mode", "trinary")
     if not isinstance(mode, str) or mode.lower() not in _MAP_MODES:
         raise MapError(f"{where}: mode: must be one of {', '.join(_MAP_MODES)}, in any case "
-                       f"(got {mode!r})")
+                       f"(got {_shown_value(mode)})")
 
     image_name = meta["image"]
     if not isinstance(image_name, str) or not image_name:
-        raise MapError(f"{where}: image: expected a file name (got {image_name!r})")
+        raise MapError(f"{where}: image: expected a file name (got {_shown_value(image_name)})")
     return RosMapMeta(
         image_path=_image_path(image_name, path, where),
         resolution=resolution,

@@ -1,0 +1,168 @@
+"""More hostile input (issue 20, items 11-18), run as a user would: one line and exit 2 for
+every failure that is the user's, no file lost, bounded work."""
+
+import json
+import os
+from pathlib import Path
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from lmcore.scenarios.scenario import bundled_scenarios, data_dir
+
+from tests.test_hostile import assert_one_line_error, lmcore
+
+
+def office(folder: Path, **changes) -> Path:
+    """A copy of the bundled ROS map in ``folder``, its YAML lines changed by ``changes``."""
+    shutil.copy(data_dir() / "maps" / "office.pgm", folder / "office.pgm")
+    lines = (data_dir() / "maps" / "office.yaml").read_text().splitlines()
+    for key, value in changes.items():
+        lines = [f"{key}: {value}" if line.startswith(f"{key}:") else line for line in lines]
+    path = folder / "office.yaml"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def scenario(folder: Path, file="s.json", **extra) -> Path:
+    data = {"version": 1, "map": {"ros_map": "office.yaml"}, "start": [1, 1], "goal": [2, 2],
+            "max_steps": 5, **extra}
+    office(folder)
+    path = folder / file
+    path.write_text(json.dumps(data))
+    return path
+
+
+# ---------------------------------------------------------------------------------------------
+# 11. One reader for every scenario path (--set, --start, --goal, --save-scenario too)
+# ---------------------------------------------------------------------------------------------
+
+
+def test_a_device_with_set_is_refused_without_reading():
+    res = lmcore("run", "/dev/zero", "--set", "apf.eta=1", timeout=30)  # grew to 3 GB before
+    assert_one_line_error(res)
+    assert "is a device, not a regular file" in res.stderr
+
+
+def test_a_fifo_with_start_is_refused_without_blocking(tmp_path):
+    fifo = tmp_path / "s.fifo"
+    os.mkfifo(fifo)
+    res = lmcore("run", str(fifo), "--start", "1,1", timeout=30)  # blocked forever before
+    assert_one_line_error(res)
+    assert "is a FIFO (named pipe), not a regular file" in res.stderr
+
+
+def test_the_size_limit_holds_with_set(tmp_path):
+    path = scenario(tmp_path)
+    with open(path, "a") as f:  # valid JSON of 60 MB: trailing white space
+        f.truncate(60_000_000)
+    path.write_bytes(path.read_bytes().replace(b"\0", b" "))
+    res = lmcore("run", str(path), "--set", "max_steps=3", timeout=60)  # ran before
+    assert_one_line_error(res)
+    assert "more than the 50,000,000 accepted" in res.stderr
+
+
+# ---------------------------------------------------------------------------------------------
+# 12. Tracebacks on user input become one line, exit 2
+# ---------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("key,value", [("resolution", "1" + "0" * 400),
+                                       ("origin", "[1" + "0" * 400 + ", 0, 0]"),
+                                       ("free_thresh", "-1" + "0" * 400)])
+def test_a_huge_integer_in_a_map_yaml_is_one_line(tmp_path, key, value):
+    yaml_path = office(tmp_path, **{key: value})
+    res = lmcore("run", "--map", str(yaml_path), "--start", "1,1", "--goal", "2,2")
+    assert_one_line_error(res)  # OverflowError before
+    assert f"{key}: must be a finite number" in res.stderr
+
+
+def test_a_map_yaml_nested_50000_deep_is_one_line(tmp_path):
+    yaml_path = office(tmp_path)
+    with open(yaml_path, "a") as f:
+        f.write("deep: " + "[" * 50_000 + "]" * 50_000 + "\n")
+    res = lmcore("run", "--map", str(yaml_path), "--start", "1,1", "--goal", "2,2")
+    assert_one_line_error(res)  # RecursionError before
+    assert "nested too deeply" in res.stderr
+
+
+def test_a_nul_in_a_map_path_is_one_line(tmp_path):
+    res = lmcore("run", str(scenario(tmp_path)), "--set", 'map.ros_map="a\\u0000b.yaml"')
+    assert_one_line_error(res)  # ValueError: embedded null byte before
+    assert "ros_map" in res.stderr and "\0" not in res.stderr
+
+
+def test_a_symlink_loop_as_map_is_one_line(tmp_path):
+    os.symlink("loop.yaml", tmp_path / "loop.yaml")
+    res = lmcore("run", "--map", str(tmp_path / "loop.yaml"), "--start", "1,1", "--goal", "2,2")
+    assert_one_line_error(res)  # RuntimeError: Symlink loop before
+    res = lmcore("run", str(scenario(tmp_path)), "--set", "map.ros_map=loop.yaml")
+    assert_one_line_error(res)
+
+
+@pytest.mark.parametrize("setting", ["map=5", "map=null", "apf=5", "apf=null"])
+def test_set_of_a_whole_section_is_one_line(tmp_path, setting):
+    res = lmcore("run", str(scenario(tmp_path)), "--set", setting)
+    assert_one_line_error(res)  # TypeError before
+
+
+def test_an_ascii_terminal_shows_a_non_ascii_name(tmp_path):
+    path = scenario(tmp_path, file="caf\u00e9.json", name="caf\u00e9")
+    env = dict(os.environ, PYTHONIOENCODING="ascii")
+    res = subprocess.run([sys.executable, "-m", "lmcore", "run", str(path)], env=env,
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr  # UnicodeEncodeError before
+    assert "caf\\xe9" in res.stdout and "Traceback" not in res.stderr
+
+
+def test_a_deleted_working_directory_is_one_line(tmp_path):
+    gone = tmp_path / "gone"
+    gone.mkdir()
+    path = scenario(tmp_path)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", "import os, sys, subprocess; os.chdir(sys.argv[1]); "
+         "os.rmdir(sys.argv[1]); sys.exit(subprocess.call([sys.executable, '-m', 'lmcore', "
+         "'run', sys.argv[2]]))", str(gone), str(path)],
+        stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+        env=dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1])))
+    out, err = proc.communicate(timeout=120)
+
+    class Res:
+        returncode, stderr = proc.returncode, err
+
+    assert_one_line_error(Res)  # FileNotFoundError from numba's import before
+    assert "working folder" in err
+
+
+#: Runs ``python -m lmcore ARGV`` with a KeyboardInterrupt raised where argv[1] says: when a
+#: module is first imported (as Ctrl-C lands during the imports), or after the run has ended.
+_INTERRUPTER = """
+import atexit, os, runpy, signal, sys, time
+where, sys.argv = sys.argv[1], ["lmcore", *sys.argv[2:]]
+if where == "exit":
+    atexit.register(lambda: (os.kill(os.getpid(), signal.SIGINT), time.sleep(0.3)))
+else:
+    class Interrupt:
+        def find_spec(self, name, path=None, target=None):
+            if name == where:
+                raise KeyboardInterrupt
+    sys.meta_path.insert(0, Interrupt())
+runpy.run_module("lmcore", run_name="__main__", alter_sys=True)
+"""
+
+
+@pytest.mark.parametrize("where", ["lmcore.cli", "argparse", "numpy", "exit"])
+def test_an_interrupt_while_importing_or_exiting_is_one_line(where):
+    path = str(bundled_scenarios()["open_field"])
+    res = subprocess.run([sys.executable, "-c", _INTERRUPTER, where, "run", path,
+                          "--set", "max_steps=3"], capture_output=True, text=True, timeout=120)
+    assert "Traceback" not in res.stderr and "Exception ignored" not in res.stderr, res.stderr
+    if where == "exit":  # the run had ended: its own status, nothing on stderr
+        assert res.returncode == 0 and res.stderr == "", res.stderr
+    else:
+        assert_one_line_error(res, status=130)
+        assert res.stderr.endswith(": interrupted\n")
