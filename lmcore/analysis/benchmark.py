@@ -31,18 +31,22 @@ PNG figures. Every file but the appended log is written to a temporary file and 
 
 from __future__ import annotations
 
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 import csv
 from dataclasses import asdict, dataclass, field, replace
+import errno
 import io
+from itertools import islice
 import json
 import math
 import multiprocessing
 import os
 from pathlib import Path
+import re
+import signal
 import sys
+import threading
 import time
-import traceback
 
 import numpy as np
 
@@ -57,7 +61,8 @@ __all__ = ["METHODS", "RUN_AS", "VARIANTS", "methods", "method_colours", "scored
            "GAMMAS", "CASE_RANGES", "CASE_ETAS", "COLUMNS", "RunConfig", "Task",
            "simulate_task", "run_task", "run_chunk", "gamma_alarm_steps", "calibration",
            "bootstrap_summary", "summarize_rows", "read_rows", "run_benchmark", "RunResult",
-           "BenchmarkError", "format_table", "compare_schedulers"]
+           "BenchmarkError", "format_table", "compare_schedulers", "MAX_EPISODES", "LOCK_NAME",
+           "read_checked_rows"]
 
 #: The methods of the bundled run (the registry's built-in ones and the variants), for
 #: readers of ``data/results``; the code reads :func:`methods`.
@@ -82,6 +87,19 @@ COLUMNS = ("episode", "kind", "index", "seed", "family", "sensor_range", "eta", 
            "rays", "step", "distance", "world", "outcome", "steps", "stuck_step",
            "stuck_reason", "method", "alarm_step", "belief", "lead", "class", "peak_belief",
            "peak_step", "gamma_alarms", "error")
+
+
+#: Random episodes per run at most. The end of a run holds every row in memory to sort the log
+#: and compute the summary (measured: ~16 kB per episode, 430 MB peak for 20,000 episodes), so
+#: 100,000 episodes stay within the stated 2.5 GB (:data:`lmcore.scenarios.limits.MEMORY_BOUND_BYTES`);
+#: a larger study is several runs with other seeds.
+MAX_EPISODES = 100_000
+
+#: The lock file of a folder in use (``--out``): the owner's pid and start time, as JSON.
+LOCK_NAME = "benchmark.lock"
+
+#: Bytes of ``run.json`` read at most.
+_RUN_JSON_BYTES = 1_000_000
 
 
 class BenchmarkError(ValueError):
@@ -162,18 +180,30 @@ class RunConfig:
         return cls(**{**d, "families": tuple(d["families"]), "ranges": ranges})
 
     def tasks(self) -> list[Task]:
-        """Every task of the run, in episode order."""
-        tasks = [Task(i, "random", i, self.families[i % len(self.families)],
-                      seed=episode_seed(self.seed, i)) for i in range(self.episodes)]
-        if self.cases:
-            k = 0
-            for case in CASES:
-                for rho0 in CASE_RANGES:
-                    for eta in CASE_ETAS:
-                        tasks.append(Task(self.episodes + k, "case", k, f"case:{case}",
-                                          sensor_range=rho0, eta=eta))
-                        k += 1
-        return tasks
+        """Every task of the run, in episode order (a list: :meth:`iter_tasks` streams them)."""
+        return list(self.iter_tasks())
+
+    def task_count(self) -> int:
+        """How many tasks the run has."""
+        return self.episodes + (len(CASES) * len(CASE_RANGES) * len(CASE_ETAS)
+                                if self.cases else 0)
+
+    def task(self, episode: int) -> Task:
+        """The task of one episode number (``0 <= episode <`` :meth:`task_count`)."""
+        if not 0 <= episode < self.task_count():
+            raise IndexError(episode)
+        if episode < self.episodes:
+            return Task(episode, "random", episode, self.families[episode % len(self.families)],
+                        seed=episode_seed(self.seed, episode))
+        k = episode - self.episodes
+        case, rest = divmod(k, len(CASE_RANGES) * len(CASE_ETAS))
+        i, j = divmod(rest, len(CASE_ETAS))
+        return Task(episode, "case", k, f"case:{CASES[case]}", sensor_range=CASE_RANGES[i],
+                    eta=CASE_ETAS[j])
+
+    def iter_tasks(self):
+        """Every task of the run, in episode order, made one at a time."""
+        return (self.task(e) for e in range(self.task_count()))
 
 
 # =============================================================================================
@@ -374,6 +404,293 @@ def _write_atomic(path: Path, data: str | bytes) -> None:
         write_atomically(path, lambda tmp: tmp.write_bytes(data))
     else:
         write_atomically(path, lambda tmp: tmp.write_text(data, encoding="utf-8"))
+
+
+# =============================================================================================
+# The folder's lock and the checks of --resume
+# =============================================================================================
+
+
+def _process_start(pid: int) -> str | None:
+    """The start time of a live process (field 22 of ``/proc/PID/stat``, clock ticks since
+    boot), ``None`` when it is gone or a zombie; ``""`` where there is no ``/proc``."""
+    if not os.path.isdir("/proc/self"):
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return None
+        except OSError:
+            pass  # alive, another user's
+        return ""
+    try:
+        text = Path(f"/proc/{pid}/stat").read_text(encoding="ascii", errors="replace")
+    except OSError:
+        return None
+    fields = text[text.rfind(")") + 2:].split()
+    if len(fields) < 20 or fields[0] in ("Z", "X"):
+        return None
+    return fields[19]
+
+
+def _lock_owner(fd: int) -> dict | None:
+    """The owner recorded in a lock file (``pid``, ``start``, ``since``), or ``None`` when it
+    records none that is well formed."""
+    try:
+        data = json.loads(os.pread(fd, 4096, 0).decode("utf-8"))
+    except (OSError, ValueError, RecursionError):
+        return None
+    if not (isinstance(data, dict) and isinstance(data.get("pid"), int)
+            and not isinstance(data.get("pid"), bool) and data["pid"] > 0):
+        return None
+    return data
+
+
+def _owner_alive(owner: dict | None) -> bool:
+    """Whether a recorded owner still runs: its pid is alive and started when recorded (a
+    reused pid started later)."""
+    if owner is None or owner["pid"] == os.getpid():
+        return False
+    start = _process_start(owner["pid"])
+    return start is not None and (start == "" or start == str(owner.get("start")))
+
+
+def _in_use(out: Path, owner: dict | None) -> BenchmarkError:
+    who = (f"pid {owner['pid']}, since {owner.get('since', '?')}" if owner is not None
+           else "another process")
+    return BenchmarkError(f"{out}: in use by another lmcore benchmark ({who}): wait for it to "
+                          f"end, or give another --out")
+
+
+def _lock_folder(out: Path) -> int:
+    """Take ``out``'s lock, or raise :class:`BenchmarkError` when another run holds it.
+
+    The lock file holds its owner's pid and start time. It is held with ``flock`` (which the
+    kernel releases when its owner dies, ``kill -9`` included), and a recorded owner that is
+    still alive is respected even where ``flock`` is not shared (e.g. some network
+    filesystems); an owner that is dead, or a pid now another process's, is stale and taken
+    over.
+
+    Returns
+    -------
+    int
+        The lock's file descriptor, for :func:`_unlock_folder`.
+    """
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not Linux or macOS
+        fcntl = None
+    path = out / LOCK_NAME
+    for _ in range(20):
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o644)
+        except OSError as err:
+            raise BenchmarkError(f"{path}: cannot create the lock "
+                                 f"({err.strerror or err})") from None
+        try:
+            if fcntl is not None:
+                try:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                except OSError as err:
+                    if err.errno not in (errno.EAGAIN, errno.EWOULDBLOCK, errno.EACCES):
+                        raise
+                    raise _in_use(out, _lock_owner(fd)) from None
+            try:  # the previous owner may have removed the file between open and flock
+                same = os.fstat(fd).st_ino == os.stat(path).st_ino
+            except FileNotFoundError:
+                same = False
+            if not same:
+                os.close(fd)
+                continue
+            owner = _lock_owner(fd)
+            if _owner_alive(owner):
+                raise _in_use(out, owner)
+            record = {"pid": os.getpid(), "start": _process_start(os.getpid()),
+                      "since": time.strftime("%Y-%m-%d %H:%M:%S")}
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, (json.dumps(record) + "\n").encode(), 0)
+            return fd
+        except BaseException:
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+            raise
+    raise BenchmarkError(f"{path}: cannot take the lock (it keeps being replaced)")
+
+
+def _unlock_folder(out: Path, fd: int) -> None:
+    """Remove the lock file, then release it."""
+    try:
+        os.unlink(out / LOCK_NAME)
+    except OSError:
+        pass
+    os.close(fd)
+
+
+def _has_episodes(log: Path) -> bool:
+    """Whether a log holds anything after its header line."""
+    try:
+        with open(log, "rb") as f:
+            f.readline(1 << 16)
+            return bool(f.read(1))
+    except FileNotFoundError:
+        return False
+
+
+def _read_run_json(path: Path) -> dict:
+    """``run.json``'s object, or a one-line :class:`BenchmarkError`."""
+    from lmcore.scenarios.files import read_regular_text
+
+    try:
+        data = json.loads(read_regular_text(path, _RUN_JSON_BYTES))
+    except UnicodeDecodeError:
+        raise BenchmarkError(f"{path}: not UTF-8 text: cannot resume") from None
+    except RecursionError:
+        raise BenchmarkError(f"{path}: arrays or objects nested too deep: cannot resume") from None
+    except ValueError as err:
+        where = f" (line {err.lineno} column {err.colno})" if hasattr(err, "lineno") else ""
+        raise BenchmarkError(f"{path}: not valid JSON{where}: cannot resume") from None
+    except OSError as err:
+        raise BenchmarkError(f"{path}: {err.strerror or err}: cannot resume") from None
+    if not isinstance(data, dict):
+        raise BenchmarkError(f"{path}: expected a JSON object (the run's settings): cannot resume")
+    return data
+
+
+_WHOLE = re.compile(r"-?[0-9]{1,18}")
+
+
+def _whole(text: str) -> int | None:
+    return int(text) if _WHOLE.fullmatch(text) else None
+
+
+def _finite(text: str) -> float | None:
+    try:
+        value = float(text)
+    except ValueError:
+        return None
+    return value if math.isfinite(value) and len(text) < 40 else None
+
+
+def _row_problem(row: list, config: RunConfig, seen: set) -> str | None:
+    """What is wrong with one row of ``episodes.csv`` for this run (``None``: nothing).
+    Never quotes the file's content, only what the row should hold."""
+    if len(row) != len(COLUMNS):
+        return f"{len(row)} fields, expected {len(COLUMNS)}"
+    r = dict(zip(COLUMNS, row))
+    episode = _whole(r["episode"])
+    if episode is None:
+        return "episode: not a whole number"
+    n = config.task_count()
+    if not 0 <= episode < n:
+        return f"episode {episode} is not in this run (episodes 0 to {n - 1})"
+    task = config.task(episode)
+    for key, want in (("kind", task.kind), ("index", str(task.index)),
+                      ("family", task.family), ("seed", "" if task.seed is None else str(task.seed))):
+        if r[key] != want:
+            return f"{key}: not that of episode {episode} of this run (expected {want})"
+    if r["method"] not in methods():
+        return f"method: unknown (expected one of {', '.join(methods())})"
+    if (episode, r["method"]) in seen:
+        return f"a second {r['method']} row of episode {episode}"
+    seen.add((episode, r["method"]))
+    classes = CATEGORIES + ("error",)
+    if r["class"] not in classes:
+        return f"class: unknown (expected one of {', '.join(classes)})"
+    if r["class"] == "error":
+        return None
+    from lmcore.method.simulator import OUTCOMES
+
+    if r["outcome"] not in OUTCOMES:
+        return f"outcome: unknown (expected one of {', '.join(OUTCOMES)})"
+    for key in ("sensor_range", "eta", "fov_deg", "step", "distance"):
+        if _finite(r[key]) is None:
+            return f"{key}: not a finite number"
+    for key in ("rays", "steps"):
+        value = _whole(r[key])
+        if value is None or value < 0:
+            return f"{key}: not a whole number >= 0"
+    if task.kind == "case" and (float(r["sensor_range"]) != task.sensor_range
+                                or float(r["eta"]) != task.eta):
+        return f"sensor_range and eta: not those of episode {episode} of this run"
+    got = {}
+    for key in ("stuck_step", "alarm_step", "lead", "peak_step"):
+        got[key] = None if r[key] == "" else _whole(r[key])
+        if r[key] != "" and got[key] is None:
+            return f"{key}: not a whole number"
+    for key in ("belief", "peak_belief"):
+        if r[key] != "" and not 0.0 <= (_finite(r[key]) if _finite(r[key]) is not None
+                                        else -1.0) <= 1.0:
+            return f"{key}: not a number in [0, 1]"
+    if (r["peak_belief"] == "") != (r["peak_step"] == ""):
+        return "peak_belief and peak_step: one without the other"
+    score = score_alarm(got["alarm_step"], got["stuck_step"], config.horizon)
+    if r["class"] != score.category or got["lead"] != score.lead:
+        return (f"class and lead: the alarm and stall steps of the row give {score.category}"
+                + ("" if score.lead is None else f" with lead {score.lead}"))
+    if registered(r["method"]).score is not None:
+        if r["alarm_step"] != "" and r["belief"] == "":
+            return "belief: missing for an alarm"
+        parts = r["gamma_alarms"].split(";")
+        if len(parts) != len(GAMMAS) or any(p != "" and _whole(p) is None for p in parts):
+            return f"gamma_alarms: expected {len(GAMMAS)} steps (or empty) separated by ';'"
+    return None
+
+
+def read_checked_rows(path: str | os.PathLike, config: RunConfig) -> list[dict]:
+    """The rows of a run's ``episodes.csv`` for ``--resume``, each checked against the run.
+
+    What a killed run leaves is accepted and left out, as by :func:`read_rows`: a torn last
+    line (no newline) and an episode with fewer rows than methods. Anything else that a run
+    cannot have written (bytes that are not UTF-8, a row of another episode, seed or method,
+    a number that is not one, a class its steps do not give) is refused.
+
+    Raises
+    ------
+    BenchmarkError
+        One line naming the file, the line and what is wrong.
+    """
+    from lmcore.scenarios.files import read_regular_bytes
+
+    path = Path(path)
+    # the largest log of MAX_EPISODES episodes with long error messages
+    limit = (config.task_count() + 1) * len(methods()) * 2048 + 4096
+    try:
+        data = read_regular_bytes(path, limit)
+    except OSError as err:
+        raise BenchmarkError(f"{path}: {err.strerror or err}: cannot resume") from None
+    data = data[: data.rfind(b"\n") + 1]  # a torn last line
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        line = data[:err.start].count(b"\n") + 1
+        raise BenchmarkError(f"{path}: line {line}: not UTF-8 text: cannot resume") from None
+    reader = csv.reader(io.StringIO(text, newline=""))
+    rows: list[dict] = []
+    seen: set = set()
+    line = 1
+    try:
+        if next(reader, None) != list(COLUMNS):
+            raise BenchmarkError(f"{path}: line 1: not the header of an episodes.csv "
+                                 f"(expected {','.join(COLUMNS[:3])},...): cannot resume")
+        line = reader.line_num + 1
+        for fields in reader:
+            problem = _row_problem(fields, config, seen)
+            if problem is not None:
+                raise BenchmarkError(f"{path}: line {line}: {problem}: cannot resume")
+            rows.append(dict(zip(COLUMNS, fields)))
+            line = reader.line_num + 1
+    except csv.Error:
+        raise BenchmarkError(f"{path}: line {line}: not a CSV row: cannot resume") from None
+    by_episode: dict[str, list] = {}
+    for r in rows:
+        by_episode.setdefault(r["episode"], []).append(r)
+    for e, rs in by_episode.items():
+        errors = sum(r["class"] == "error" for r in rs)
+        if len(rs) == len(methods()) and 0 < errors < len(rs):
+            raise BenchmarkError(f"{path}: episode {e}: some rows are errors and some not: "
+                                 f"cannot resume")
+    return [r for r in rows if len(by_episode[r["episode"]]) == len(methods())]
 
 
 # =============================================================================================
@@ -674,12 +991,53 @@ def format_table(summary: dict) -> str:
 # =============================================================================================
 
 
-def _chunks(tasks: list, size: int) -> list[list]:
-    return [tasks[i:i + size] for i in range(0, len(tasks), size)]
+def _chunks(tasks, size: int):
+    """The tasks in lists of ``size``, made as they are asked for (a run of
+    :data:`MAX_EPISODES` never holds its task list)."""
+    tasks = iter(tasks)
+    while True:
+        chunk = list(islice(tasks, size))
+        if not chunk:
+            return
+        yield chunk
 
 
-def _local_results(chunks, config_json, jobs):
-    """Yield each chunk's results as it finishes, from ``jobs`` local processes."""
+def _die_with_parent(parent: int) -> None:
+    """End this worker process when its parent, the benchmark, dies (a ``kill -9`` leaves no
+    one to stop the pool): Linux's ``PR_SET_PDEATHSIG``, and a thread that watches
+    ``os.getppid()`` (the parent's death re-parents the worker) on every platform."""
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent:  # it died before this line
+        os._exit(1)
+
+    def watch():
+        while True:
+            time.sleep(0.5)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="lmcore-parent-watch", daemon=True).start()
+
+
+def _worker_start(parent: int, lock_fd: int | None) -> None:
+    """Initializer of the local pool's workers."""
+    if lock_fd is not None:  # a forked worker's copy of the folder's lock
+        try:
+            os.close(lock_fd)
+        except OSError:
+            pass
+    _die_with_parent(parent)
+
+
+def _local_results(chunks, config_json, jobs, lock_fd=None):
+    """Yield each chunk's results as it finishes, from ``jobs`` local processes (at most
+    ``4 jobs`` chunks in flight)."""
     if jobs <= 1:
         for chunk in chunks:
             yield chunk, run_chunk(chunk, config_json)
@@ -692,20 +1050,50 @@ def _local_results(chunks, config_json, jobs):
 
     method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
     ctx = multiprocessing.get_context(method)
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-        futures = {pool.submit(run_chunk, chunk, config_json): chunk for chunk in chunks}
-        for fut in as_completed(futures):
-            yield futures[fut], _result_or_errors(fut, futures[fut])
+    chunks = iter(chunks)
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_start,
+                             initargs=(os.getpid(), lock_fd if method == "fork" else None)) as pool:
+        pending = {}
+
+        def fill():
+            while len(pending) < 4 * jobs:
+                chunk = next(chunks, None)
+                if chunk is None:
+                    return
+                pending[pool.submit(run_chunk, chunk, config_json)] = chunk
+
+        fill()
+        while pending:
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in done:
+                chunk = pending.pop(fut)
+                yield chunk, _result_or_errors(fut, chunk)
+            fill()
 
 
-def _dask_results(chunks, config_json, client):
-    """Yield each chunk's results as it finishes, from a Dask distributed client."""
+def _dask_results(chunks, config_json, client, workers: int = 1):
+    """Yield each chunk's results as it finishes, from a Dask distributed client (at most
+    ``4 workers`` chunks in flight)."""
     from distributed import as_completed as dask_completed
 
-    futures = client.map(run_chunk, chunks, config_json=config_json, pure=False)
-    owner = {f.key: chunk for f, chunk in zip(futures, chunks)}
-    for fut in dask_completed(futures):
-        yield owner[fut.key], _result_or_errors(fut, owner[fut.key])
+    chunks = iter(chunks)
+    first = list(islice(chunks, 4 * max(1, workers)))
+    if not first:
+        return
+    futures = client.map(run_chunk, first, config_json=config_json, pure=False)
+    owner = {f.key: chunk for f, chunk in zip(futures, first)}
+    running = dask_completed(futures)
+    del futures, first
+    for fut in running:
+        chunk = owner.pop(fut.key)
+        result = _result_or_errors(fut, chunk)
+        fut.release()
+        nxt = next(chunks, None)
+        if nxt is not None:
+            new = client.submit(run_chunk, nxt, config_json=config_json, pure=False)
+            owner[new.key] = nxt
+            running.add(new)
+        yield chunk, result
 
 
 def _result_or_errors(fut, chunk):
@@ -751,12 +1139,18 @@ class RunResult:
 def run_benchmark(config: RunConfig, out: str | os.PathLike, jobs: int = 1,
                   scheduler: str | None = None, resume: bool = False, progress: bool = True,
                   figures: bool = True, chunk_size: int = 8, client=None,
-                  retry_errors: bool = False) -> RunResult:
+                  retry_errors: bool = False, overwrite: bool = False) -> RunResult:
     """Run (or complete) a benchmark and write its files into ``out``.
+
+    The folder is locked for the run (:data:`LOCK_NAME`, holding this process's pid and
+    start time): a second run on it is refused while this one lives, and a lock left by a
+    run that died (``kill -9``) is taken over. The local pool's workers end when this process
+    dies.
 
     Parameters
     ----------
     config : RunConfig
+        At most :data:`MAX_EPISODES` random episodes.
     out : path-like
         Folder of ``episodes.csv``, ``run.json``, ``summary.json`` and the figures.
     jobs : int
@@ -765,8 +1159,9 @@ def run_benchmark(config: RunConfig, out: str | os.PathLike, jobs: int = 1,
         Address of a Dask distributed scheduler, e.g. ``tcp://127.0.0.1:8786``.
     resume : bool
         Keep the finished episodes of ``out/episodes.csv`` and run only the others; the
-        configuration must equal ``out/run.json``'s. An episode recorded as an error counts
-        as finished (its error stays in the summary), unless ``retry_errors``.
+        configuration must equal ``out/run.json``'s, and every row is checked
+        (:func:`read_checked_rows`). An episode recorded as an error counts as finished (its
+        error stays in the summary), unless ``retry_errors``.
     progress : bool
         A tqdm bar on stderr.
     figures : bool
@@ -778,6 +1173,9 @@ def run_benchmark(config: RunConfig, out: str | os.PathLike, jobs: int = 1,
     retry_errors : bool
         With ``resume``: run the episodes recorded as errors again (e.g. after a fix, or an
         error of the host such as a ``MemoryError``); their old rows are dropped.
+    overwrite : bool
+        Without ``resume``: replace an ``episodes.csv`` that holds episodes (refused
+        otherwise).
 
     Returns
     -------
@@ -786,93 +1184,115 @@ def run_benchmark(config: RunConfig, out: str | os.PathLike, jobs: int = 1,
     Raises
     ------
     BenchmarkError
-        ``--resume`` with another configuration, ``retry_errors`` without ``resume``, or an
-        unreachable scheduler.
+        In one line: ``--resume`` with another configuration or a damaged folder,
+        ``retry_errors`` without ``resume``, ``resume`` with ``overwrite``, a finished run
+        without ``overwrite``, too many episodes, a folder in use, or a scheduler that cannot
+        be reached.
     """
     if retry_errors and not resume:
         raise BenchmarkError("--retry-errors completes a run: it needs --resume")
+    if resume and overwrite:
+        raise BenchmarkError("--resume keeps the run's episodes and --overwrite replaces them: "
+                             "give one of them")
+    if not 0 <= config.episodes <= MAX_EPISODES:
+        raise BenchmarkError(f"--episodes {config.episodes}: at most {MAX_EPISODES:,} random "
+                             f"episodes per run (the end of a run holds every row in memory, "
+                             f"~16 kB per episode); run more seeds for a larger study")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    log, run_json = out / "episodes.csv", out / "run.json"
-    config_json = config.to_json()
-    done: list[dict] = []
-    if resume and log.exists():
-        if not run_json.exists():
-            raise BenchmarkError(f"{out}: no run.json: nothing to resume")
-        before = json.loads(run_json.read_text(encoding="utf-8"))
-        if before != config_json:
-            diff = sorted(k for k in config_json if before.get(k) != config_json[k])
-            raise BenchmarkError(f"{out}: --resume needs the settings of the run it completes "
-                                 f"(they differ in: {', '.join(diff)})")
-        done = read_rows(log)
-        if retry_errors:
-            failed = {r["episode"] for r in done if r["class"] == "error"}
-            done = [r for r in done if r["episode"] not in failed]
-    _write_atomic(run_json, json.dumps(config_json, indent=2, sort_keys=True) + "\n")
-    # the log holds exactly the complete episodes before anything is appended
-    _write_atomic(log, _header() + _csv_text(done))
-    finished = {int(r["episode"]) for r in done}
-    todo = [t for t in config.tasks() if t.episode not in finished]
-    chunks = _chunks(todo, chunk_size)
-
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        tqdm.monitor_interval = 0  # no monitor thread (the local workers are forked)
-        bar = tqdm(total=len(config.tasks()), initial=len(finished), unit="ep",
-                   desc="benchmark", file=sys.stderr, smoothing=0.1)
-    t0 = time.perf_counter()
-    new_rows: list[dict] = []
-    cpu_s = 0.0
+    lock = _lock_folder(out)
     own_client = None
+    bar = None
     try:
+        log, run_json = out / "episodes.csv", out / "run.json"
+        config_json = config.to_json()
+        done: list[dict] = []
+        if resume and log.exists():
+            if not run_json.exists():
+                raise BenchmarkError(f"{out}: no run.json: nothing to resume")
+            before = _read_run_json(run_json)
+            if before != config_json:
+                diff = sorted(k for k in config_json if before.get(k) != config_json[k])
+                raise BenchmarkError(f"{out}: --resume needs the settings of the run it "
+                                     f"completes (they differ in: "
+                                     f"{', '.join(diff) or 'keys of their own'})")
+            done = read_checked_rows(log, config)
+            if retry_errors:
+                failed = {r["episode"] for r in done if r["class"] == "error"}
+                done = [r for r in done if r["episode"] not in failed]
+        elif not resume and not overwrite and _has_episodes(log):
+            raise BenchmarkError(f"{log}: holds the episodes of a run: complete it with "
+                                 f"--resume, or replace it with --overwrite")
         if scheduler is not None and client is None:
             try:
                 from distributed import Client
 
                 client = own_client = Client(scheduler, timeout=10)
-            except (OSError, TimeoutError) as err:
-                raise BenchmarkError(f"--scheduler {scheduler}: cannot connect ({err})") from None
+            except Exception as err:  # a bad address (ValueError), unreachable (OSError), ...
+                why = f"{type(err).__name__}: {err}".replace("\n", " ")[:200]
+                raise BenchmarkError(f"--scheduler {scheduler}: cannot connect ({why})") from None
+        _write_atomic(run_json, json.dumps(config_json, indent=2, sort_keys=True) + "\n")
+        # the log holds exactly the complete episodes before anything is appended
+        _write_atomic(log, _header() + _csv_text(done))
+        finished = {int(r["episode"]) for r in done}
+        del done
+        todo = (t for t in config.iter_tasks() if t.episode not in finished)
+        chunks = _chunks(todo, chunk_size)
+
+        if progress:
+            from tqdm import tqdm
+
+            tqdm.monitor_interval = 0  # no monitor thread (the local workers are forked)
+            bar = tqdm(total=config.task_count(), initial=len(finished), unit="ep",
+                       desc="benchmark", file=sys.stderr, smoothing=0.1)
+            bar.refresh()
+        t0 = time.perf_counter()
+        ran = 0
+        cpu_s = 0.0
         if client is not None:
             workers = len(client.scheduler_info()["workers"])
-            results = _dask_results(chunks, config_json, client)
+            results = _dask_results(chunks, config_json, client, workers)
         else:
             workers = max(1, jobs)
-            results = _local_results(chunks, config_json, jobs)
+            results = _local_results(chunks, config_json, jobs, lock)
         with open(log, "a", encoding="utf-8") as f:
             for _chunk, (per_task, chunk_cpu) in results:
                 cpu_s += chunk_cpu
                 for task_rows in per_task:
                     f.write(_csv_text(task_rows))  # one write per episode: whole rows
-                    new_rows.extend(task_rows)
+                ran += len(per_task)
                 f.flush()
                 os.fsync(f.fileno())
                 if bar is not None:
                     bar.update(len(per_task))
+        if bar is not None:
+            bar.close()
+            bar = None
+        seconds = time.perf_counter() - t0
+
+        rows = read_rows(log)
+        order = {m: i for i, m in enumerate(methods())}
+        rows.sort(key=lambda r: (int(r["episode"]), order[r["method"]]))
+        _write_atomic(log, _header() + "".join(_csv_text([r]) for r in rows))
+        summary = summarize_rows(rows, config)
+        del rows
+        _write_atomic(out / "summary.json", json.dumps(summary, indent=1, sort_keys=True) + "\n")
+        written = []
+        if figures:
+            from lmcore.analysis.benchmark_figures import all_figures
+
+            for name, fig in all_figures(summary).items():
+                buf = io.BytesIO()
+                fig.savefig(buf, format="png", dpi=100)
+                _write_atomic(out / name, buf.getvalue())
+                written.append(name)
     finally:
         if bar is not None:
             bar.close()
         if own_client is not None:
             own_client.close()
-    seconds = time.perf_counter() - t0
-
-    rows = read_rows(log)
-    order = {m: i for i, m in enumerate(methods())}
-    rows.sort(key=lambda r: (int(r["episode"]), order[r["method"]]))
-    _write_atomic(log, _header() + "".join(_csv_text([r]) for r in rows))
-    summary = summarize_rows(rows, config)
-    _write_atomic(out / "summary.json", json.dumps(summary, indent=1, sort_keys=True) + "\n")
-    written = []
-    if figures:
-        from lmcore.analysis.benchmark_figures import all_figures
-
-        for name, fig in all_figures(summary).items():
-            buf = io.BytesIO()
-            fig.savefig(buf, format="png", dpi=100)
-            _write_atomic(out / name, buf.getvalue())
-            written.append(name)
-    return RunResult(summary, len(todo), seconds, workers, cpu_s, written)
+        _unlock_folder(out, lock)
+    return RunResult(summary, ran, seconds, workers, cpu_s, written)
 
 
 def compare_schedulers(config: RunConfig, jobs: int = 2, rounds: int = 3,
@@ -916,7 +1336,7 @@ def compare_schedulers(config: RunConfig, jobs: int = 2, rounds: int = 3,
                                             figures=False)
                     dask_s.append(time.perf_counter() - t0)
                 summaries.append(res.summary)
-    return {"episodes": len(config.tasks()), "local_s": local_s, "dask_s": dask_s,
+    return {"episodes": config.task_count(), "local_s": local_s, "dask_s": dask_s,
             "dask_startup_s": startup,
             "ratio": float(np.median(dask_s) / np.median(local_s)),
             "identical": all(s == summaries[0] for s in summaries)}
