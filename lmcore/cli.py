@@ -59,6 +59,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     run.add_argument("--plot", metavar="OUT.png", default=None,
                      help="write the trajectory and belief figure to this PNG file")
+    run.add_argument("--overwrite", action="store_true",
+                     help="let --plot and --save-scenario replace an existing file lmcore did "
+                          "not write (never an input of the run)")
     run.add_argument("--extent", metavar="XMIN,XMAX,YMIN,YMAX", type=_extent, default=None,
                      help="the map region the figure shows, in metres (default: the "
                           "trajectory, start, goal and the predictor's areas)")
@@ -96,13 +99,18 @@ def _path_problem(err: Exception) -> str:
     return f"cannot resolve the path ({getattr(err, 'strerror', None) or err})"
 
 
+#: The ``Software`` text chunk of every PNG lmcore draws: ``--plot`` replaces a file that has it.
+PNG_SOFTWARE = "lmcore (https://github.com/lmcore; a figure of lmcore run or reproduce)"
+
+
 def _save_png(fig, path: Path) -> None:
     """Write ``fig`` as a PNG through a temporary file: the old file survives any failure."""
     from lmcore.scenarios.files import write_atomically
 
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        write_atomically(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110))
+        write_atomically(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110,
+                                                       metadata={"Software": PNG_SOFTWARE}))
     except OSError as err:
         raise UsageError(f"{path}: cannot write the figure ({err.strerror or err})") from None
 
@@ -115,6 +123,9 @@ def cmd_run(args) -> int:
     if args.plot is not None and not args.plot.lower().endswith(".png"):
         raise UsageError(f"--plot: the figure is written as PNG, name it *.png (got {args.plot})")
     scenario = _with_map_warnings(_scenario_of, args)
+    _check_outputs(args, scenario)
+    if args.save_scenario is not None:
+        _save_scenario(scenario, args.save_scenario)
     episode = run_scenario(scenario, gamma=args.gamma)
     warning = moving_away_warning(scenario, episode)
     if warning is not None:
@@ -263,7 +274,7 @@ def _scenario_data(path: str) -> dict:
 
 def _scenario_of(args):
     """The scenario to run: a file, or ``--map`` with ``--start`` and ``--goal``, then ``--set``."""
-    from lmcore.scenarios.scenario import ScenarioError, save_scenario, scenario_from_dict
+    from lmcore.scenarios.scenario import ScenarioError, scenario_from_dict
 
     if args.scenario is not None and args.scenario.lower().endswith((".yaml", ".yml")):
         raise UsageError(f"{args.scenario}: this is a ROS map, not a scenario: run it with "
@@ -309,14 +320,84 @@ def _scenario_of(args):
     if eta_rule:
         print(f"lmcore run: apf.eta = {scenario.apf.eta:.3g} from the map's rule (lmcore.scenarios.gains; "
               "set it with --set apf.eta=...)", file=sys.stderr)
-    if args.save_scenario is not None:
-        try:
-            save_scenario(scenario, args.save_scenario)
-        except OSError as err:
-            raise UsageError(f"{args.save_scenario}: cannot write the scenario "
-                             f"({err.strerror or err})") from None
-        print(f"scenario written to {args.save_scenario}", file=sys.stderr)
     return scenario
+
+
+def _save_scenario(scenario, out: str) -> None:
+    """``--save-scenario``: :func:`_check_outputs` has allowed replacing ``out``."""
+    from lmcore.scenarios.scenario import save_scenario
+
+    try:
+        save_scenario(scenario, out, overwrite=True)
+    except OSError as err:
+        raise UsageError(f"{out}: cannot write the scenario ({err.strerror or err})") from None
+    print(f"scenario written to {out}", file=sys.stderr)
+
+
+def _same_file(a, b) -> bool:
+    """Whether two paths name one file (the same inode, or the same path once resolved)."""
+    try:
+        return os.path.samefile(a, b)
+    except (OSError, ValueError):
+        pass
+    try:
+        return os.path.realpath(a) == os.path.realpath(b)
+    except (OSError, ValueError):
+        return False
+
+
+def _inputs(args, scenario) -> list[tuple[str, object]]:
+    """The files this run reads: the scenario, the ROS map's YAML and its image."""
+    from lmcore.scenarios.rosmap import read_map_yaml
+
+    found: list[tuple[str, object]] = []
+    if args.scenario is not None:
+        found.append(("the scenario file", args.scenario))
+    yaml_path = getattr(scenario, "ros_map_path", None)
+    if yaml_path is not None:
+        found.append(("the ROS map's YAML", yaml_path))
+        try:
+            found.append(("the ROS map's image", read_map_yaml(yaml_path).image_path))
+        except Exception:  # the map was read a moment ago; a changed file only loses this check
+            pass
+    return found
+
+
+def _written_by_lmcore(option: str, path: str) -> bool:
+    """Whether the existing file ``path`` is a previous output of ``option``: for ``--plot``
+    a PNG with lmcore's ``Software`` text chunk, for ``--save-scenario`` a JSON object with
+    ``"version": 1`` (a scenario file)."""
+    from lmcore.scenarios.files import png_text, read_regular_text
+    from lmcore.scenarios.limits import MAX_SCENARIO_BYTES
+
+    if option == "--plot":
+        return png_text(path, "Software") == PNG_SOFTWARE
+    try:
+        data = json.loads(read_regular_text(path, MAX_SCENARIO_BYTES))
+    except (OSError, ValueError, RecursionError):
+        return False
+    return isinstance(data, dict) and data.get("version") == 1
+
+
+def _check_outputs(args, scenario) -> None:
+    """Refuse, before anything is written, an output that is an input of the run, that the
+    other output names too, or that exists and is no previous output of its option (unless
+    ``--overwrite``)."""
+    outputs = [(o, v) for o, v in (("--save-scenario", args.save_scenario), ("--plot", args.plot))
+               if v is not None]
+    if len(outputs) == 2 and _same_file(outputs[0][1], outputs[1][1]):
+        raise UsageError(f"--save-scenario and --plot name one file ({outputs[1][1]}): give "
+                         "each its own")
+    inputs = _inputs(args, scenario)
+    for option, out in outputs:
+        for what, path in inputs:
+            if _same_file(out, path):
+                raise UsageError(f"{option} {out}: is {what}, an input of this run; lmcore "
+                                 "never writes over its inputs (choose another name)")
+        if os.path.lexists(out) and not args.overwrite and not _written_by_lmcore(option, out):
+            kind = "figure" if option == "--plot" else "scenario"
+            raise UsageError(f"{option} {out}: exists and is not a {kind} lmcore wrote; give "
+                             "--overwrite to replace it, or another name")
 
 
 def cmd_reproduce(args) -> int:

@@ -30,7 +30,7 @@ def office(folder: Path, **changes) -> Path:
 
 def scenario(folder: Path, file="s.json", **extra) -> Path:
     data = {"version": 1, "map": {"ros_map": "office.yaml"}, "start": [1, 1], "goal": [2, 2],
-            "max_steps": 5, **extra}
+            "max_steps": 5, "apf": {"eta": 0.01}, **extra}
     office(folder)
     path = folder / file
     path.write_text(json.dumps(data))
@@ -166,3 +166,77 @@ def test_an_interrupt_while_importing_or_exiting_is_one_line(where):
     else:
         assert_one_line_error(res, status=130)
         assert res.stderr.endswith(": interrupted\n")
+
+
+# ---------------------------------------------------------------------------------------------
+# 13. --plot and --save-scenario never write over an input, nor over a file lmcore did not write
+# ---------------------------------------------------------------------------------------------
+
+
+def png_map(folder: Path) -> Path:
+    """The bundled map with a PNG image, as many ROS maps have."""
+    from PIL import Image
+
+    Image.open(data_dir() / "maps" / "office.pgm").save(folder / "office.png")
+    text = (data_dir() / "maps" / "office.yaml").read_text().replace("office.pgm", "office.png")
+    (folder / "office.yaml").write_text(text)
+    return folder / "office.yaml"
+
+
+RUN = ("--start", "1,1", "--goal", "2,2", "--set", "max_steps=3", "--set", "apf.eta=0.01")
+
+
+@pytest.mark.parametrize("overwrite", [[], ["--overwrite"]])
+def test_plot_never_replaces_the_map_image(tmp_path, overwrite):
+    yaml_path = png_map(tmp_path)
+    image = (tmp_path / "office.png").read_bytes()
+    res = lmcore("run", "--map", str(yaml_path), *RUN, "--plot", str(tmp_path / "office.png"),
+                 *overwrite, cwd=tmp_path)
+    assert_one_line_error(res)  # exit 0 and the map replaced by the figure before
+    assert "an input of this run" in res.stderr
+    assert (tmp_path / "office.png").read_bytes() == image
+
+
+def test_plot_and_save_scenario_to_one_file_is_refused(tmp_path):
+    yaml_path = png_map(tmp_path)
+    res = lmcore("run", "--map", str(yaml_path), *RUN, "--save-scenario", "x.png",
+                 "--plot", "x.png", cwd=tmp_path)
+    assert_one_line_error(res)  # "scenario written", then the figure over it, before
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_save_scenario_never_replaces_the_scenario(tmp_path):
+    path = scenario(tmp_path)
+    before = path.read_bytes()
+    res = lmcore("run", str(path), "--set", "max_steps=3", "--save-scenario", str(path),
+                 "--overwrite")
+    assert_one_line_error(res)
+    assert "an input of this run" in res.stderr and path.read_bytes() == before
+
+
+def test_plot_replaces_only_its_own_figures_unless_told(tmp_path):
+    yaml_path = png_map(tmp_path)
+    other = tmp_path / "notes.png"
+    other.write_bytes(b"\x89PNG\r\n\x1a\n someone else's picture")
+    res = lmcore("run", "--map", str(yaml_path), *RUN, "--plot", str(other))
+    assert_one_line_error(res)
+    assert "--overwrite" in res.stderr and other.read_bytes().endswith(b"picture")
+    res = lmcore("run", "--map", str(yaml_path), *RUN, "--plot", str(other), "--overwrite")
+    assert res.returncode == 0, res.stderr
+    first = other.read_bytes()
+    assert b"lmcore" in first[:200]  # the text chunk that marks lmcore's figures
+    res = lmcore("run", "--map", str(yaml_path), *RUN, "--plot", str(other))  # its own: replaced
+    assert res.returncode == 0, res.stderr
+
+
+def test_save_scenario_replaces_a_scenario_but_not_another_file(tmp_path):
+    yaml_path = png_map(tmp_path)
+    saved = tmp_path / "saved.json"
+    for _ in range(2):  # the second run replaces the first's scenario (refused before)
+        res = lmcore("run", "--map", str(yaml_path), *RUN, "--save-scenario", str(saved))
+        assert res.returncode == 0, res.stderr
+    notes = tmp_path / "notes.json"
+    notes.write_text('{"mine": true}')
+    res = lmcore("run", "--map", str(yaml_path), *RUN, "--save-scenario", str(notes))
+    assert_one_line_error(res)
+    assert notes.read_text() == '{"mine": true}'

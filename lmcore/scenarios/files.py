@@ -17,7 +17,8 @@ import stat
 import tempfile
 from typing import Callable
 
-__all__ = ["FileRefused", "read_regular_text", "write_atomically"]
+__all__ = ["FileRefused", "png_text", "read_regular_bytes", "read_regular_text",
+           "write_atomically"]
 
 
 class FileRefused(OSError):
@@ -87,6 +88,35 @@ def read_regular_text(path: str | os.PathLike, max_bytes: int) -> str:
         When the file is not UTF-8.
     """
     return read_regular_bytes(path, max_bytes).decode("utf-8")
+
+
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def png_text(path: str | os.PathLike, keyword: str) -> str | None:
+    """The text of the ``tEXt`` chunk ``keyword`` before a PNG's image data, or None (not a
+    regular file, not a PNG, no such chunk). Reads the chunk headers only."""
+    try:
+        if not stat.S_ISREG(os.stat(path).st_mode):
+            return None
+        with open(path, "rb") as f:
+            if f.read(8) != _PNG_SIGNATURE:
+                return None
+            for _ in range(100):  # the text chunks come first; IDAT ends the search
+                head = f.read(8)
+                if len(head) < 8 or head[4:] in (b"IDAT", b"IEND"):
+                    return None
+                length = int.from_bytes(head[:4], "big")
+                if head[4:] == b"tEXt" and length <= 65_536:
+                    key, _, text = f.read(length).partition(b"\0")
+                    if key == keyword.encode("latin-1"):
+                        return text.decode("latin-1")
+                    f.seek(4, os.SEEK_CUR)  # the CRC
+                else:
+                    f.seek(length + 4, os.SEEK_CUR)
+    except (OSError, ValueError):
+        return None
+    return None
 
 
 def _umask() -> int:
