@@ -20,6 +20,8 @@ import sys
 from pathlib import Path
 import warnings
 
+from lmcore.scenarios.files import shown_name, shown_text
+
 __all__ = ["main"]
 
 
@@ -81,12 +83,36 @@ def _load(path: str):
     try:
         return load_scenario(path)
     except ScenarioError as err:
-        lines = err.problems[:MAX_REPORTED_PROBLEMS]
-        if len(err.problems) > len(lines):
-            lines.append(f"... and {len(err.problems) - len(lines):,} more problems")
-        raise UsageError("\n".join(lines)) from None
+        raise UsageError(_problem_lines(err, source=path)) from None
     except (ValueError, RuntimeError, OSError) as err:
-        raise UsageError(f"{path}: map.ros_map: {_path_problem(err)}") from None
+        raise UsageError(f"{shown_name(path)}: map.ros_map: {_path_problem(err)}") from None
+
+
+def _problem_lines(err, source: str | None = None) -> str:
+    """The loader's problems, one line each (at most MAX_REPORTED_PROBLEMS, then a count):
+    ``source`` at the start of a line shown as :func:`~lmcore.scenarios.files.shown_name`
+    shows it, any control character left escaped (a problem never spans two lines)."""
+    from lmcore.scenarios.limits import MAX_REPORTED_PROBLEMS
+
+    lines = []
+    for line in err.problems[:MAX_REPORTED_PROBLEMS]:
+        if source is not None and line.startswith(f"{source}: "):
+            line = shown_name(source) + line[len(source):]
+        lines.append(shown_text(line))
+    if len(err.problems) > len(lines):
+        lines.append(f"... and {len(err.problems) - len(lines):,} more problems")
+    return "\n".join(lines)
+
+
+def _derived_name(stem: str) -> str:
+    """The scenario name of a ``--map`` run, from the map file's stem: valid whatever the
+    file is called (a byte that is not UTF-8 becomes U+FFFD, a control character '?', at
+    most MAX_NAME_CHARS characters)."""
+    from lmcore.scenarios.limits import MAX_NAME_CHARS
+
+    text = stem.encode("utf-8", "surrogateescape").decode("utf-8", "replace")
+    text = "".join(c if c.isprintable() else "?" for c in text)[:MAX_NAME_CHARS]
+    return text or "map"
 
 
 def _path_problem(err: Exception) -> str:
@@ -112,7 +138,7 @@ def _save_png(fig, path: Path) -> None:
         write_atomically(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110,
                                                        metadata={"Software": PNG_SOFTWARE}))
     except OSError as err:
-        raise UsageError(f"{path}: cannot write the figure ({err.strerror or err})") from None
+        raise UsageError(f"{shown_name(path)}: cannot write the figure ({err.strerror or err})") from None
 
 
 def cmd_run(args) -> int:
@@ -121,7 +147,7 @@ def cmd_run(args) -> int:
     from lmcore.scenarios.gains import moving_away_warning
 
     if args.plot is not None and not args.plot.lower().endswith(".png"):
-        raise UsageError(f"--plot: the figure is written as PNG, name it *.png (got {args.plot})")
+        raise UsageError(f"--plot: the figure is written as PNG, name it *.png (got {shown_name(args.plot)})")
     scenario = _with_map_warnings(_scenario_of, args)
     _check_outputs(args, scenario)
     if args.save_scenario is not None:
@@ -149,7 +175,7 @@ def cmd_run(args) -> int:
         else:
             print(f"  {name:8s} alarm at step {alarm.step}: {alarm.message}")
     if args.plot is not None:
-        print(f"figure written to {args.plot}")
+        print(f"figure written to {shown_name(args.plot)}")
     return 0
 
 
@@ -252,7 +278,7 @@ def _with_map_warnings(function, *args):
         finally:
             for w in caught:  # other warnings as Python shows them
                 if issubclass(w.category, MapWarning):
-                    print(f"lmcore run: warning: {w.message}", file=sys.stderr)
+                    print(f"lmcore run: warning: {shown_text(w.message)}", file=sys.stderr)
                 else:
                     warnings.showwarning(w.message, w.category, w.filename, w.lineno)
 
@@ -268,7 +294,7 @@ def _scenario_data(path: str) -> dict:
         data = None
     if not isinstance(data, dict):
         _load(path)  # raises the loader's own message
-        raise UsageError(f"{path}: expected a JSON object")
+        raise UsageError(f"{shown_name(path)}: expected a JSON object")
     return data
 
 
@@ -277,10 +303,11 @@ def _scenario_of(args):
     from lmcore.scenarios.scenario import ScenarioError, scenario_from_dict
 
     if args.scenario is not None and args.scenario.lower().endswith((".yaml", ".yml")):
-        raise UsageError(f"{args.scenario}: this is a ROS map, not a scenario: run it with "
-                         f"lmcore run --map {args.scenario} --start X,Y --goal X,Y")
+        raise UsageError(f"{shown_name(args.scenario)}: this is a ROS map, not a scenario: run "
+                         f"it with lmcore run --map {shown_name(args.scenario)} --start X,Y "
+                         "--goal X,Y")
     if args.scenario is not None and args.scenario.lower().endswith((".pgm", ".png")):
-        raise UsageError(f"{args.scenario}: this is a map image, not a scenario: run its YAML "
+        raise UsageError(f"{shown_name(args.scenario)}: this is a map image, not a scenario: run its YAML "
                          "with lmcore run --map MAP.yaml --start X,Y --goal X,Y")
     if args.scenario is not None and args.map is not None:
         raise UsageError("give a scenario file or --map, not both (change a scenario's map "
@@ -291,7 +318,14 @@ def _scenario_of(args):
         missing = [o for o, v in (("--start", args.start), ("--goal", args.goal)) if v is None]
         if missing:
             raise UsageError(f"--map needs {' and '.join(missing)} (X,Y in metres)")
-        data: dict = {"version": 1, "name": Path(args.map).stem, "map": {"ros_map": args.map}}
+        try:
+            args.map.encode("utf-8")
+        except UnicodeEncodeError:  # a byte of a Latin-1 name: os.fsdecode's lone surrogate
+            raise UsageError(f"--map {shown_name(args.map)}: the file name is not UTF-8 text, "
+                             "which a scenario's map.ros_map must be; rename the file (or link "
+                             "to it under a UTF-8 name)") from None
+        data: dict = {"version": 1, "name": _derived_name(Path(args.map).stem),
+                      "map": {"ros_map": args.map}}
         source, base_dir = args.map, Path.cwd()
     elif not (args.settings or args.start or args.goal or args.save_scenario):
         return _load(args.scenario)  # exactly as contracts.md: the file as it is
@@ -312,11 +346,11 @@ def _scenario_of(args):
     eta_rule = (isinstance(map_d, dict) and "ros_map" in map_d
                 and isinstance(apf_d, dict) and "eta" not in apf_d)
     try:
-        scenario = scenario_from_dict(data, source=source, base_dir=base_dir)
+        scenario = scenario_from_dict(data, source=shown_name(source), base_dir=base_dir)
     except ScenarioError as err:
-        raise UsageError(str(err)) from None
+        raise UsageError(_problem_lines(err)) from None
     except (ValueError, RuntimeError, OSError) as err:
-        raise UsageError(f"{source}: map.ros_map: {_path_problem(err)}") from None
+        raise UsageError(f"{shown_name(source)}: map.ros_map: {_path_problem(err)}") from None
     if eta_rule:
         print(f"lmcore run: apf.eta = {scenario.apf.eta:.3g} from the map's rule (lmcore.scenarios.gains; "
               "set it with --set apf.eta=...)", file=sys.stderr)
@@ -330,8 +364,8 @@ def _save_scenario(scenario, out: str) -> None:
     try:
         save_scenario(scenario, out, overwrite=True)
     except OSError as err:
-        raise UsageError(f"{out}: cannot write the scenario ({err.strerror or err})") from None
-    print(f"scenario written to {out}", file=sys.stderr)
+        raise UsageError(f"{shown_name(out)}: cannot write the scenario ({err.strerror or err})") from None
+    print(f"scenario written to {shown_name(out)}", file=sys.stderr)
 
 
 def _same_file(a, b) -> bool:
@@ -386,17 +420,17 @@ def _check_outputs(args, scenario) -> None:
     outputs = [(o, v) for o, v in (("--save-scenario", args.save_scenario), ("--plot", args.plot))
                if v is not None]
     if len(outputs) == 2 and _same_file(outputs[0][1], outputs[1][1]):
-        raise UsageError(f"--save-scenario and --plot name one file ({outputs[1][1]}): give "
+        raise UsageError(f"--save-scenario and --plot name one file ({shown_name(outputs[1][1])}): give "
                          "each its own")
     inputs = _inputs(args, scenario)
     for option, out in outputs:
         for what, path in inputs:
             if _same_file(out, path):
-                raise UsageError(f"{option} {out}: is {what}, an input of this run; lmcore "
+                raise UsageError(f"{option} {shown_name(out)}: is {what}, an input of this run; lmcore "
                                  "never writes over its inputs (choose another name)")
         if os.path.lexists(out) and not args.overwrite and not _written_by_lmcore(option, out):
             kind = "figure" if option == "--plot" else "scenario"
-            raise UsageError(f"{option} {out}: exists and is not a {kind} lmcore wrote; give "
+            raise UsageError(f"{option} {shown_name(out)}: exists and is not a {kind} lmcore wrote; give "
                              "--overwrite to replace it, or another name")
 
 
@@ -575,7 +609,8 @@ def main(argv: list[str] | None = None) -> int:
                 sys.stdout.flush()  # a full disk or closed pipe shows here, not at exit
         return status
     except UsageError as err:
-        print(f"lmcore {args.command}: error: {err}", file=sys.stderr)
+        lines = "\n".join(shown_text(line) for line in str(err).split("\n"))
+        print(f"lmcore {args.command}: error: {lines}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return _interrupted(f"lmcore {args.command}")

@@ -240,3 +240,50 @@ def test_save_scenario_replaces_a_scenario_but_not_another_file(tmp_path):
     res = lmcore("run", "--map", str(yaml_path), *RUN, "--save-scenario", str(notes))
     assert_one_line_error(res)
     assert notes.read_text() == '{"mine": true}'
+
+
+# ---------------------------------------------------------------------------------------------
+# 15. Names reach the terminal quoted; --map derives a valid scenario name
+# ---------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", ["bad\nname.json", "e\x1b[31mred.json", "tab\there.json"])
+def test_a_control_character_in_a_scenario_name_is_escaped(tmp_path, name):
+    (tmp_path / name).write_text('{"version": 1')  # invalid JSON: an error naming the file
+    res = lmcore("run", str(tmp_path / name))
+    assert_one_line_error(res)  # the newline split the message, the escape reached the terminal
+    assert "\x1b" not in res.stderr and "\t" not in res.stderr
+    assert repr(name)[1:-1] in res.stderr
+
+
+def test_a_control_character_in_map_and_image_names_is_escaped(tmp_path):
+    yaml_path = office(tmp_path, image='"no\\nsuch\\x1b.pgm"')
+    weird = tmp_path / "my\nmap.yaml"
+    yaml_path.rename(weird)
+    res = lmcore("run", "--map", str(weird), *RUN)
+    assert_one_line_error(res)
+    assert "\x1b" not in res.stderr and "my\\nmap.yaml" in res.stderr
+    assert "no\\nsuch\\x1b.pgm" in res.stderr
+    res = lmcore("run", str(scenario(tmp_path)), "--set", 'map.ros_map="x\\u001by\\nz.yaml"')
+    assert_one_line_error(res)
+    assert "\x1b" not in res.stderr
+
+
+def test_map_says_why_a_latin1_file_name_is_refused(tmp_path):
+    office(tmp_path)
+    latin = os.fsdecode(b"caf\xe9.yaml")
+    (tmp_path / "office.yaml").rename(tmp_path / latin)
+    res = lmcore("run", "--map", latin, *RUN, "--json", cwd=tmp_path)
+    # before: "name: must be valid Unicode text", a name the user never typed
+    assert_one_line_error(res)
+    assert "the file name is not UTF-8 text" in res.stderr and "name:" not in res.stderr
+    assert "'caf\\xe9.yaml'" in res.stderr
+
+
+def test_map_derives_a_valid_name_from_a_long_file_name(tmp_path):
+    office(tmp_path)
+    long = "a" * 230 + ".yaml"
+    (tmp_path / "office.yaml").rename(tmp_path / long)
+    res = lmcore("run", "--map", long, *RUN, "--json", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr  # "name: must have at most 200 characters" before
+    assert json.loads(res.stdout)["scenario"] == "a" * 200

@@ -17,7 +17,7 @@ import stat
 import tempfile
 from typing import Callable
 
-__all__ = ["FileRefused", "png_text", "read_regular_bytes", "read_regular_text",
+__all__ = ["FileRefused", "png_text", "shown_name", "shown_text", "read_regular_bytes", "read_regular_text",
            "write_atomically"]
 
 
@@ -26,6 +26,43 @@ class FileRefused(OSError):
 
     def __str__(self) -> str:
         return str(self.args[0]) if self.args else "file refused"
+
+
+def _escaped(text: str) -> tuple[str, bool]:
+    """``text`` with every character a terminal would act on escaped as ``repr`` does
+    (``\\n``, ``\\x1b``, ``\\x00``), a byte of a non-UTF-8 file name (a lone surrogate of
+    ``os.fsdecode``) as ``\\xe9``; and whether anything was escaped."""
+    if text.isprintable() and not any("\ud800" <= c <= "\udfff" for c in text):
+        return text, False
+    out = []
+    for c in text:
+        if "\udc80" <= c <= "\udcff":  # surrogateescape: the file name's raw byte
+            out.append(f"\\x{ord(c) - 0xdc00:02x}")
+        elif c.isprintable() and not "\ud800" <= c <= "\udfff":
+            out.append(c)
+        else:
+            out.append(repr(c)[1:-1])
+    return "".join(out), True
+
+
+def shown_name(name) -> str:
+    """A file name for a message: as it is when it holds only printable text, else quoted
+    with control characters escaped (``'bad\\nname.json'``), so that a name never splits a
+    message over lines nor sends escape sequences or NUL to the terminal."""
+    try:
+        text = os.fspath(name)
+    except TypeError:
+        text = str(name)
+    if isinstance(text, bytes):
+        text = os.fsdecode(text)
+    shown, escaped = _escaped(text)
+    return f"'{shown}'" if escaped else shown
+
+
+def shown_text(text: str) -> str:
+    """One line of a message with any control character left in it escaped (the last
+    guard before the terminal: names should already have gone through :func:`shown_name`)."""
+    return _escaped(str(text))[0]
 
 
 def _kind(mode: int) -> str:

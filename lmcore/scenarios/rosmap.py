@@ -27,7 +27,7 @@ from PIL import Image, UnidentifiedImageError
 import yaml
 
 from lmcore.method.world import EDGE_TOL, OccupancyGrid
-from lmcore.scenarios.files import read_regular_bytes, write_atomically
+from lmcore.scenarios.files import read_regular_bytes, shown_name, write_atomically
 from lmcore.scenarios.limits import MAX_MAP_CELLS, MAX_MAP_YAML_BYTES
 
 __all__ = [
@@ -197,16 +197,16 @@ def _image_path(image_name: str, yaml_path: Path, where: str) -> Path:
     if candidate.is_file():
         return candidate
     if candidate.is_dir():
-        raise MapError(f"{where}: image: {candidate} is a folder, not an image file")
+        raise MapError(f"{where}: image: {shown_name(candidate)} is a folder, not an image file")
     if written.is_absolute():
         beside = yaml_path.parent / written.name
         if beside.is_file():
-            warnings.warn(f"{where}: image: {written} does not exist; using {beside}, the file "
+            warnings.warn(f"{where}: image: {shown_name(written)} does not exist; using {shown_name(beside)}, the file "
                           "of that name beside the YAML", MapWarning, stacklevel=3)
             return beside
-        raise MapError(f"{where}: image: file not found: {written} (also looked beside the "
-                       f"YAML for {beside}); fix the image: line of the YAML")
-    raise MapError(f"{where}: image: file not found: {candidate}")
+        raise MapError(f"{where}: image: file not found: {shown_name(written)} (also looked beside the "
+                       f"YAML for {shown_name(beside)}); fix the image: line of the YAML")
+    raise MapError(f"{where}: image: file not found: {shown_name(candidate)}")
 
 
 def read_map_yaml(yaml_path) -> RosMapMeta:
@@ -236,7 +236,7 @@ def read_map_yaml(yaml_path) -> RosMapMeta:
     ``free_thresh <= occupied_thresh``.
     """
     path = Path(yaml_path)
-    where = str(yaml_path)
+    where = shown_name(yaml_path)
     text = _read_map_text(path, where)
     try:
         meta = yaml.safe_load(text)
@@ -417,17 +417,17 @@ def _read_image(image_path: Path, where: str) -> tuple[np.ndarray, np.ndarray | 
             # Pillow warns above 89 M pixels at open; the cap below is lower and has its own line.
             warnings.simplefilter("ignore", Image.DecompressionBombWarning)
             with Image.open(image_path) as image:  # reads the header only
-                _check_map_size(image.width, image.height, where, f"image: {image_path.name}")
+                _check_map_size(image.width, image.height, where, f"image: {shown_name(image_path.name)}")
                 image.load()
                 return grey_and_alpha(image, where)
     except Image.DecompressionBombError:
-        raise MapError(f"{where}: image: {image_path.name} has more than "
+        raise MapError(f"{where}: image: {shown_name(image_path.name)} has more than "
                        f"{2 * Image.MAX_IMAGE_PIXELS:,} pixels, more than the "
                        f"{MAX_MAP_CELLS:,} cells lmcore loads (crop it or use a coarser map)") from None
     except (OSError, UnidentifiedImageError, ValueError) as exc:
         if isinstance(exc, MapError):
             raise
-        raise MapError(f"{where}: image: cannot read {image_path}: {_one_line(exc)}") from None
+        raise MapError(f"{where}: image: cannot read {shown_name(image_path)}: {_one_line(exc)}") from None
 
 
 def rotate_into_world(values: np.ndarray, resolution: float, origin) -> tuple[np.ndarray, tuple[float, float]]:
@@ -549,7 +549,7 @@ def load_ros_map(yaml_path) -> OccupancyGrid:
       (:func:`occupancy_values`).
     """
     meta = read_map_yaml(yaml_path)
-    grey, alpha = _read_image(meta.image_path, str(yaml_path))
+    grey, alpha = _read_image(meta.image_path, shown_name(yaml_path))
     values = occupancy_values(grey, alpha, meta)
     # Image row 0 is the top of the map; grid row 0 is the bottom.
     return grid_from_values(np.flipud(values), meta.resolution, meta.origin)
