@@ -347,3 +347,31 @@ def test_pool_workers_exit_when_the_benchmark_is_killed(tmp_path):
         for k in kids:  # our own descendants, if the test failed
             if _running(k):
                 os.kill(k, signal.SIGKILL)
+
+
+def test_resume_never_crashes_on_mutated_rows(finished, tmp_path):
+    """Seeded fuzz of the log: one to three fields of a finished run replaced by hostile values
+    (or another row's): the checks refuse it in one line, or the summary is computed."""
+    import csv
+    import io
+    import random
+
+    rows = list(csv.reader(io.StringIO((finished / "episodes.csv").read_text())))
+    values = ["", "x", "-1", "0", "1", "999", "1e400", "nan", "inf", "0.5", "2", "1.5",
+              "12345678901234567890", ";;;", "hit", "error", "goal", "\x00", "\u00e9", "1;2"]
+    rng = random.Random(20)
+    log = tmp_path / "episodes.csv"
+    for _ in range(300):
+        mutated = [list(r) for r in rows]
+        for _ in range(rng.randint(1, 3)):
+            i, j = rng.randrange(1, len(mutated)), rng.randrange(len(bm.COLUMNS))
+            mutated[i][j] = rng.choice(values + [mutated[rng.randrange(1, len(mutated))][j]])
+        buf = io.StringIO()
+        csv.writer(buf, lineterminator="\n").writerows(mutated)
+        log.write_text(buf.getvalue())
+        try:
+            kept = bm.read_checked_rows(log, CONFIG)
+        except BenchmarkError as err:
+            assert "\n" not in str(err) and str(err).startswith(str(log))
+            continue
+        bm.summarize_rows(kept, CONFIG)

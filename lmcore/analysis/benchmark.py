@@ -27,6 +27,10 @@ flushed as episodes finish, so a killed run keeps them; rewritten sorted when th
 ``run.json`` (the run's configuration, checked by ``--resume``), ``summary.json`` (the
 figures; written only at the end, byte-identical for any worker count and scheduler) and the
 PNG figures. Every file but the appended log is written to a temporary file and renamed.
+While a run lives the folder is locked (:data:`LOCK_NAME`: the owner's pid and start time,
+held with ``flock``; a lock whose owner died is taken over); a finished log is replaced only
+with ``overwrite``; ``--resume`` checks every row (:func:`read_checked_rows`). A run has at
+most :data:`MAX_EPISODES` random episodes; its tasks are made as they are needed.
 """
 
 from __future__ import annotations
