@@ -4,10 +4,10 @@ In a temporary course folder (notebooks/exercises/nbgrader_config.py as its conf
 
 1. ``nbgrader generate_assignment`` of ``notebooks/exercises/solutions/`` must give, cell for
    cell (type and source), the committed ``notebooks/exercises/student/``;
-2. ``nbgrader autograde`` of four students: ``solutions`` must score every point, ``blank``
-   (the release version, unanswered) none, and ``slips`` and ``shortcuts`` (the answers of
-   tests/exercise_submissions/wrong_answers.json) the marks that file expects, self-check by
-   self-check.
+2. ``nbgrader autograde`` of the students: ``solutions`` must score every point, ``blank``
+   (the release version, unanswered) none, and each student of
+   tests/exercise_submissions/wrong_answers.json (``slips``, ``shortcuts``, ``swaps``) the
+   marks that file expects, self-check by self-check.
 
 Prints the marks table; exit status 1 when a mark or a student notebook is not as expected.
 """
@@ -93,7 +93,7 @@ def round_trip(work: Path) -> tuple[list[str], dict]:
             problems.append(f"nbgrader's release of {path.name} differs from "
                             f"notebooks/exercises/student/{path.name}")
 
-    # 2. four students
+    # 2. the students: solutions, blank and those of wrong_answers.json
     wrong = json.loads(WRONG.read_text(encoding="utf-8"))
     tests = {p.stem: _grade_ids(p, "grade") for p in sorted(SOLUTIONS.glob("*.ipynb"))}
     expected = {"solutions": {nb: {g: 1 for g in ids} for nb, ids in tests.items()},

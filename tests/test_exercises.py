@@ -5,13 +5,16 @@ nbval runs on the solution notebooks only (CI: ``pytest --nbval notebooks/exerci
 These tests check what nbval cannot: that the student versions are current, hold no
 solution code and no hidden test, and run to their end unanswered (every self-check says
 "not answered yet" and nothing raises), and that the solution notebooks are committed
-executed, so that nbval has outputs to compare. The nbgrader round trip itself
+executed, so that nbval has outputs to compare; and that on every wrong answer of
+tests/exercise_submissions/ the visible self-check and the graded cell (hidden tests
+included) agree, every graded assert saying why it fails. The nbgrader round trip itself
 (scripts/grade_exercises.py) runs in ``bash run.sh test``.
 """
 
 from __future__ import annotations
 
 import ast
+import json
 import importlib.util
 from pathlib import Path
 import re
@@ -221,3 +224,83 @@ def test_solution_notebook_is_committed_executed(path):
         shows_figure = any(FIGURE_MIMES & set(o.get("data", {})) for o in cell.outputs)
         if shows_figure:
             assert "# NBVAL_IGNORE_OUTPUT" in cell.source, f"{path.name} {cell.id}: figure cell"
+
+
+# --------------------------------------------------------------------------- (e) self-check = grade
+WRONG = ROOT / "tests" / "exercise_submissions" / "wrong_answers.json"
+_WRONG = json.loads(WRONG.read_text(encoding="utf-8"))
+#: (student, notebook) for every notebook a wrong submission answers differently
+WRONG_CASES = [(student, nb) for student, spec in _WRONG.items() for nb in spec["answers"]]
+_NOT_PASSED = ("not right yet", "not answered yet", "raised")
+
+
+def _stream(cell) -> str:
+    return "".join(o.get("text", "") for o in cell.outputs if o.output_type == "stream")
+
+
+def _solution_source(source: str) -> str:
+    """A solution cell as the solutions student hands it in: without the marker lines."""
+    return "\n".join(line for line in source.split("\n")
+                     if line.strip() not in (gen.BEGIN, gen.END))
+
+
+@pytest.mark.parametrize("student,name", WRONG_CASES, ids=lambda v: v)
+def test_self_check_agrees_with_hidden_test(student, name, monkeypatch):
+    """Each wrong answer of tests/exercise_submissions/: the visible self-check (as the student
+    runs it) passes exactly when the graded cell, hidden tests included, passes under nbgrader;
+    a graded cell that fails says why in a sentence (an assert with a message)."""
+    from nbclient import NotebookClient
+
+    monkeypatch.delenv("NBGRADER_EXECUTION", raising=False)
+    spec = _WRONG[student]
+    solution = _read(SOLUTIONS / f"{name}.ipynb")
+    new = nbformat.v4.new_code_cell
+    cells, checks = [], []
+    for cell in solution.cells:
+        meta = cell.metadata.get("nbgrader", {})
+        if cell.cell_type != "code" or cell.source.startswith("# NBVAL_IGNORE_OUTPUT"):
+            continue  # figures: nothing later depends on them
+        if gen.is_solution_cell(cell):
+            given = spec["answers"][name].get(meta["grade_id"])
+            cells.append(new(given if given is not None else _solution_source(cell.source)))
+        elif meta.get("grade"):
+            cells.append(new("import os as _os\n_os.environ.pop('NBGRADER_EXECUTION', None)"))
+            cells.append(new(gen.clear_hidden_tests(cell.source)))          # the student's run
+            cells.append(new("_os.environ['NBGRADER_EXECUTION'] = 'autograde'"))
+            cells.append(new(cell.source))                                  # nbgrader's run
+            cells.append(new("_os.environ.pop('NBGRADER_EXECUTION', None)"))
+            checks.append((meta["grade_id"], len(cells) - 4, len(cells) - 2))
+        else:
+            cells.append(new(cell.source))
+    nb = nbformat.v4.new_notebook(cells=cells, metadata=solution.metadata)
+    NotebookClient(nb, timeout=300, kernel_name="python3", allow_errors=True,
+                   resources={"metadata": {"path": str(SOLUTIONS)}}).execute()
+    expected = spec["expected"].get(name, {})
+    for grade_id, visible, graded in checks:
+        text = _stream(nb.cells[visible])
+        seen_pass = "correct" in text and not any(s in text for s in _NOT_PASSED)
+        errors = [o for o in nb.cells[graded].outputs if o.output_type == "error"]
+        graded_pass = not errors
+        assert seen_pass == graded_pass, (
+            f"{student} / {name} / {grade_id}: the self-check says {text.strip()!r} but under "
+            f"nbgrader the cell {'passes' if graded_pass else 'fails: ' + errors[0].ename + ': ' + errors[0].evalue}")
+        assert graded_pass == bool(expected.get(grade_id, 1)), \
+            f"{student} / {name} / {grade_id}: {'passes' if graded_pass else 'fails'}, " \
+            f"wrong_answers.json expects {expected.get(grade_id, 1)}"
+        for error in errors:
+            if error.ename == "AssertionError":
+                assert len(error.evalue.split()) >= 5, \
+                    f"{student} / {name} / {grade_id}: a bare assert fails the grade ({error.evalue!r})"
+
+
+@pytest.mark.parametrize("path", SOLUTION_FILES, ids=lambda p: p.name)
+def test_every_graded_assert_says_why(path):
+    """No bare ``assert`` in a self-check or hidden test: a failure reads as a sentence."""
+    for cell in _read(path).cells:
+        if not cell.metadata.get("nbgrader", {}).get("grade"):
+            continue
+        for node in ast.walk(ast.parse(cell.source)):
+            if isinstance(node, ast.Assert):
+                assert isinstance(node.msg, (ast.Constant, ast.JoinedStr, ast.BinOp, ast.IfExp)), \
+                    f"{path.name} {cell.metadata['nbgrader']['grade_id']} line {node.lineno}: " \
+                    "an assert without a sentence as its message"
