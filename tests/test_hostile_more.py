@@ -287,3 +287,20 @@ def test_map_derives_a_valid_name_from_a_long_file_name(tmp_path):
     res = lmcore("run", "--map", long, *RUN, "--json", cwd=tmp_path)
     assert res.returncode == 0, res.stderr  # "name: must have at most 200 characters" before
     assert json.loads(res.stdout)["scenario"] == "a" * 200
+
+
+# ---------------------------------------------------------------------------------------------
+# 16. Maps in UTM coordinates run
+# ---------------------------------------------------------------------------------------------
+
+
+def test_a_map_in_utm_coordinates_runs(tmp_path):
+    yaml_path = office(tmp_path, origin="[651990.0, 5771990.0, 0.0]")
+    res = lmcore("run", "--map", str(yaml_path), "--start", "651991,5771991", "--goal",
+                 "651992,5771992", "--set", "max_steps=3", "--set", "apf.eta=0.01", "--json")
+    assert res.returncode == 0, res.stderr  # start and goal: must be <= 1000000 before
+    final = json.loads(res.stdout)["final_position"]
+    assert abs(final[0] - 651991) < 1 and abs(final[1] - 5771991) < 1
+    res = lmcore("run", "--map", str(yaml_path), "--start", "1.1e7,0", "--goal", "651992,5771992")
+    assert_one_line_error(res)
+    assert "MAX_POSITION" in res.stderr

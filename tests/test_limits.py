@@ -100,11 +100,11 @@ LIMIT_MESSAGES = {
         "map.resolution: must be >= 0.001, the stated limit lmcore.scenarios.limits.MIN_RESOLUTION"),
     "rectangle spanning +-1e308": (
         changed(map__obstacles=[{"type": "rectangle", "min": [-1e308, 5], "max": [1e308, 6]}]),
-        "map.obstacles[0].min[0]: must be >= -1000000, the stated limit "
-        "lmcore.scenarios.limits.MAX_COORDINATE"),
+        "map.obstacles[0].min[0]: must be >= -10000000, the stated limit "
+        "lmcore.scenarios.limits.MAX_POSITION"),
     "goal at 1e308": (
         changed(goal=[1e308, 1e308]),
-        "goal[0]: must be <= 1000000, the stated limit lmcore.scenarios.limits.MAX_COORDINATE"),
+        "goal[0]: must be <= 10000000, the stated limit lmcore.scenarios.limits.MAX_POSITION"),
     "xi 1e-170 (underflow)": (
         changed(apf__xi=1e-170),
         "apf.xi: must be >= 1e-06, the stated limit lmcore.scenarios.limits.MIN_GAIN (got 1e-170)"),

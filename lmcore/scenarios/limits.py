@@ -20,10 +20,16 @@ import math
 #: 5e7 cells is a 354 m square at 0.05 m; the bundled maps have at most 0.7 M cells.
 MAX_MAP_CELLS = 50_000_000
 
-#: Largest magnitude, in metres, of any coordinate or size (map width and height, points,
-#: radii, thicknesses, ROS map origin). 1000 km: far beyond any UGV map, and small enough that
-#: squares and sums of coordinates never overflow a float.
+#: Largest magnitude, in metres, of any size or length (map width and height, radii,
+#: thicknesses, resolution, step, goal tolerance). 1000 km: far beyond any UGV map, and small
+#: enough that squares and sums never overflow a float.
 MAX_COORDINATE = 1.0e6
+
+#: Largest magnitude, in metres, of a position: start, goal, obstacle points, a ROS map's
+#: origin. 1e7 m holds UTM coordinates (eastings below 1e6, northings below 1e7, as nav2 and
+#: map_server take them). float64 resolves 1e7 m to 1.9e-9 m, a 500,000th of the finest cell
+#: (MIN_RESOLUTION, 1 mm), and squares of positions (1e14) stay far from overflow.
+MAX_POSITION = 1.0e7
 
 #: Finest map resolution (cell size) in metres: 1 mm.
 MIN_RESOLUTION = 1.0e-3

@@ -154,8 +154,9 @@ def ros_map_limits(grid: OccupancyGrid) -> str | None:
     if not limits.MIN_RESOLUTION <= grid.resolution <= limits.MAX_COORDINATE:
         return (f"resolution must be in [{got_text(limits.MIN_RESOLUTION)}, "
                 f"{got_text(limits.MAX_COORDINATE)}] m (got {got_text(grid.resolution)})")
-    if max(abs(float(v)) for v in grid.origin) > limits.MAX_COORDINATE:
-        return (f"origin must be within {got_text(limits.MAX_COORDINATE)} m of (0, 0) "
+    if max(abs(float(v)) for v in grid.origin) > limits.MAX_POSITION:
+        return (f"origin must be within {got_text(limits.MAX_POSITION)} m of (0, 0), the "
+                "stated limit lmcore.scenarios.limits.MAX_POSITION "
                 f"(got {point_text(grid.origin)})")
     return None
 
