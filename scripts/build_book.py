@@ -10,6 +10,11 @@ laid out in build/book-src/: copies of the pages of docs/book/ at the top, copie
 and a link to every other top-level entry of the repository, so that a page's relative link (``../docs/method.md``,
 ``../data/scenarios/wall.json``) means what it means on GitHub.
 
+The staged notebooks are rewritten for a static page (:func:`for_the_page`): ``# NBVAL_*``
+marker lines (nbval's, not the reader's) leave the code cells, a widget view becomes its PNG or
+disappears (each live widget is followed by a still), and a line under the title links the
+notebook's .ipynb (an unchanged copy, in ``_notebooks/``) and says how to open it in the lab.
+
 The link check reads every HTML page of the build and fails when a relative link or image
 points at a file that is not there, or at an anchor (``#...``) the target page lacks. Links to
 other sites are not followed (the build is offline).
@@ -21,6 +26,7 @@ import argparse
 from html.parser import HTMLParser
 import json
 from pathlib import Path
+import re
 import shutil
 import subprocess
 import sys
@@ -34,9 +40,12 @@ OUT = ROOT / "build" / "book"
 #: folders holding the book's documents: copied (MyST resolves a link between documents
 #: through symbolic links, to the real path, where the document is not part of the sources)
 COPIED = {"docs", "notebooks"}
-#: top-level entries of the repository never linked into the sources
+#: a saved widget output's MIME type (only a model id: no widget state is stored)
 WIDGET_VIEW = "application/vnd.jupyter.widget-view+json"
+#: top-level entries of the repository never linked into the sources
 SKIP = {".git", ".venv", "build", "results", ".ci", ".pytest_cache", ".hypothesis"}
+#: where the staged sources keep an unchanged copy of each notebook, for its download link
+ORIGINALS = "_notebooks"
 
 
 def stage(root: Path = ROOT, stage_dir: Path = STAGE) -> Path:
@@ -54,47 +63,91 @@ def stage(root: Path = ROOT, stage_dir: Path = STAGE) -> Path:
                             ignore=shutil.ignore_patterns(".ipynb_checkpoints", "__pycache__"))
         else:
             (stage_dir / entry.name).symlink_to(entry)
-    for notebook in sorted((stage_dir / "notebooks").rglob("*.ipynb")):
-        _without_widget_views(notebook)
+    staged = stage_dir / "notebooks"
+    for notebook in sorted(staged.rglob("*.ipynb")):
+        rel = notebook.relative_to(stage_dir)
+        original = stage_dir / ORIGINALS / rel
+        original.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(notebook, original)
+        for_the_page(notebook, rel.as_posix())
     return stage_dir
 
 
-#: what a page shows in place of a live widget that has no picture of its own
-WIDGET_NOTE = "[a live widget: run the notebook to use it; the still below shows what it shows]"
+#: an nbval marker comment, alone on its line (``# NBVAL_IGNORE_OUTPUT``, ``# NBVAL_SKIP``...)
+NBVAL_LINE = re.compile(r"^[ \t]*#[ \t]*NBVAL_[A-Z_]+[^\n]*(\n|$)", re.MULTILINE)
 
 
-def _without_widget_views(path: Path) -> None:
-    """Rewrite a staged notebook's widget outputs for a static page.
+def _source(cell: dict) -> str:
+    src = cell.get("source", "")
+    return "".join(src) if isinstance(src, list) else src
 
-    A saved widget view is only a model id (no widget state is stored): a page can draw
-    nothing from it. A matplotlib canvas keeps its PNG (ipympl stores one beside the view);
-    any other widget (a slider box, a lab) becomes a one-line note, since the notebook
-    follows each with a still.
+
+def run_it_line(rel: str) -> str:
+    """The line under a notebook page's title: its download link and how to run it.
+
+    ``rel`` is the notebook's path in the repository (``notebooks/01-potential-fields.ipynb``).
+    The link is a Sphinx download of the unchanged copy in ``_notebooks/`` (the staged
+    notebook itself is rewritten for the page)."""
+    name = rel.rsplit("/", 1)[-1]
+    return (f"*Run it yourself:* download {{download}}`{name} </{ORIGINALS}/{rel}>`, or "
+            f"from the repository run `bash run.sh lab` and open `{rel}`.")
+
+
+def for_the_page(path: Path, rel: str | None = None) -> None:
+    """Rewrite a staged notebook for a static page.
+
+    - ``# NBVAL_*`` lines (markers for nbval) are taken out of the code cells;
+    - a saved widget view is only a model id (no widget state is stored): a page can draw
+      nothing from it. A matplotlib canvas keeps its PNG (ipympl stores one beside the view);
+      any other widget output (a slider box, a lab) is dropped, since the notebook follows
+      each with a still;
+    - with ``rel`` (the notebook's path in the repository), :func:`run_it_line` goes under
+      the title (the first ``# `` heading of the first markdown cell).
     """
     nb = json.loads(path.read_text(encoding="utf-8"))
-    changed = False
     for cell in nb["cells"]:
+        if cell.get("cell_type") == "code":
+            src = _source(cell)
+            if "NBVAL_" in src:
+                cell["source"] = NBVAL_LINE.sub("", src)
+        outputs = []
         for out in cell.get("outputs", []):
             data = out.get("data", {})
-            if WIDGET_VIEW not in data:
-                continue
-            changed = True
-            if "image/png" in data:
+            if WIDGET_VIEW in data:
+                if "image/png" not in data:
+                    continue
                 out["data"] = {k: v for k, v in data.items() if k in ("image/png", "text/html")}
+            outputs.append(out)
+        if "outputs" in cell:
+            cell["outputs"] = outputs
+    if rel is not None:
+        line = run_it_line(rel)
+        for cell in nb["cells"]:
+            if cell.get("cell_type") != "markdown":
+                continue
+            lines = _source(cell).split("\n")
+            at = next((i for i, t in enumerate(lines) if t.startswith("# ")), None)
+            if at is not None:
+                lines[at + 1:at + 1] = ["", line, ""]
+                cell["source"] = "\n".join(lines)
             else:
-                out["data"] = {"text/plain": WIDGET_NOTE}
-    if changed:
-        path.write_text(json.dumps(nb, indent=1, ensure_ascii=False) + "\n", encoding="utf-8")
+                nb["cells"].insert(0, {"cell_type": "markdown", "metadata": {}, "source": line})
+            break
+    path.write_text(json.dumps(nb, indent=1, ensure_ascii=False) + "\n", encoding="utf-8")
 
 
-def build(out: Path = OUT) -> float:
-    """Run Sphinx (warnings are errors); return the seconds it took."""
+def build(out: Path = OUT, stage_dir: Path = STAGE, doctrees: Path | None = None) -> float:
+    """Run Sphinx (warnings are errors) on the sources laid out in ``stage_dir``, into
+    ``out``; return the seconds it took."""
     if out.exists():
         shutil.rmtree(out)
-    src = stage()
+    src = stage(stage_dir=stage_dir)
+    if doctrees is None:
+        doctrees = ROOT / "build" / "book-doctrees" if stage_dir == STAGE else stage_dir.with_name(
+            stage_dir.name + "-doctrees")
     start = time.perf_counter()
     cmd = [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html",
-           "-c", str(CONF), "-d", str(ROOT / "build" / "book-doctrees"), str(src), str(out)]
+           "-c", str(CONF), "-d", str(doctrees), str(src), str(out)]
     done = subprocess.run(cmd, cwd=ROOT)
     if done.returncode != 0:
         raise SystemExit(f"error: sphinx-build failed (exit {done.returncode})")
