@@ -63,7 +63,7 @@ run_tests() {
         tests/test_simulator.py tests/test_scoring.py tests/test_paper_cases.py tests/test_world.py
     echo "== the book: built offline, warnings as errors, internal links checked"
     "$py" scripts/build_book.py
-    echo "== the exercises through a real nbgrader (generate, autograde four students)"
+    echo "== the exercises through a real nbgrader (generate, autograde five students)"
     "$py" scripts/grade_exercises.py
     echo "== the lab in JupyterLab in headless Chromium (tests/browser)"
     setup_browser
