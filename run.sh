@@ -51,8 +51,10 @@ setup_browser() {
 
 run_tests() {
     local py=$VENV/bin/python
+    # Chromium first: the book's test (tests/test_book.py) checks the pages in it too
+    setup_browser
     echo "== unit, property and end-to-end tests"
-    "$py" -m pytest -n 2 -q --ignore=tests/browser tests
+    LMCORE_BROWSER_REQUIRED=1 "$py" -m pytest -n 2 -q --ignore=tests/browser tests
     echo "== notebooks under strict nbval (outputs compared)"
     "$py" -m pytest -n 2 --dist loadfile -q -p no:cacheprovider --nbval \
         --nbval-cell-timeout=600 --nbval-sanitize-with tests/nbval_sanitize.cfg \
@@ -66,7 +68,6 @@ run_tests() {
     echo "== the exercises through a real nbgrader (generate, autograde five students)"
     "$py" scripts/grade_exercises.py
     echo "== the lab in JupyterLab in headless Chromium (tests/browser)"
-    setup_browser
     local t0=$SECONDS
     LMCORE_BROWSER_REQUIRED=1 "$py" -m pytest -q -p no:cacheprovider --durations=8 tests/browser
     echo "   browser suite: $((SECONDS - t0)) s"
