@@ -593,6 +593,7 @@ def main(argv: list[str] | None = None) -> int:
     commands = {"run": cmd_run, "reproduce": cmd_reproduce,
                 "benchmark": cmd_benchmark}
     _tolerant_stdout()
+    _quiet_matplotlib()
     try:
         os.getcwd()
     except FileNotFoundError:  # numba's import, relative paths: all need it
@@ -621,6 +622,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"lmcore {args.command}: error: cannot write to standard output "
               f"({err.strerror or err})", file=sys.stderr)
         return 1
+
+
+def _quiet_matplotlib() -> None:
+    """No matplotlib log line on stderr: an unwritable ``MPLCONFIGDIR`` made it log two
+    warnings (its cache goes to a temporary folder, which works)."""
+    import logging
+
+    logging.getLogger("matplotlib").setLevel(logging.ERROR)
 
 
 def _tolerant_stdout() -> None:

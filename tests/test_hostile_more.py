@@ -304,3 +304,53 @@ def test_a_map_in_utm_coordinates_runs(tmp_path):
     res = lmcore("run", "--map", str(yaml_path), "--start", "1.1e7,0", "--goal", "651992,5771992")
     assert_one_line_error(res)
     assert "MAX_POSITION" in res.stderr
+
+
+# ---------------------------------------------------------------------------------------------
+# 18. Temporaries, matplotlib's warnings, Explorer(None), long names
+# ---------------------------------------------------------------------------------------------
+
+
+def test_a_stale_temporary_of_a_killed_write_is_cleaned_on_the_next(tmp_path):
+    from lmcore.scenarios.files import write_atomically
+
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()  # a pid that no longer runs, as after kill -9
+    stale = tmp_path / f".lmcore-{dead.pid}-abcdefgh.tmp"
+    stale.write_bytes(b"")
+    old = time.time() - 120
+    os.utime(stale, (old, old))
+    mine = tmp_path / f".lmcore-{os.getpid()}-abcdefgh.tmp"  # a write of a running process
+    mine.write_bytes(b"")
+    other = tmp_path / ".notes.png.abcdefgh.tmp"  # not ours by its name: kept
+    other.write_bytes(b"")
+    write_atomically(tmp_path / "figure.png", lambda tmp: tmp.write_bytes(b"new"))
+    assert not stale.exists() and mine.exists() and other.exists()
+    assert (tmp_path / "figure.png").read_bytes() == b"new"
+
+
+def test_a_252_character_figure_name_is_written(tmp_path):
+    yaml_path = png_map(tmp_path)
+    name = "f" * 248 + ".png"  # 252 characters: the temporary's name was longer than 255
+    res = lmcore("run", "--map", str(yaml_path), *RUN, "--plot", name, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr  # "File name too long" before
+    assert (tmp_path / name).read_bytes()[:4] == b"\x89PNG"
+
+
+def test_an_unwritable_mplconfigdir_puts_nothing_on_stderr(tmp_path):
+    yaml_path = png_map(tmp_path)
+    env = dict(os.environ, MPLCONFIGDIR="/proc/no/such/folder")
+    res = subprocess.run([sys.executable, "-m", "lmcore", "run", "--map", str(yaml_path), *RUN,
+                          "--plot", str(tmp_path / "f.png")], capture_output=True, text=True,
+                         env=env, timeout=120)
+    assert res.returncode == 0 and res.stderr == "", res.stderr  # two matplotlib lines before
+
+
+def test_explorer_of_none_falls_back_to_the_wall():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from lmcore.labs.widgets.explorer import Explorer
+
+    ex = Explorer(None)  # TypeError before
+    assert ex.scenario.name == "wall" and "showing 'wall' instead" in ex.message

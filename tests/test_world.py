@@ -513,3 +513,31 @@ def test_office_map_is_up_to_date_and_traps_the_straight_line():
     for y in (4.0, 5.5, 6.9):
         assert grid.is_occupied((8.9, y)) and grid.is_occupied((11.1, y))
         assert not grid.is_occupied((9.05, y)) and not grid.is_occupied((10.95, y))
+
+
+# Issue 20, item 14: huge shapes cost what the map costs, not what their bounding box costs.
+_HUGE_SHAPES = """
+import sys, time
+from lmcore.method.world import Circle, Rectangle, Segment, empty_grid, rasterize
+grid = empty_grid(150.0, 150.0, 0.05)  # 9e6 cells
+kind = sys.argv[1]
+if kind == "circles":
+    shapes = [Circle((75.0 + i % 7, 75.0 - i % 5), 1000.0) for i in range(10_000)]
+else:
+    shapes = [Segment((-3000.0 + i % 11, -2000.0), (3000.0, 2000.0 + i % 3), 2500.0)
+              for i in range(10_000)]
+out = rasterize(grid, shapes)
+assert out.occupied.all()
+"""
+
+
+@pytest.mark.parametrize("kind", ["circles", "segments"])
+def test_ten_thousand_huge_shapes_rasterise_in_bounded_work(kind):
+    # before: every shape tested every cell of its bounding box clipped to the map, 1e10 tests
+    # here (10,000 circles of 1000 m on a 353 m map ran past 900 s); a hang guard, not a speed
+    import subprocess
+    import sys
+
+    res = subprocess.run([sys.executable, "-c", _HUGE_SHAPES, kind], capture_output=True,
+                         text=True, timeout=30)
+    assert res.returncode == 0, res.stderr

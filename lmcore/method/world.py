@@ -630,9 +630,18 @@ def _fill_centres(occupied: np.ndarray, grid: OccupancyGrid, shape: Obstacle) ->
     r1 = min(rows, math.ceil((ymax - oy) / res - 0.5) + 2)
     if c0 >= c1 or r0 >= r1:
         return  # entirely outside the map
+    window = occupied[r0:r1, c0:c1]
     xs = ox + (np.arange(c0, c1) + 0.5) * res
     ys = oy + (np.arange(r0, r1) + 0.5) * res
-    occupied[r0:r1, c0:c1] |= shape.contains(xs[np.newaxis, :], ys[:, np.newaxis])
+    if isinstance(shape, (Circle, Rectangle, Segment)) and bool(np.all(shape.contains(
+            xs[[0, -1, 0, -1]], ys[[0, 0, -1, -1]]))):
+        # a convex shape holding the four corner centres holds every centre between them:
+        # a shape far larger than the map fills it without a test per cell
+        window[...] = True
+        return
+    if window.all():  # nothing left to mark here (a bool test is cheaper than the shape's)
+        return
+    window |= shape.contains(xs[np.newaxis, :], ys[:, np.newaxis])
 
 
 def _mark_cells(occupied: np.ndarray, row, col) -> None:
@@ -732,13 +741,23 @@ def rasterize(grid: OccupancyGrid, obstacles: Iterable[Obstacle]) -> OccupancyGr
     Notes
     -----
     Only the cells in each shape's bounding box are tested, so a 30 m wall on an 800 x 800
-    grid costs a few thousand point tests, not 640 000.
+    grid costs a few thousand point tests, not 640 000. A circle, rectangle or segment that holds the four corner
+    cell centres of that box (clipped to the map) fills it without a test per cell, a box
+    already fully occupied is skipped, and once the whole map is occupied the remaining
+    shapes cost nothing: 10,000 circles of 1000 m on a 150 m map take one fill, not 10,000
+    tests of every cell. Shapes that each cover part of a large map still cost their clipped
+    box each (open in issue 20, item 14).
     """
     occupied = grid.occupied.copy()
+    full = bool(occupied.all())
     for shape in obstacles:
         if not isinstance(shape, (Rectangle, Circle, Polygon, Segment)):
             raise TypeError(f"rasterize: not an obstacle: {shape!r}")
+        if full:
+            continue  # every cell is occupied: no shape can add one
         _fill_centres(occupied, grid, shape)
+        if occupied[0, 0] and occupied[-1, -1] and occupied[0, -1] and occupied[-1, 0]:
+            full = bool(occupied.all())  # checked only when the corners are all taken
         if isinstance(shape, Rectangle):
             _mark_rectangle_skeleton(occupied, grid, shape)
             continue

@@ -156,6 +156,53 @@ def png_text(path: str | os.PathLike, keyword: str) -> str | None:
     return None
 
 
+#: Temporary files of :func:`write_atomically` are ``.lmcore-PID-XXXXXXXX.tmp``.
+_TEMP_PREFIX = ".lmcore-"
+#: A temporary of a process that no longer runs is removed once it is this old (seconds); one
+#: of a pid that runs (perhaps a new process with a reused pid) once it is a day old.
+_STALE_AFTER_S = 60.0
+_STALE_ANYWAY_S = 86_400.0
+
+
+def _remove_stale_temporaries(folder: Path) -> None:
+    """Remove the temporaries a killed write left in ``folder`` (``kill -9`` during
+    ``--plot``): only lmcore's, by their name, of a process that no longer runs, and old."""
+    import time
+
+    try:
+        names = [n for n in os.listdir(folder) if n.startswith(_TEMP_PREFIX) and n.endswith(".tmp")]
+    except OSError:
+        return
+    now = time.time()
+    for name in names:
+        pid_text = name[len(_TEMP_PREFIX):].split("-", 1)[0]
+        if not pid_text.isdigit():
+            continue
+        target = os.path.join(folder, name)
+        try:
+            info = os.lstat(target)
+            if not stat.S_ISREG(info.st_mode) or info.st_uid != os.getuid():
+                continue
+            age = now - info.st_mtime
+            if age > _STALE_ANYWAY_S or (age > _STALE_AFTER_S and not _runs(int(pid_text))):
+                os.unlink(target)
+        except OSError:
+            continue
+
+
+def _runs(pid: int) -> bool:
+    """Whether a process ``pid`` exists."""
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, ValueError):
+        return True
+    return True
+
+
 def _umask() -> int:
     mask = os.umask(0o022)
     os.umask(mask)
@@ -206,7 +253,11 @@ def write_atomically(path: str | os.PathLike, write: Callable[[Path], object], *
             raise FileRefused(f"{path}: is {_kind(info.st_mode)}, not a regular file")
         if not overwrite:
             raise FileExistsError(17, "file exists (pass overwrite=True to replace it)", str(path))
-    fd, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    _remove_stale_temporaries(path.parent)
+    # a short name, whatever the destination's (a 252-character name is valid; its temporary
+    # must be too), naming the writing process so that a later write can tell it is gone
+    fd, temporary = tempfile.mkstemp(dir=path.parent, prefix=f"{_TEMP_PREFIX}{os.getpid()}-",
+                                     suffix=".tmp")
     os.close(fd)
     temporary = Path(temporary)
     os.chmod(temporary, 0o666 & ~_umask())  # mkstemp makes it 0600; a new file's usual mode

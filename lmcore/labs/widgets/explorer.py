@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 import math
+import os
 from pathlib import Path
 
 import ipywidgets as widgets
@@ -217,6 +218,10 @@ class Explorer(LabBase):
     def _open(self, name_or_path) -> Scenario | None:
         """Load a bundled name or a file; None (and a status message) when it fails."""
         bundled = bundled_scenarios()
+        if not isinstance(name_or_path, (str, os.PathLike)):  # Explorer(None), Explorer(3)
+            self._say(f"not a scenario name or file path: {name_or_path!r} (give a bundled "
+                      f"name such as 'wall' or a .json file)", "error")
+            return None
         key = str(name_or_path)
         path = bundled.get(key, Path(name_or_path))
         if key not in bundled and not path.exists() and not path.suffix:
