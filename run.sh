@@ -2,7 +2,9 @@
 # One entry point for a fresh machine. Every command first sets up what it needs:
 #   bash run.sh reproduce   set up, then reproduce the paper's Table 1 and figures (results/)
 #   bash run.sh test        set up, then run the whole suite (pytest, nbval, benchmark smoke)
-#   bash run.sh lab [ARGS]  set up, then serve the lab in JupyterLab on 127.0.0.1 (ARGS go to
+#   bash run.sh lab [--instructor] [ARGS]
+#                           set up, then serve the lab in JupyterLab on 127.0.0.1: the student
+#                           lab (no solutions), or with --instructor everything (ARGS go to
 #                           jupyter lab; --allow-root only as root, no browser without a display)
 #   bash run.sh demo [ARGS] set up, then serve the explorer as a page of its own (Voila, the
 #                           code hidden) on 127.0.0.1 for a classroom; ARGS go to voila
@@ -78,23 +80,88 @@ run_tests() {
         --compare-dask 40
 }
 
+# The student lab's root, build/lab/, staged at each start (lab/README.md): copies of the
+# notebooks, notebooks/apps, notebooks/exercises/student, docs/*.md and data, so that the
+# notebooks' links (../docs/method.md) and the files they name (data/scenarios/wall.json)
+# resolve; never the solutions, the exercises' README or nbgrader_config.py. Copies, not
+# links (the server's /files/ refuses links out of its root). A notebook a student changed
+# stays as the student left it; one the student did not change (the same as its last staged
+# copy, kept in build/lab-staged/) follows the repository. docs/ and data/ are renewed.
+stage_lab() {
+    local root=build/lab staged=build/lab-staged f
+    mkdir -p "$root/notebooks/apps" "$root/notebooks/exercises/student" "$root/docs"
+    for f in notebooks/*.ipynb notebooks/apps/*.ipynb notebooks/exercises/student/*.ipynb; do
+        if [ ! -e "$root/$f" ] || cmp -s "$root/$f" "$staged/$f"; then
+            mkdir -p "$(dirname "$staged/$f")"
+            cp "$f" "$root/$f" && cp "$f" "$staged/$f"
+        fi
+    done
+    rm -rf "$root/docs" "$root/data"
+    mkdir -p "$root/docs"
+    cp docs/*.md "$root/docs/"
+    cp -r data "$root/data"
+}
+
+# The lab's servers find lmcore: the venv's bin first on PATH (and VIRTUAL_ENV), inherited
+# by the kernels and the lab's terminals (bash with lab/terminal-rc.sh, not a login shell,
+# whose /etc/profile would reset PATH), so `python -m lmcore ...` runs there.
+use_venv() {
+    export VIRTUAL_ENV="$PWD/$VENV"
+    export PATH="$VIRTUAL_ENV/bin:$PATH"
+}
+
 # jupyter lab on 127.0.0.1: as root it needs --allow-root; with no display to open a
 # browser on (a server, a container) it opens none and prints the URL with its token.
+#   bash run.sh lab [ARGS]               the student lab: root build/lab/ (stage_lab), opening
+#                                        on notebooks/, nbgrader's extensions off
+#   bash run.sh lab --instructor [ARGS]  everything: the repository's root (solutions,
+#                                        docs, data, ...), opening on notebooks/, nbgrader on
+# Both: no news pop-up, no update check (lab/settings/overrides.json).
 run_lab() {
-    local args=(--ServerApp.ip=127.0.0.1)
+    local here=$PWD root=$PWD/build/lab
+    if [ "${1:-}" = --instructor ]; then
+        shift
+        root=$PWD
+    else
+        stage_lab
+        export JUPYTER_CONFIG_PATH="$here/lab/student${JUPYTER_CONFIG_PATH:+:$JUPYTER_CONFIG_PATH}"
+    fi
+    use_venv
+    # the terminals: bash with lab/terminal-rc.sh (the venv first on PATH after ~/.bashrc)
+    local args=(--ServerApp.ip=127.0.0.1 "--ServerApp.root_dir=$root"
+                --LabApp.default_url=/lab/tree/notebooks
+                "--LabApp.app_settings_dir=$here/lab/settings"
+                "--ServerApp.terminado_settings=shell_command=bash --rcfile $here/lab/terminal-rc.sh -i")
     if [ "$(id -u)" = 0 ]; then
         args+=(--allow-root)
     fi
     if [ -z "${DISPLAY:-}" ] && [ -z "${WAYLAND_DISPLAY:-}" ] && [ "$(uname)" != Darwin ]; then
         args+=(--no-browser)
     fi
-    exec "$VENV/bin/jupyter" lab "${args[@]}" "$@" notebooks/
+    # started in its root: a terminal opens there (and a relative folder asked for by the
+    # lab is looked up there first, not in the repository)
+    cd "$root"
+    exec "$here/$VENV/bin/jupyter" lab "${args[@]}" "$@"
+}
+
+# Voila's lab template without its FontAwesome stylesheets from a CDN (they fail offline;
+# Voila's widget bundle brings the icons): the template "lmcore" in build/voila/.
+stage_voila() {
+    local lab="$VENV/share/jupyter/voila/templates/lab" dest=build/voila/voila/templates/lmcore
+    mkdir -p "$dest"
+    grep -v 'cdn.jsdelivr.net/npm/@fortawesome' "$lab/index.html.j2" > "$dest/index.html.j2"
+    echo '{"base_template": "lab"}' > "$dest/conf.json"
 }
 
 # The explorer alone (notebooks/apps/explorer.ipynb) in Voila, for a classroom demo: on
 # 127.0.0.1 with a token (printed with the URL); no browser opened without a display.
+# nbgrader's lab extensions are not loaded (they fail in Voila) nor any CDN stylesheet.
 run_demo() {
-    local args=(--Voila.ip=127.0.0.1 --token)
+    stage_voila
+    use_venv
+    export JUPYTER_PATH="$PWD/build/voila${JUPYTER_PATH:+:$JUPYTER_PATH}"
+    local args=(--Voila.ip=127.0.0.1 --token --template=lmcore
+                "--VoilaConfiguration.extension_denylist=['@jupyter/nbgrader']")
     if [ -z "${DISPLAY:-}" ] && [ -z "${WAYLAND_DISPLAY:-}" ] && [ "$(uname)" != Darwin ]; then
         args+=(--no-browser)
     fi

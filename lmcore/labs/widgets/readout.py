@@ -81,12 +81,16 @@ def readout_html(episode) -> str:
     if dbf is not None:  # the threshold the DBF's alarm was judged by
         head += f"; DBF threshold gamma = {dbf.params.gamma:.2f}"
 
+    # a proper table with padded cells: the header reads as four headings even when no
+    # method fired and the data columns are empty
+    pad = "padding:2px 12px 2px 0;text-align:left"
+    header = "".join(f"<th style='{pad}'>{h}</th>"
+                     for h in ("method", "first alarm", "belief at alarm", "X_lm"))
     cells = "".join(
-        "<tr>" + "".join(f"<td style='padding:0 10px 0 0'>{html.escape(c)}</td>" for c in row)
+        "<tr>" + "".join(f"<td style='{pad}'>{html.escape(c)}</td>" for c in row)
         + "</tr>" for row in _readout_rows(episode))
-    return (f"<div>{head}</div><table><tr><th align='left'>method</th>"
-            "<th align='left'>first alarm</th><th align='left'>belief at alarm</th>"
-            f"<th align='left'>X_lm</th></tr>{cells}</table>")
+    return (f"<div>{head}</div><table style='border-collapse:separate'>"
+            f"<thead><tr>{header}</tr></thead><tbody>{cells}</tbody></table>")
 
 
 def summary_text(episode) -> str:
