@@ -223,10 +223,26 @@ def test_plot_replaces_only_its_own_figures_unless_told(tmp_path):
     assert "--overwrite" in res.stderr and other.read_bytes().endswith(b"picture")
     res = lmcore("run", "--map", str(yaml_path), *RUN, "--plot", str(other), "--overwrite")
     assert res.returncode == 0, res.stderr
-    first = other.read_bytes()
-    assert b"lmcore" in first[:200]  # the text chunk that marks lmcore's figures
-    res = lmcore("run", "--map", str(yaml_path), *RUN, "--plot", str(other))  # its own: replaced
+    assert b"lmcore" in other.read_bytes()[:200]  # the text chunk that marks lmcore's figures
+
+
+def test_plot_replaces_a_figure_lmcore_wrote(tmp_path):
+    from PIL import Image, PngImagePlugin
+
+    from lmcore.cli import PNG_SOFTWARE
+    from lmcore.scenarios.files import png_text
+
+    yaml_path = png_map(tmp_path)
+    figure = tmp_path / "figure.png"
+    info = PngImagePlugin.PngInfo()
+    info.add_text("Software", PNG_SOFTWARE)
+    Image.new("L", (4, 4)).save(figure, pnginfo=info)  # as a previous --plot wrote it
+    assert png_text(figure, "Software") == PNG_SOFTWARE
+    res = lmcore("run", "--map", str(yaml_path), *RUN, "--plot", str(figure))
     assert res.returncode == 0, res.stderr
+    with Image.open(figure) as image:
+        assert image.size != (4, 4)
+    assert png_text(figure, "Software") == PNG_SOFTWARE
 
 
 def test_save_scenario_replaces_a_scenario_but_not_another_file(tmp_path):
