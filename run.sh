@@ -40,6 +40,9 @@ setup() {
             | grep -v -i "warning" || true
         echo "$want" > "$STAMP"
     fi
+    # git's clean filter for the notebooks (.gitattributes): a notebook run and saved in the
+    # lab is, to git status, the committed file (scripts/refresh_notebooks.py)
+    "$VENV/bin/python" scripts/refresh_notebooks.py --install-git-filter >/dev/null
 }
 
 # The browser suite's system packages: Debian's Chromium (Playwright drives it through

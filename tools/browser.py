@@ -1,10 +1,10 @@
 """The lab in a real browser: JupyterLab on 127.0.0.1, Debian's Chromium driven by Playwright.
 
 What a student gets is measured here, not in-process: a private JupyterLab server (token
-auth on, default settings except the news pop-up), a headless Chromium at 1400 x 900 with the
-file browser open, and helpers that open a notebook, Run All, wait for the kernel to stay
-idle, look at what the page shows (errors, widgets, canvases, widths) and drag on an ipympl
-canvas while timing what the page shows.
+auth on, default settings except the news pop-up), a headless Chromium at 1280 x 800 (a
+laptop) with the file browser open, and helpers that open a notebook, Run All, wait for the
+kernel to stay idle, look at what the page shows (errors, widgets, canvases, widths) and
+drag on an ipympl canvas while timing what the page shows.
 
 Used by ``tests/browser/`` and by ``bash run.sh bench`` (the ``browser_*`` figures). Needs the
 ``playwright`` package and ``/usr/bin/chromium`` (``apt-get install chromium``); Playwright's
@@ -44,8 +44,9 @@ CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
                   "--no-first-run", "--disable-background-networking",
                   "--disable-component-update", "--disable-sync"]
-#: The window a student might have: 1400 x 900 pixels (with the file browser open).
-VIEWPORT = {"width": 1400, "height": 900}
+#: The window a student might have: a 1280 x 800 laptop, with the file browser open
+#: (JupyterLab's output area is then 848 px wide).
+VIEWPORT = {"width": 1280, "height": 800}
 #: ipympl's canvases: the first shows the image, the second (on top) takes the mouse.
 CANVAS = ".jupyter-matplotlib-canvas-div canvas"
 FIGURE = ".jupyter-matplotlib-figure"

@@ -50,13 +50,14 @@ __all__ = [
     "fit_notebook_figures",
 ]
 
-#: The width, in screen pixels, a notebook figure must fit: JupyterLab's output area beside
-#: the open file browser in a 1400 px window is about 968 px.
-NOTEBOOK_WIDTH_PX = 960
-#: Pixels per inch of a figure in a notebook. The lab's widest figures are 13 in (three
-#: panels side by side): 13 x 72 = 936 px fits :data:`NOTEBOOK_WIDTH_PX` with ipympl's
-#: margins; matplotlib's default of 100 made them 1100-1300 px, cut off at the right. Text
-#: and lines scale with it (sizes are in points), so a figure reads the same, only smaller.
+#: The widest canvas, in screen pixels, a notebook figure may have: JupyterLab's output area
+#: beside the open file browser in a 1280 px window (a laptop) is 848 px, and ipympl's
+#: figure ends 8 px further right than its canvas is wide (measured in tests/browser).
+NOTEBOOK_WIDTH_PX = 840
+#: Pixels per inch of a figure in a notebook. The lab's widest figures are 11.5 in (three
+#: panels side by side, the explorer): 11.5 x 72 = 828 px fits :data:`NOTEBOOK_WIDTH_PX`;
+#: matplotlib's default of 100 made them 1100-1300 px, cut off at the right. Text and lines
+#: scale with it (sizes are in points), so a figure reads the same, only smaller.
 NOTEBOOK_DPI = 72
 
 

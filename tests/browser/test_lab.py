@@ -3,8 +3,12 @@
 For each: Run All, the kernel idle afterwards (sampled, and no ipympl traffic while nothing
 happens), no error output (the student stubs' NotImplementedError excepted), no "Error
 displaying widget", every ipympl canvas drawn, no figure wider than its output area at a
-1400 x 900 window with the file browser open. Then in the explorer (06) 20 drags and gamma
-from the keyboard; in the episode players (02-04) the step slider dragged and Play.
+1280 x 800 window (a laptop) with the file browser open. Each lab notebook is then saved
+(``docmanager:save``, what autosave does after two minutes): to git, through the clean filter
+``bash run.sh setup`` installs, it is the committed file (``git status --porcelain
+notebooks/`` empty, in a scratch repository holding the committed notebook). Then in the
+explorer (06) 20 drags and gamma from the keyboard; in the episode players (02-04) the step
+slider dragged and Play.
 
 The latencies and frame rates are printed and written to ``results/browser/``. They are
 what this (shared, 2-core) machine gave; the targets are checked by ``lmcore bench``.
@@ -12,7 +16,11 @@ what this (shared, 2-core) machine gave; the targets are checked by ``lmcore ben
 
 from __future__ import annotations
 
+import importlib.util
 from pathlib import Path
+import shutil
+import subprocess
+import tempfile
 import time
 
 import pytest
@@ -28,6 +36,11 @@ PLAYERS = [n for n in NOTEBOOKS if "EpisodePlayer(" in (ROOT / "notebooks" / n).
 EXPLORER = [n for n in NOTEBOOKS if n.startswith("06")]
 #: A resting lab: the kernel shows idle in at least this share of samples over 2 s.
 IDLE_SHARE = 0.95
+
+_spec = importlib.util.spec_from_file_location("refresh_notebooks",
+                                               ROOT / "scripts" / "refresh_notebooks.py")
+refresh = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(refresh)
 
 
 class Opened:
@@ -96,6 +109,40 @@ def test_widgets_display_and_figures_fit(notebook):
             f" ({r['canvas_width']:.0f} px canvas, {r['output_width']:.0f} px output area)"
             for r in report if r["figure_right"] > r["output_right"] + 0.5]
     assert not wide, f"{notebook.name}: figures cut off: " + "; ".join(wide)
+
+
+def _git(repo: Path, *args: str) -> str:
+    return subprocess.run(["git", "-C", str(repo), *args], check=True, capture_output=True,
+                          text=True).stdout
+
+
+@pytest.mark.parametrize("notebook", NOTEBOOKS, indirect=True)
+def test_saving_after_run_all_leaves_git_clean(notebook, lab_server):
+    """Run All, then save as autosave would: git status shows nothing (the clean filter of
+    ``.gitattributes``, as ``bash run.sh setup`` installs it, in a scratch repository whose
+    one commit is the notebook as committed here)."""
+    page = notebook.page
+    saved = lab_server.root / "notebooks" / notebook.name
+    before = saved.stat().st_mtime_ns
+    page.page.evaluate("async () => { window.jupyterapp.shell.activateById(window.lmPanel.id);"
+                       " await window.jupyterapp.commands.execute('docmanager:save'); }")
+    lb.wait_for(lambda: saved.stat().st_mtime_ns != before and not page.page.evaluate(
+        "() => window.lmPanel.context.model.dirty"), 30, f"{notebook.name} saved")
+    with tempfile.TemporaryDirectory(prefix="lmcore-git-") as folder:
+        repo = Path(folder)
+        (repo / "notebooks").mkdir()
+        shutil.copy(ROOT / ".gitattributes", repo / ".gitattributes")
+        shutil.copy(ROOT / "notebooks" / notebook.name, repo / "notebooks" / notebook.name)
+        _git(repo, "init", "-q")
+        refresh.install_git_filter(repo)
+        _git(repo, "add", ".")
+        _git(repo, "-c", "user.name=lmcore", "-c", "user.email=lmcore@localhost", "commit",
+             "-q", "-m", "as committed")
+        shutil.copy(saved, repo / "notebooks" / notebook.name)
+        status = _git(repo, "status", "--porcelain", "notebooks/")
+        diff = _git(repo, "diff", "--stat", "notebooks/") + _git(repo, "diff", "notebooks/")
+    assert status == "", (f"{notebook.name}: saved after Run All, git status shows "
+                          f"{status.strip()!r}; the difference:\n{diff[:3000]}")
 
 
 @pytest.mark.parametrize("notebook", EXPLORER, indirect=True)
