@@ -1075,4 +1075,11 @@ def _run(json_output: bool, quick: bool) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    import signal
+
+    status = main()
+    # The run has ended (or was interrupted and said so): a second Ctrl-C of the terminal's
+    # process group would only break the interpreter's shutdown (multiprocessing's atexit
+    # join of the workers) with a traceback after our one line.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    sys.exit(status)
