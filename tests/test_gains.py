@@ -156,7 +156,7 @@ ARENA = _arena_grid()
        gy=st.floats(-2.0, 2.0))
 def test_rule_never_starts_away_from_the_goal(x, y, gx, gy):
     # Any start and goal in free space inside the arena (0.3 m apart at least): the rule's eta is
-    # the formula halved, and its first steps end closer to the goal.
+    # the formula (or the goal's cap, when smaller) halved, and its first steps end closer to the goal.
     start, goal = np.array([x, y]), np.array([gx, gy])
     assume(np.hypot(*(goal - start)) > 0.3)
     assume(not ARENA.is_occupied(start) and not ARENA.is_occupied(goal))
@@ -166,7 +166,7 @@ def test_rule_never_starts_away_from_the_goal(x, y, gx, gy):
     choice = eta_for_map(ARENA, start, goal, lidar)
     assert choice.formula == pytest.approx(
         choice.attraction / (gains.SAFETY * max(choice.scan_push, choice.wall)))
-    assert choice.eta == choice.formula / 2 ** choice.halvings
+    assert choice.eta == min(choice.formula, choice.goal_cap) / 2 ** choice.halvings
     assert not moves_away(ARENA, start, goal, ApfParams(eta=choice.eta), lidar)
 
 
@@ -207,10 +207,12 @@ def test_halvings_when_the_formula_turns_back(tmp_path, monkeypatch):
     # A margin of 1/500 instead of 2 makes the formula 1000 times too bold for the arena: the
     # rule halves it until the first steps approach; the value before the last halving did not.
     monkeypatch.setattr(gains, "SAFETY", 0.002)
+    monkeypatch.setattr(gains, "goal_cap", lambda *args, **kwargs: math.inf)  # the formula alone
     s = scenario_from_dict({"version": 1, "map": {"ros_map": str(_arena(tmp_path))},
                             "start": [-2.0, -0.5], "goal": [1.5, 1.5]})
     choice = eta_for_map(s.grid, s.start, s.goal, s.lidar, s.apf, s.stuck)
-    assert choice.halvings >= 1 and choice.eta == choice.formula / 2 ** choice.halvings
+    assert choice.halvings >= 1
+    assert choice.eta == min(choice.formula, choice.goal_cap) / 2 ** choice.halvings
     assert not moves_away(s.grid, s.start, s.goal, s.apf, s.lidar, s.stuck)
     bolder = ApfParams(eta=2 * choice.eta)
     assert moves_away(s.grid, s.start, s.goal, bolder, s.lidar, s.stuck)
@@ -225,7 +227,7 @@ def _make_large_map():
 
 def test_generated_large_map_rule(tmp_path):
     # 3000 x 3000 cells (150 m square): the start (20, 5) is 7.2 m from the first shelf, in the
-    # open for a 3 m LiDAR: c = rho0/2 = 1.5 m, A = xi rho0 = 3, eta = 3 / (2 W(1.5)).
+    # open for a 3 m LiDAR: c = rho0/2 = 1.5 m, A = xi rho0 = 3, formula = 3 / (2 W(1.5)).
     make = _make_large_map()
     yaml_path = make.write(tmp_path, 3000, 3000)
     s = scenario_from_dict({"version": 1, "map": {"ros_map": str(yaml_path)},
@@ -234,7 +236,9 @@ def test_generated_large_map_rule(tmp_path):
     assert s.grid.shape == (3000, 3000) and s.grid.unknown.any()
     choice = eta_for_map(s.grid, s.start, s.goal, s.lidar, s.apf, s.stuck)
     assert choice.clearance == 1.5 and choice.halvings == 0
-    assert s.apf.eta == choice.eta == pytest.approx(3.0 / (2 * wall_push(1.5, s.lidar)))
+    assert choice.formula == pytest.approx(3.0 / (2 * wall_push(1.5, s.lidar)))
+    # The goal is 0.7 m below the next shelf, which pushes back on the approach: its cap rules.
+    assert choice.goal_cap < choice.formula and s.apf.eta == choice.eta == choice.goal_cap
     ep = run_scenario(s)
     assert moving_away_warning(s, ep) is None
     assert ep.outcome == "stuck" and ep.final_position[1] > 9.0  # in front of the shelf at 12.2 m

@@ -3,7 +3,7 @@
 The repulsive force of eq. 1 sums over every hit point of the scan, so the same ``eta``
 that balances a 40 m outdoor scene with an 8 m LiDAR pins a robot to the spot in a 2 m
 indoor corridor, where 181 hit points lie within a metre. The rule here picks ``eta``
-from what the robot meets where it starts, in three parts:
+from what the robot meets where it starts and round the goal:
 
     A    = xi * min(|X_g - X_0|, rho0)       the attraction at the start (eq. 1), or one
                                               sensor range from the goal when it is farther
@@ -13,7 +13,7 @@ from what the robot meets where it starts, in three parts:
            (1 / r_k - 1 / rho0) / r_k^2 * cos(phi_k)
                                               the push of a straight wall faced squarely at the
                                               start's clearance c, per unit eta (the map's scale)
-    eta  = A / (SAFETY * max(P_0, W(c))),    SAFETY = 2
+    eta  = min(A / (SAFETY * max(P_0, W(c))), goal_cap),    SAFETY = 2
 
 with ``c`` the shortest of 360 rays from the start (1 deg apart, within ``rho0``), clipped
 to ``[res / 2, rho0 / 2]`` (``res`` the map's resolution) and ``phi_k`` the sensor's ray
@@ -23,6 +23,13 @@ sees ahead (``P_0``) or from the nearest obstacle in any direction turned to fac
 and keeps a margin for the obstacles it meets on the way. The clip to ``rho0 / 2`` gives a
 start in the open a scale (a wall at half the range); the floor at half a cell keeps a
 start on a cell's edge finite.
+
+The goal's surroundings push too: on the warehouse and depot maps of nav2 and on the
+TurtleBot3 world, a goal 0.4-0.7 m from a wall held the robot 0.3-1.9 m short of it, with
+nothing in the way, at the formula's ``eta``: near the goal the pull ``xi d`` shrinks while the
+wall's push does not. So ``eta`` is at most :func:`goal_cap`, the largest value at which, at
+points round the goal on the start's side (up to half the goal's clearance out, facing the
+goal), the push away from the goal is at most ``1/SAFETY`` of the pull ``xi d`` there.
 
 Last, the first :data:`WARNING_STEPS` steps are simulated (no predictors: they never
 steer): while they end farther from the goal than the start, ``eta`` is halved (at most
@@ -52,7 +59,7 @@ from lmcore.method.forces import repulsive_force
 from lmcore.method.sensor import cast_rays, hit_points, scan
 from lmcore.method.simulator import simulate
 
-__all__ = ["EtaChoice", "wall_push", "start_clearance", "scan_push", "moves_away",
+__all__ = ["EtaChoice", "wall_push", "start_clearance", "scan_push", "goal_cap", "moves_away",
            "eta_for_map", "suggested_eta", "moving_away_warning"]
 
 #: Rays of the clearance scan: 360, 1 deg apart.
@@ -63,6 +70,11 @@ WARNING_STEPS = 5
 
 #: The rule's margin: the strongest push at the start is at most 1/SAFETY of the pull.
 SAFETY = 2.0
+
+#: Directions (within 90 deg of the start's, evenly spaced) and distances of the points round
+#: the goal that :func:`goal_cap` checks.
+GOAL_DIRECTIONS = 9
+GOAL_RADII = 6
 
 #: Most halvings of eta while the first steps move away from the goal.
 MAX_HALVINGS = 30
@@ -87,7 +99,10 @@ class EtaChoice:
     wall : float
         ``W(c)`` in 1/m^2.
     halvings : int
-        How many times ``formula`` was halved.
+        How many times ``formula`` (or ``goal_cap``, when smaller) was halved.
+    goal_cap : float
+        The largest ``eta`` whose push on the approach to the goal stays below half the
+        pull there (:func:`goal_cap`); ``inf`` when nothing near the goal pushes back.
     """
 
     eta: float
@@ -97,6 +112,7 @@ class EtaChoice:
     clearance: float
     wall: float
     halvings: int
+    goal_cap: float = math.inf
 
 
 def wall_push(clearance: float, lidar: Lidar) -> float:
@@ -171,6 +187,58 @@ def scan_push(grid, start, goal, lidar: Lidar) -> float:
     return float(np.hypot(*repulsive_force(start, points, 1.0, lidar.rho0)))
 
 
+def goal_cap(grid, start, goal, lidar: Lidar, xi: float, tolerance: float) -> float:
+    """The largest ``eta`` at which the goal's surroundings never hold the robot back on its approach.
+
+    Parameters
+    ----------
+    grid : OccupancyGrid
+    start, goal : array_like, shape (2,)
+        ``X_0`` and ``X_g`` in metres.
+    lidar : Lidar
+    xi : float
+        The attraction gain.
+    tolerance : float
+        The episode's goal tolerance in metres: the approach is checked from there out.
+
+    Returns
+    -------
+    float
+        ``min_p xi d_p / (SAFETY * B_p)`` over the points ``p`` at :data:`GOAL_RADII` distances
+        ``d_p`` from ``tolerance`` to ``R = min(|X_g - X_0|, rho0, c_g / 2)`` (``c_g`` the goal's
+        clearance, so every point is free and sees the goal) in :data:`GOAL_DIRECTIONS`
+        directions within 90 deg of the start's, seen from the goal; ``B_p`` is the part of
+        the scan's push per unit ``eta`` (from ``p``, facing the goal) that points away from
+        the goal. With ``eta`` at most this, the pull ``xi d_p`` there is at least ``SAFETY``
+        times the push back of what surrounds the goal, so the robot does not settle short of
+        a free goal near a wall. ``inf`` when no point is pushed back (or ``R <= tolerance``).
+    """
+    start = np.asarray(start, dtype=float)
+    goal = np.asarray(goal, dtype=float)
+    length = float(np.hypot(*(start - goal)))
+    # the goal's neighbourhood: half its clearance (points there are at least that far from any
+    # obstacle), so that obstacles on the way, which the robot passes, do not count
+    reach = min(length, lidar.rho0, start_clearance(grid, goal, lidar.rho0) / 2.0)
+    if length == 0.0 or reach <= tolerance:
+        return math.inf
+    approach = math.atan2(start[1] - goal[1], start[0] - goal[0])
+    # the side of the goal the robot comes from: within 90 deg of the start's direction
+    directions = approach + np.linspace(-0.5 * math.pi, 0.5 * math.pi, GOAL_DIRECTIONS)
+    cap = math.inf
+    for direction in directions:
+        back = np.array([math.cos(direction), math.sin(direction)])  # from the goal outwards
+        heading = direction + math.pi  # facing the goal
+        for d in np.linspace(tolerance, reach, GOAL_RADII):
+            p = goal + d * back
+            ranges = scan(grid, p, heading, lidar)
+            force = repulsive_force(p, hit_points(p, lidar.angles(heading), ranges), 1.0,
+                                    lidar.rho0)
+            push_back = float(np.dot(force, back))
+            if push_back > 0.0:
+                cap = min(cap, xi * d / (SAFETY * push_back))
+    return cap
+
+
 def _moved_away(positions: np.ndarray, goal, steps: int):
     """``(k, before, after)`` when step ``k = min(steps, len - 1)`` ends farther from ``goal``
     than ``positions[0]`` (distances in metres), else None."""
@@ -243,11 +311,13 @@ def eta_for_map(grid, start, goal, lidar: Lidar, apf: ApfParams = ApfParams(),
     wall = wall_push(clearance, lidar)
     push = scan_push(grid, start, goal, lidar)
     formula = attraction / (SAFETY * max(push, wall))
-    eta, halvings = formula, 0
+    delta = apf.step if vehicle.goal_tolerance is None else float(vehicle.goal_tolerance)
+    cap = goal_cap(grid, start, goal, lidar, apf.xi, delta)
+    eta, halvings = min(formula, cap), 0
     while halvings < MAX_HALVINGS and moves_away(grid, start, goal, replace(apf, eta=eta),
                                                  lidar, stuck, vehicle=vehicle):
         eta, halvings = eta / 2.0, halvings + 1
-    return EtaChoice(eta, formula, attraction, push, clearance, wall, halvings)
+    return EtaChoice(eta, formula, attraction, push, clearance, wall, halvings, cap)
 
 
 def suggested_eta(scenario) -> float:
