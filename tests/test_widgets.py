@@ -879,3 +879,16 @@ def test_the_belief_window_is_kept_while_the_episode_fits_it():
     assert _belief_window((40, 113), (40, 103)) == (40, 113)
     # a much shorter episode: (100, 113) needs 13, the union (40, 113) is 73 > 39.5
     assert _belief_window((100, 113), (40, 113)) == (100, 113)
+
+
+def test_a_loaded_file_that_is_deleted_leaves_the_dropdown(explorer, tmp_path):
+    # notebook 06 saves to a temporary folder and loads it back; once the folder is gone,
+    # the next load must not keep listing the deleted file (issue 20, item 9)
+    edited = explorer.to_scenario()
+    path = explorer.save(tmp_path / "gone.json")
+    assert explorer.load(path)
+    assert str(path.resolve()) in [v for _label, v in explorer.dropdown.options]
+    path.unlink()
+    assert explorer.load(edited)
+    assert all(not v.endswith("gone.json") for _label, v in explorer.dropdown.options)
+    assert explorer.dropdown.value == "wall"

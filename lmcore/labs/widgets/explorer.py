@@ -299,15 +299,22 @@ class Explorer(LabBase):
             raise
 
     def _sync_dropdown(self, scenario: Scenario) -> None:
+        """The dropdown lists the bundled scenarios, and the scene's own file while it is
+        one of the user's that exists (a file loaded earlier, then deleted, is dropped)."""
         bundled = bundled_scenarios()
+        options = [(n, n) for n in bundled]
         path = scenario.path.resolve() if scenario.path is not None else None
+        mine = path is not None and path.is_file() and all(path != p.resolve()
+                                                            for p in bundled.values())
+        if mine:  # a file of the user's: list it too
+            options.append((path.name, str(path)))
+        if list(self.dropdown.options) != options:
+            self.dropdown.options = options
         for name, p in bundled.items():
             if path == p.resolve():
                 self.dropdown.value = name
                 return
-        if path is not None:  # a file of the user's: list it too
-            options = [(n, n) for n in bundled] + [(path.name, str(path))]
-            self.dropdown.options = options
+        if mine:
             self.dropdown.value = str(path)
 
     def _simulate(self, scenario: Scenario, reset_step: bool = True) -> None:
