@@ -10,7 +10,9 @@
 #                           code hidden) on 127.0.0.1 for a classroom; ARGS go to voila
 #   bash run.sh bench [--json] [--quick]
 #                           set up, then time lmcore against its NumPy references (tools/bench.py)
-#   bash run.sh book        set up, then build the book (static HTML) into build/book/
+#   bash run.sh book [--instructor]
+#                           set up, then build the book (static HTML) into build/book/; the
+#                           instructor's book, with the solutions, into build/book-instructor/
 #   bash run.sh refresh     re-execute the committed notebooks and normalise them
 #   bash run.sh setup       only set up
 set -euo pipefail
@@ -179,7 +181,7 @@ case "$cmd" in
     lab) setup; shift; run_lab "$@" ;;
     demo) setup; shift; run_demo "$@" ;;
     bench) setup; shift; "$VENV/bin/python" -m tools.bench "$@" ;;
-    book) setup; "$VENV/bin/python" scripts/build_book.py ;;
+    book) setup; shift; "$VENV/bin/python" scripts/build_book.py "$@" ;;
     refresh) setup; shift; "$VENV/bin/python" scripts/refresh_notebooks.py "$@" ;;
     *) echo "usage: bash run.sh {reproduce|test|lab|demo|bench|book|refresh|setup}" >&2; exit 2 ;;
 esac

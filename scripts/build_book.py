@@ -1,7 +1,12 @@
 """Build the lmcore book (static HTML) into build/book/ and check its internal links.
 
-    python scripts/build_book.py            # build, then check every internal link
-    python scripts/build_book.py --check    # only check the links of an existing build
+    python scripts/build_book.py               # the student's book, then check every link
+    python scripts/build_book.py --instructor  # the instructor's book (build/book-instructor/)
+    python scripts/build_book.py --check       # only check the links of an existing build
+
+The student's book (the default) holds no solutions: the instructor page (objectives,
+timings, the expected answers and the solutions) and the front page's blocks marked
+``<!-- instructor -->`` are only in the instructor's book.
 
 The book's pages are docs/book/*.md (the front page, the instructor page, the API reference),
 docs/method.md, the notebooks and the exercises' student versions, with the notebooks'
@@ -37,6 +42,8 @@ ROOT = Path(__file__).resolve().parents[1]
 CONF = ROOT / "docs" / "book"
 STAGE = ROOT / "build" / "book-src"
 OUT = ROOT / "build" / "book"
+#: where the instructor's book goes (``--instructor``)
+INSTRUCTOR_OUT = ROOT / "build" / "book-instructor"
 #: folders holding the book's documents: copied (MyST resolves a link between documents
 #: through symbolic links, to the real path, where the document is not part of the sources)
 COPIED = {"docs", "notebooks"}
@@ -48,13 +55,37 @@ SKIP = {".git", ".venv", "build", "results", ".ci", ".pytest_cache", ".hypothesi
 ORIGINALS = "_notebooks"
 
 
-def stage(root: Path = ROOT, stage_dir: Path = STAGE) -> Path:
-    """Lay out the book's sources in ``stage_dir`` (links, no copies) and return it."""
+#: the pages only the instructor's book holds (the solutions and the expected answers)
+INSTRUCTOR_PAGES = ("instructor.md",)
+#: a block of a page that only the instructor's book shows
+INSTRUCTOR_BLOCK = re.compile(r"<!-- instructor -->.*?<!-- /instructor -->\n?", re.S)
+
+
+def student_text(text: str) -> str:
+    """A page of the book as the student's book shows it: the instructor's blocks and the
+    instructor pages' toctree entries taken out."""
+    text = INSTRUCTOR_BLOCK.sub("", text)
+    pages = {Path(p).stem for p in INSTRUCTOR_PAGES}
+    return "".join(line for line in text.splitlines(keepends=True)
+                   if line.strip() not in pages)
+
+
+def stage(root: Path = ROOT, stage_dir: Path = STAGE, instructor: bool = False) -> Path:
+    """Lay out the book's sources in ``stage_dir`` (links, no copies) and return it.
+
+    The student's book (the default) has no instructor page and none of the front page's
+    instructor blocks: the solutions and the expected answers are in the instructor's book
+    only (``instructor=True``, ``bash run.sh book --instructor``).
+    """
     if stage_dir.exists():
         shutil.rmtree(stage_dir)
     stage_dir.mkdir(parents=True)
     for page in sorted(CONF.glob("*.md")):  # copied: a link is read from where the page is
-        shutil.copyfile(page, stage_dir / page.name)
+        if not instructor and page.name in INSTRUCTOR_PAGES:
+            continue
+        text = page.read_text(encoding="utf-8")
+        (stage_dir / page.name).write_text(text if instructor else student_text(text),
+                                           encoding="utf-8")
     for entry in sorted(root.iterdir()):
         if entry.name in SKIP or entry.name.startswith(".") or (stage_dir / entry.name).exists():
             continue
@@ -136,12 +167,14 @@ def for_the_page(path: Path, rel: str | None = None) -> None:
     path.write_text(json.dumps(nb, indent=1, ensure_ascii=False) + "\n", encoding="utf-8")
 
 
-def build(out: Path = OUT, stage_dir: Path = STAGE, doctrees: Path | None = None) -> float:
+def build(out: Path = OUT, stage_dir: Path = STAGE, doctrees: Path | None = None,
+          instructor: bool = False) -> float:
     """Run Sphinx (warnings are errors) on the sources laid out in ``stage_dir``, into
-    ``out``; return the seconds it took."""
+    ``out``; return the seconds it took. ``instructor``: the instructor's book (see
+    :func:`stage`)."""
     if out.exists():
         shutil.rmtree(out)
-    src = stage(stage_dir=stage_dir)
+    src = stage(stage_dir=stage_dir, instructor=instructor)
     if doctrees is None:
         doctrees = ROOT / "build" / "book-doctrees" if stage_dir == STAGE else stage_dir.with_name(
             stage_dir.name + "-doctrees")
@@ -212,15 +245,21 @@ def broken_links(out: Path = OUT) -> tuple[int, list[str]]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--check", action="store_true", help="only check an existing build")
+    parser.add_argument("--instructor", action="store_true",
+                        help="the instructor's book (with the instructor page: the solutions) "
+                             "into build/book-instructor/")
     args = parser.parse_args(argv)
+    out = INSTRUCTOR_OUT if args.instructor else OUT
     if not args.check:
-        seconds = build()
-        print(f"built the book in {seconds:.1f} s: {OUT.relative_to(ROOT)}/index.html")
-    if not (OUT / "index.html").exists():
-        print(f"error: no book at {OUT.relative_to(ROOT)}/ (build it first)", file=sys.stderr)
+        stage_dir = STAGE.with_name(STAGE.name + "-instructor") if args.instructor else STAGE
+        seconds = build(out=out, stage_dir=stage_dir, instructor=args.instructor)
+        which = "the instructor's book" if args.instructor else "the book"
+        print(f"built {which} in {seconds:.1f} s: {out.relative_to(ROOT)}/index.html")
+    if not (out / "index.html").exists():
+        print(f"error: no book at {out.relative_to(ROOT)}/ (build it first)", file=sys.stderr)
         return 2
-    pages, problems = broken_links()
-    documents = sum(1 for p in OUT.rglob("*.html")
+    pages, problems = broken_links(out)
+    documents = sum(1 for p in out.rglob("*.html")
                     if p.name not in ("genindex.html", "search.html", "py-modindex.html"))
     print(f"{pages} HTML pages ({documents} of them documents); "
           f"{len(problems)} broken internal links")

@@ -157,8 +157,8 @@ def browser_book(tmp_path_factory):
 
 def test_every_page_was_read(browser_book):
     out, measured = browser_book
-    assert len(measured) >= 30
-    assert {"index.html", "instructor.html", "notebooks/05-methods-and-table1.html",
+    assert len(measured) >= 29  # the student book: every page but the instructor page
+    assert {"index.html", "docs/architecture.html", "notebooks/05-methods-and-table1.html",
             "notebooks/07-how-often-does-it-work.html",
             "notebooks/exercises/student/ex04-choose-gamma.html"} <= set(measured)
 
@@ -252,3 +252,27 @@ def test_every_notebook_page_links_its_notebook(browser_book):
         assert target.is_file(), f"{page}: {links[0]} does not resolve"
         assert target.read_bytes() == (ROOT / rel).read_bytes(), f"{page}: {links[0]} differs"
         assert "bash run.sh lab" in m["body_text"] and rel in m["body_text"], page
+
+
+def test_the_students_book_holds_no_solutions(tmp_path):
+    # issue 20, item 1: the instructor page (expected answers, solutions) is in the
+    # instructor's book only, and the student's front page does not link it
+    student = book.stage(stage_dir=tmp_path / "student")
+    assert not (student / "instructor.md").exists()
+    index = (student / "index.md").read_text(encoding="utf-8")
+    assert "instructor.md" not in index and "<!-- instructor" not in index
+    assert "\ninstructor\n" not in index  # nor its toctree entry
+    teacher = book.stage(stage_dir=tmp_path / "instructor", instructor=True)
+    assert (teacher / "instructor.md").exists()
+    assert "[instructor page](instructor.md)" in (teacher / "index.md").read_text()
+    assert "\ninstructor\n" in (teacher / "index.md").read_text()
+
+
+def test_the_built_students_book_has_no_solutions(browser_book):
+    out, measured = browser_book
+    assert not (out / "instructor.html").exists()
+    assert not [p for p in out.rglob("*") if "solutions" in p.relative_to(out).parts]
+    # the expected answers the instructor page gives (ex01's a_t = 5/9, ex04's gamma = 0.2)
+    # appear on no page as a solution
+    for page, data in measured.items():
+        assert "instructor.html" not in data["html"], page
