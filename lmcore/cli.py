@@ -16,6 +16,7 @@ import errno
 import json
 import math
 import os
+import signal
 import sys
 from pathlib import Path
 import warnings
@@ -605,7 +606,9 @@ def main(argv: list[str] | None = None) -> int:
             # the stated limits keep NumPy's numbers finite; no stray warning may break the
             # promise of one line on stderr
             warnings.simplefilter("ignore")
-            status = commands[args.command](args)
+            with StickyInterrupt() as guard:
+                status = commands[args.command](args)
+                guard.check()
             if sys.stdout is not None:  # None when the shell closed it (>&-)
                 sys.stdout.flush()  # a full disk or closed pipe shows here, not at exit
         return status
@@ -643,6 +646,54 @@ def _tolerant_stdout() -> None:
 
 
 _STREAM_ERRNOS = {errno.ENOSPC, errno.EIO, errno.EDQUOT, errno.EFBIG, errno.EBADF, errno.EPIPE}
+
+
+class StickyInterrupt:
+    """A SIGINT handler that remembers: Ctrl-C ends the run even when it lands in a weakref
+    callback or a ``__del__``.
+
+    Python's own handler raises ``KeyboardInterrupt`` in whatever Python code runs at that
+    moment; raised in a garbage-collector callback, it is printed as "Exception ignored" and
+    the run goes on to its end with status 0. This handler raises it too, and also sets
+    ``pending``; :meth:`check` (called between stages and once at the end) raises it again.
+    While the guard is on, such a swallowed interrupt prints nothing (``sys.unraisablehook``),
+    so the run still ends with its one line.
+
+    Use as a context manager around a command's body; the previous handler and hook come
+    back on exit.
+    """
+
+    def __init__(self) -> None:
+        self.pending = False
+        self._previous = None
+        self._previous_hook = None
+
+    def _unraisable(self, unraisable) -> None:
+        if self.pending and issubclass(unraisable.exc_type, KeyboardInterrupt):
+            return  # remembered: check() raises it again where it can end the run
+        self._previous_hook(unraisable)
+
+    def _handler(self, signum, frame) -> None:
+        self.pending = True
+        raise KeyboardInterrupt
+
+    def check(self) -> None:
+        """Raise ``KeyboardInterrupt`` if a Ctrl-C came since the guard was entered."""
+        if self.pending:
+            raise KeyboardInterrupt
+
+    def __enter__(self) -> "StickyInterrupt":
+        if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+            self._previous = signal.signal(signal.SIGINT, self._handler)
+            self._previous_hook = sys.unraisablehook
+            sys.unraisablehook = self._unraisable
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+            sys.unraisablehook = self._previous_hook
+            self._previous = None
 
 
 def _interrupted(prog: str) -> int:

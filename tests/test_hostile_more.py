@@ -370,3 +370,35 @@ def test_explorer_of_none_falls_back_to_the_wall():
 
     ex = Explorer(None)  # TypeError before
     assert ex.scenario.name == "wall" and "showing 'wall' instead" in ex.message
+
+
+def test_a_swallowed_ctrl_c_still_ends_the_command(monkeypatch, capsys):
+    # Python prints "Exception ignored" for a KeyboardInterrupt raised in a weakref callback
+    # and goes on; the guard remembers it, so the command still ends with 130 and one line
+    from lmcore import cli
+
+    class Finalised:
+        def __del__(self):
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(1.0)  # the handler raises here, inside __del__: Python swallows it
+
+    def swallowing_command(args):
+        Finalised()
+        return 0
+
+    monkeypatch.setattr(cli, "cmd_run", swallowing_command)
+    assert cli.main(["run", "wall"]) == 130
+    assert capsys.readouterr().err == "lmcore run: interrupted\n"
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_the_interrupt_guard_leaves_a_foreign_handler_alone():
+    from lmcore.cli import StickyInterrupt
+
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        with StickyInterrupt() as guard:
+            assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+            guard.check()  # nothing pending: no raise
+    finally:
+        signal.signal(signal.SIGINT, previous)

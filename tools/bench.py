@@ -69,6 +69,7 @@ import time
 
 import numpy as np
 
+from lmcore.cli import StickyInterrupt
 from lmcore.config import Lidar
 from lmcore.analysis.experiment import run_scenario
 from lmcore.scenarios.scenario import bundled_scenarios, load_scenario
@@ -108,8 +109,14 @@ FRAME_MS = 1000.0 / 60.0
 CASE = "wall"
 
 
+#: Ctrl-C, remembered: an interrupt Python swallowed (it landed in a weakref callback) still
+#: ends the run at the next stage (see :class:`lmcore.cli.StickyInterrupt`).
+_INTERRUPT = StickyInterrupt()
+
+
 def _progress(text: str) -> None:
     """Progress goes to stderr, so ``--json`` keeps stdout to the one object."""
+    _INTERRUPT.check()
     print(text, file=sys.stderr, flush=True)
 
 
@@ -1057,7 +1064,10 @@ def main(argv: list[str] | None = None) -> int:
                         help="few repetitions: proves the benchmark works, figures are rough")
     args = parser.parse_args(argv)
     try:
-        return _run(args.json, args.quick)
+        with _INTERRUPT:
+            status = _run(args.json, args.quick)
+            _INTERRUPT.check()
+            return status
     except KeyboardInterrupt:
         print("bench: interrupted", file=sys.stderr)
         return 130
