@@ -515,15 +515,28 @@ def _add_benchmark_parser(sub) -> None:
     positive = whole(1)
 
     b = sub.add_parser("benchmark", help="score the predictors on seeded random worlds")
+    from lmcore.analysis.benchmark import DEV_SEED, MAX_EPISODES, TEST_SEED
+    from lmcore.analysis.evaluation import HORIZON
+
     b.add_argument("--episodes", type=positive, default=1000,
-                   help="random episodes (1000; at most 100,000 per run)")
-    b.add_argument("--seed", type=whole(0), default=0, help="run seed (0)")
+                   help=f"test episodes (1000; at most {MAX_EPISODES:,} per run with the "
+                        f"development split)")
+    b.add_argument("--dev-episodes", type=positive, default=None, metavar="N",
+                   help="development episodes, on which every method is tuned (default: as "
+                        "many as --episodes)")
+    b.add_argument("--seed", type=whole(0), default=TEST_SEED,
+                   help=f"the test split's seed ({TEST_SEED}, the pre-registered one)")
+    b.add_argument("--dev-seed", type=whole(0), default=DEV_SEED,
+                   help=f"the development split's seed ({DEV_SEED})")
+    b.add_argument("--horizon", type=positive, default=HORIZON, metavar="H",
+                   help=f"an alarm counts as a hit 1 to H steps before the stall ({HORIZON})")
     b.add_argument("--jobs", type=positive, default=os.cpu_count() or 1,
                    help="local worker processes (default: the core count)")
     b.add_argument("--families", nargs="+", choices=FAMILIES, default=list(FAMILIES),
                    metavar="FAMILY", help=f"world families ({', '.join(FAMILIES)})")
     b.add_argument("--out", metavar="DIR", default="results/benchmark",
-                   help="folder of episodes.csv, summary.json and the figures")
+                   help="folder of episodes.csv.gz, tuning.json, summary.json and the "
+                        "figures")
     b.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
                    help="run on this Dask distributed scheduler instead of local processes")
     b.add_argument("--resume", action="store_true",
@@ -532,11 +545,10 @@ def _add_benchmark_parser(sub) -> None:
                    help="with --resume: run the episodes recorded as errors again too")
     b.add_argument("--overwrite", action="store_true",
                    help="replace the episodes of a run already in --out (refused otherwise)")
-    b.add_argument("--no-cases", action="store_true",
-                   help="leave out the paper's wall and hallway over the sensitivity grid")
     b.add_argument("--compare-dask", type=positive, default=None, metavar="N",
-                   help="then time the first N random episodes on --jobs local processes "
-                        "and on a Dask LocalCluster of as many workers, and print both")
+                   help="then time the first N episodes of each split on --jobs local "
+                        "processes and on a Dask LocalCluster of as many workers, and print "
+                        "both")
 
 
 def cmd_benchmark(args) -> int:
@@ -544,8 +556,9 @@ def cmd_benchmark(args) -> int:
     from lmcore.analysis.benchmark import BenchmarkError, RunConfig, compare_schedulers, format_table
     from lmcore.analysis.benchmark import run_benchmark
 
-    config = RunConfig(episodes=args.episodes, seed=args.seed, families=tuple(args.families),
-                       cases=not args.no_cases)
+    config = RunConfig(episodes=args.episodes, seed=args.seed,
+                       dev_episodes=args.dev_episodes, dev_seed=args.dev_seed,
+                       families=tuple(args.families), horizon=args.horizon)
     try:
         result = run_benchmark(config, Path(args.out), jobs=args.jobs,
                                scheduler=args.scheduler, resume=args.resume,
@@ -555,12 +568,14 @@ def cmd_benchmark(args) -> int:
     except OSError as err:
         raise UsageError(f"{args.out}: {err.strerror or err}") from None
     s = result.summary
-    print(f"lmcore benchmark --episodes {args.episodes} --seed {args.seed}: "
-          f"{s['episodes']['random']} random episodes ({', '.join(config.families)}), "
-          f"{s['episodes']['case']} paper-case episodes, {s['episodes']['errors']} errors; "
-          f"gamma {config.gamma}, H {config.horizon}")
+    print(f"lmcore benchmark: {s['episodes']['dev']} development episodes (seed "
+          f"{config.dev_seed}: every choice made there), {s['episodes']['test']} held-out "
+          f"test episodes (seed {config.seed}: the table), {s['episodes']['errors']} errors; "
+          f"families {', '.join(config.families)}; a hit is 1 to {config.horizon} steps "
+          f"ahead")
     print(format_table(s))
-    print(f"files in {args.out}/: episodes.csv, summary.json, " + ", ".join(result.figures))
+    print(f"files in {args.out}/: episodes.csv.gz, tuning.json, summary.json, "
+          + ", ".join(result.figures))
     rate = result.ran / result.seconds if result.seconds > 0 else float("nan")
     where = (f"Dask scheduler {args.scheduler}" if args.scheduler
              else f"{args.jobs} local process{'es' if args.jobs > 1 else ''}")
@@ -574,7 +589,8 @@ def cmd_benchmark(args) -> int:
     if args.compare_dask:
         from dataclasses import replace
 
-        c = compare_schedulers(replace(config, episodes=args.compare_dask, cases=False),
+        c = compare_schedulers(replace(config, episodes=args.compare_dask,
+                                       dev_episodes=args.compare_dask),
                                jobs=args.jobs)
         secs = lambda v: ", ".join(f"{x:.1f}" for x in v)
         print(f"scheduler comparison on the same {c['episodes']} episodes, "

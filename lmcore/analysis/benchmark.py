@@ -1,44 +1,47 @@
-"""How often does each predictor see the trap coming? ``lmcore benchmark`` (method.md section 7).
+"""Can the vehicle see the trap coming? ``lmcore benchmark``, the honest way (method.md section 7).
 
-A run is a list of tasks, each one episode with all four predictors observing the same
-trajectory: Method I, Method II, the Bayesian predictor with our hypothesis life (``dbf``:
-dropped when ``F_att`` and ``-F_rep`` part by more than ``2 parallel_tol`` or the robot passed
-``X_lm``) and with the paper's literal one (``dbf_literal``: a hypothesis lives to the end).
+A run has two splits of seeded random worlds, drawn the same way from different seeds:
 
-* ``random`` tasks: episode ``i`` of a run seeded ``S`` is the world
-  :func:`lmcore.analysis.worlds.generate_world` draws for family ``families[i % len(families)]`` from
-  the seed :func:`lmcore.analysis.worlds.episode_seed` ``(S, i)``: the result of an episode depends on
-  ``(S, i)`` alone, never on the worker, the worker count or the scheduler.
-* ``case`` tasks: the paper's wall and hallway scenarios over a grid of sensor range x ``eta``
-  (:data:`CASE_RANGES` x :data:`CASE_ETAS`), for the sensitivity of Table 1.
+* the **development split** (``--dev-seed``, :data:`DEV_SEED`) on which every method's free
+  parameters are chosen by the one rule of :func:`lmcore.analysis.evaluation.tune` (the
+  highest recall at precision >= 0.9), written to ``tuning.json``;
+* the **test split** (``--seed``, :data:`TEST_SEED`, stated in the README before the bundled
+  run), never used for a choice and evaluated once, with the tuned parameters and with the
+  defaults.
 
-Scoring (:mod:`lmcore.analysis.scoring`): per episode and method the first alarm is a hit, early,
-false alarm, miss or quiet, with its lead; per method precision, recall and the lead's
-quartiles, each with a bootstrap 95 % interval (:data:`BOOTSTRAP` resamples of the episodes,
-paired across methods). The Bayesian predictors' belief traces are reduced once per episode
-to the first step at which the belief reaches each ``gamma`` of :data:`GAMMAS` (its running
-maximum crosses it), from which the gamma curves come without re-simulating. Calibration:
-the belief at the alarm against whether a stall followed within ``H`` steps, binned in
-:data:`CALIBRATION_BINS` equal bins, with the expected calibration error
-``ECE = sum_k n_k / n |mean belief_k - stall fraction_k|``.
+Episode ``i`` of a split seeded ``S`` is the world :func:`lmcore.analysis.worlds.generate_world`
+draws for family ``families[i % len(families)]`` from :func:`lmcore.analysis.worlds.episode_seed`
+``(S, i)``: its result depends on ``(S, i)`` alone, never on the worker, the worker count or
+the scheduler. Every variant of every method (:mod:`lmcore.analysis.methods`) observes the
+same trajectory; its per-step score is stored as the first step at which its running maximum
+reaches each threshold of its grid, so every operating point (and so the tuning, the
+precision-recall curves and every table) is computed from ``episodes.csv`` without
+re-simulating.
 
-Files (``--out DIR``): ``episodes.csv`` (one row per episode and method: appended and
-flushed as episodes finish, so a killed run keeps them; rewritten sorted when the run ends),
-``run.json`` (the run's configuration, checked by ``--resume``), ``summary.json`` (the
-figures; written only at the end, byte-identical for any worker count and scheduler) and the
-PNG figures. Every file but the appended log is written to a temporary file and renamed.
-While a run lives the folder is locked (:data:`LOCK_NAME`: the owner's pid and start time,
-held with ``flock``; a lock whose owner died is taken over); a finished log is replaced only
-with ``overwrite``; ``--resume`` checks every row (:func:`read_checked_rows`). A run has at
-most :data:`MAX_EPISODES` random episodes; its tasks are made as they are needed.
+Scoring (:mod:`lmcore.analysis.evaluation`): a hit needs lead >= 1 and at most ``H`` steps
+(``--horizon``, default :data:`lmcore.analysis.evaluation.HORIZON`); an alarm on the stall step
+is "at the stall", not a hit; stalls before step 10 are left out and reported apart.
+Intervals: :data:`BOOTSTRAP` resamples of the test episodes, within each family, the same
+resamples for every method (paired).
+
+Files (``--out DIR``): ``episodes.csv`` (one row per episode, appended and flushed as episodes
+finish, so a killed run keeps them; when the run ends it is rewritten sorted and compressed as
+``episodes.csv.gz``), ``run.json`` (the run's configuration, checked by ``--resume``),
+``tuning.json`` (the development split's choices), ``summary.json`` (every figure;
+byte-identical for any worker count and scheduler) and the PNG figures. Every file but the
+appended log is written to a temporary file and renamed. While a run lives the folder is
+locked (:data:`LOCK_NAME`); a finished run is replaced only with ``overwrite``; ``--resume``
+checks every row (:func:`read_checked_rows`). A run has at most :data:`MAX_EPISODES`
+episodes; its tasks are made as they are needed.
 """
 
 from __future__ import annotations
 
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 import csv
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 import errno
+import gzip
 import io
 from itertools import islice
 import json
@@ -54,49 +57,44 @@ import time
 
 import numpy as np
 
-from lmcore.analysis.methods import (RUN_AS, VARIANTS, method_colours, methods, registered,
-                                     scored_methods)
+from lmcore.analysis import evaluation as ev
+from lmcore.analysis.methods import GAMMAS, methods, method_colours, scored_methods, variants
+from lmcore.analysis.worlds import FAMILIES, WorldRanges, episode_seed, generate_world, world_scenario
 from lmcore.scenarios.files import write_atomically
-from lmcore.analysis.scoring import CATEGORIES, score_alarm
-from lmcore.analysis.worlds import (FAMILIES, OFFICE_ETA_SCALE, WorldRanges, episode_seed, generate_world,
-                     world_scenario)
 
-__all__ = ["METHODS", "RUN_AS", "VARIANTS", "methods", "method_colours", "scored_methods",
-           "GAMMAS", "CASE_RANGES", "CASE_ETAS", "COLUMNS", "RunConfig", "Task",
-           "simulate_task", "run_task", "run_chunk", "gamma_alarm_steps", "calibration",
-           "bootstrap_summary", "summarize_rows", "read_rows", "run_benchmark", "RunResult",
-           "BenchmarkError", "format_table", "compare_schedulers", "MAX_EPISODES", "LOCK_NAME",
-           "read_checked_rows"]
+__all__ = ["GAMMAS", "DEV_SEED", "TEST_SEED", "SPLITS", "BALANCE_WARN", "BOOTSTRAP",
+           "methods", "method_colours", "base_columns", "columns", "RunConfig", "Task",
+           "simulate_task", "run_task", "run_chunk", "read_rows", "read_checked_rows",
+           "EpisodeTable", "summarize_rows", "format_table", "run_benchmark", "RunResult",
+           "BenchmarkError", "compare_schedulers", "MAX_EPISODES", "LOCK_NAME",
+           "stall_rate_interval", "TUNING_RULE", "tune_all", "variant_scores"]
 
-#: The methods of the bundled run (the registry's built-in ones and the variants), for
-#: readers of ``data/results``; the code reads :func:`methods`.
-METHODS = methods()
+#: The development split's seed (the bundled run's; every choice is made on it).
+DEV_SEED = 1
 
-#: Thresholds of the gamma curves.
-GAMMAS = tuple(round(0.05 * k, 2) for k in range(1, 20)) + (0.99,)
+#: The test split's seed, pre-registered: stated in the README before the bundled run and
+#: never used for a choice.
+TEST_SEED = 2027
 
-#: The sensitivity grid of the paper's cases (and the default draws of the random worlds).
-CASE_RANGES = (3.0, 5.0, 7.0, 10.0)
-CASE_ETAS = (10.0, 25.0, 50.0, 100.0)
-CASES = ("wall", "hallway")
+#: The splits, in episode order.
+SPLITS = ("dev", "test")
 
-#: Bootstrap resamples of the 95 % intervals.
+#: A family whose stall rate is clearly outside this band (its 95 % interval entirely
+#: outside) is warned about; the generator aims at 40-60 %.
+BALANCE_WARN = (0.3, 0.7)
+
+#: The one rule every method's free parameters are chosen by, on the development split
+#: (:func:`lmcore.analysis.evaluation.tune`).
+TUNING_RULE = (f"the highest recall among the operating points with precision >= "
+               f"{ev.PRECISION_TARGET:g} (ties: the larger median lead, then the first); if "
+               f"none reaches it, the highest precision (ties: the higher recall)")
+
+#: Bootstrap resamples of every interval.
 BOOTSTRAP = 1000
 
-#: Equal bins of the calibration diagram over [0, 1].
-CALIBRATION_BINS = 10
-
-#: Columns of ``episodes.csv``.
-COLUMNS = ("episode", "kind", "index", "seed", "family", "sensor_range", "eta", "fov_deg",
-           "rays", "step", "distance", "world", "outcome", "steps", "stuck_step",
-           "stuck_reason", "method", "alarm_step", "belief", "lead", "class", "peak_belief",
-           "peak_step", "gamma_alarms", "error")
-
-
-#: Random episodes per run at most. The end of a run holds every row in memory to sort the log
-#: and compute the summary (measured: ~16 kB per episode, 430 MB peak for 20,000 episodes), so
-#: 100,000 episodes stay within the stated 2.5 GB (:data:`lmcore.scenarios.limits.MEMORY_BOUND_BYTES`);
-#: a larger study is several runs with other seeds.
+#: Episodes per run at most, both splits together. The end of a run holds every row in memory
+#: to sort the log and compute the summary (~3 kB per episode), far within the stated 2.5 GB
+#: (:data:`lmcore.scenarios.limits.MEMORY_BOUND_BYTES`); a larger study is several runs.
 MAX_EPISODES = 100_000
 
 #: The lock file of a folder in use (``--out``): the owner's pid and start time, as JSON.
@@ -104,6 +102,27 @@ LOCK_NAME = "benchmark.lock"
 
 #: Bytes of ``run.json`` read at most.
 _RUN_JSON_BYTES = 1_000_000
+
+
+def base_columns() -> tuple[str, ...]:
+    """The columns of ``episodes.csv`` every episode has (before the variants')."""
+    return ("episode", "split", "index", "seed", "family", "sensor_range", "eta", "fov_deg",
+            "rays", "step", "distance", "world", "outcome", "steps", "stuck_step",
+            "stuck_reason", "stall_x", "stall_y", "error")
+
+
+def columns() -> tuple[str, ...]:
+    """Every column of ``episodes.csv``: :func:`base_columns`, then per variant its
+    crossings (``name``: the first step the score's running maximum reaches each threshold,
+    ``;``-separated, empty for never) and, for a variant that locates the trap, ``name_xlm``
+    (``step:x:y`` of ``X_lm`` at each distinct crossing step, ``|``-separated) and
+    ``name_peak`` (``belief:step`` of the peak score)."""
+    out = list(base_columns())
+    for v in variants().values():
+        out.append(v.name)
+        if v.locates:
+            out += [f"{v.name}_xlm", f"{v.name}_peak"]
+    return tuple(out)
 
 
 class BenchmarkError(ValueError):
@@ -117,26 +136,22 @@ class Task:
     Attributes
     ----------
     episode : int
-        Its number in the run (random tasks first, then the cases).
-    kind : str
-        ``"random"`` or ``"case"``.
+        Its number in the run (the development split first, then the test split).
+    split : str
+        ``"dev"`` or ``"test"``.
     index : int
-        Random: the episode index ``i`` of its seed; case: its cell of the grid.
+        The episode index ``i`` of its split's seed.
     family : str
-        The world family, or ``"case:wall"`` / ``"case:hallway"``.
-    seed : int or None
-        The world's seed (random tasks).
-    sensor_range, eta : float or None
-        The grid cell of a case task.
+        The world family.
+    seed : int
+        The world's seed, ``episode_seed(split seed, index)``.
     """
 
     episode: int
-    kind: str
+    split: str
     index: int
     family: str
-    seed: int | None = None
-    sensor_range: float | None = None
-    eta: float | None = None
+    seed: int
 
 
 @dataclass(frozen=True)
@@ -146,28 +161,32 @@ class RunConfig:
     Parameters
     ----------
     episodes : int
-        Random episodes.
+        Test episodes.
     seed : int
-        Run seed ``S``.
+        The test split's seed.
+    dev_episodes : int
+        Development episodes (``None``: as many as ``episodes``).
+    dev_seed : int
+        The development split's seed; must differ from ``seed``.
     families : tuple of str
         Families cycled through (episode ``i`` has ``families[i % len]``).
     ranges : WorldRanges
         Where the world parameters are drawn from.
-    gamma : float
-        The Bayesian predictors' alarm threshold.
     horizon : int
-        ``H`` of the scoring.
-    cases : bool
-        Add the paper's cases over the sensitivity grid.
+        ``H`` of the scoring, steps.
     """
 
     episodes: int
-    seed: int
+    seed: int = TEST_SEED
+    dev_episodes: int | None = None
+    dev_seed: int = DEV_SEED
     families: tuple = FAMILIES
     ranges: WorldRanges = WorldRanges()
-    gamma: float = 0.85
-    horizon: int = 50
-    cases: bool = True
+    horizon: int = ev.HORIZON
+
+    def __post_init__(self):
+        if self.dev_episodes is None:
+            object.__setattr__(self, "dev_episodes", self.episodes)
 
     def to_json(self) -> dict:
         """The JSON object of ``run.json`` (and of ``summary.json``'s ``config``)."""
@@ -183,27 +202,26 @@ class RunConfig:
                                 for k, v in d["ranges"].items()})
         return cls(**{**d, "families": tuple(d["families"]), "ranges": ranges})
 
+    def split_seed(self, split: str) -> int:
+        """The seed of a split."""
+        return self.dev_seed if split == "dev" else self.seed
+
     def tasks(self) -> list[Task]:
         """Every task of the run, in episode order (a list: :meth:`iter_tasks` streams them)."""
         return list(self.iter_tasks())
 
     def task_count(self) -> int:
-        """How many tasks the run has."""
-        return self.episodes + (len(CASES) * len(CASE_RANGES) * len(CASE_ETAS)
-                                if self.cases else 0)
+        """How many tasks the run has (both splits)."""
+        return self.dev_episodes + self.episodes
 
     def task(self, episode: int) -> Task:
         """The task of one episode number (``0 <= episode <`` :meth:`task_count`)."""
         if not 0 <= episode < self.task_count():
             raise IndexError(episode)
-        if episode < self.episodes:
-            return Task(episode, "random", episode, self.families[episode % len(self.families)],
-                        seed=episode_seed(self.seed, episode))
-        k = episode - self.episodes
-        case, rest = divmod(k, len(CASE_RANGES) * len(CASE_ETAS))
-        i, j = divmod(rest, len(CASE_ETAS))
-        return Task(episode, "case", k, f"case:{CASES[case]}", sensor_range=CASE_RANGES[i],
-                    eta=CASE_ETAS[j])
+        split, i = (("dev", episode) if episode < self.dev_episodes
+                    else ("test", episode - self.dev_episodes))
+        return Task(episode, split, i, self.families[i % len(self.families)],
+                    episode_seed(self.split_seed(split), i))
 
     def iter_tasks(self):
         """Every task of the run, in episode order, made one at a time."""
@@ -215,147 +233,138 @@ class RunConfig:
 # =============================================================================================
 
 
-def gamma_alarm_steps(beliefs, steps, gammas=GAMMAS) -> list:
-    """The alarm step of a Bayesian predictor for every ``gamma``, from its belief trace.
+def _predictors(scenario) -> dict:
+    """A predictor for every variant that runs a registered one, with the variant's
+    parameters (never halting: they all observe the same trajectory)."""
+    from lmcore.predictors import spec
 
-    The first step whose belief reaches ``gamma`` is the first at which the running maximum
-    of the trace does (``nan``, no hypothesis, counts as below every ``gamma``): one pass
-    answers every threshold, as :func:`lmcore.analysis.scoring.dbf_alarm_step` answers one.
-
-    Parameters
-    ----------
-    beliefs : sequence of float
-        ``bel_LM`` per observed step.
-    steps : sequence of int
-        The step of each belief.
-    gammas : sequence of float
-
-    Returns
-    -------
-    list of int or None
-        One per ``gamma``.
-    """
-    b = np.nan_to_num(np.asarray(beliefs, dtype=float), nan=-1.0)
-    if b.size == 0:
-        return [None] * len(gammas)
-    running = np.maximum.accumulate(b)
-    first = np.searchsorted(running, np.asarray(gammas, dtype=float), side="left")
-    return [int(steps[i]) if i < b.size else None for i in first]
-
-
-def _scenario_of(task: Task, config: RunConfig):
-    """The scenario of a task, and the world parameters of its row."""
-    if task.kind == "random":
-        world = generate_world(task.family, task.seed, config.ranges)
-        extra = {k: v for k, v in world.params.items()
-                 if k not in ("sensor_range", "eta", "fov_deg", "rays", "step", "distance")}
-        return world_scenario(world), extra
-    from lmcore.scenarios.scenario import bundled_scenarios, load_scenario
-
-    sc = load_scenario(bundled_scenarios()[task.family.split(":", 1)[1]])
-    sc = sc.with_changes(apf=replace(sc.apf, eta=task.eta),
-                         lidar=replace(sc.lidar, range=task.sensor_range),
-                         method2=replace(sc.method2, lambda_stagnation=task.sensor_range))
-    return sc, {}
-
-
-def _predictors(scenario, gamma: float) -> dict:
-    """Every method's predictor for one episode: the registered ones (as :data:`RUN_AS`
-    says) and the :data:`VARIANTS`, the thresholded ones at ``gamma``."""
     made = {}
-    for method in methods():
-        base = registered(method)
-        params = scenario.params(base.name)
-        if method in VARIANTS:
-            params = VARIANTS[method][3](RUN_AS.get(base.name, (None, lambda p: p))[1](params))
-        elif method in RUN_AS:
-            params = RUN_AS[method][1](params)
-        if base.threshold is not None:
-            params = replace(params, **{base.threshold: gamma})
-        made[method] = base.make(params, keep_areas=False)
+    for v in variants().values():
+        if v.predictor is None:
+            continue
+        s = spec(v.predictor)
+        params = scenario.params(s.name)
+        if v.change is not None:
+            params = v.change(params)
+        made[v.name] = s.make(params, keep_areas=False)
     return made
 
 
 def simulate_task(task: Task, config: RunConfig):
-    """The scenario and the simulated episode of a task, all four predictors observing.
+    """The scenario and the simulated episode of a task, every variant observing.
 
     Returns
     -------
     scenario : Scenario
     episode : Episode
-        Its ``predictors`` are keyed by :func:`methods`.
+        Its ``predictors`` are keyed by variant name.
     world_params : dict
         The family's own drawn parameters (e.g. ``gap_width``).
     """
     from lmcore.method.simulator import simulate
 
-    scenario, extra = _scenario_of(task, config)
+    world = generate_world(task.family, task.seed, config.ranges)
+    scenario = world_scenario(world)
+    extra = {k: v for k, v in world.params.items()
+             if k not in ("sensor_range", "eta", "fov_deg", "rays", "step", "distance")}
     ep = simulate(scenario.grid, scenario.start, scenario.goal, apf=scenario.apf,
-                  lidar=scenario.lidar, predictors=_predictors(scenario, config.gamma),
+                  lidar=scenario.lidar, predictors=_predictors(scenario),
                   max_steps=scenario.max_steps, stuck=scenario.stuck, vehicle=scenario.vehicle)
     return scenario, ep, extra
 
 
-def run_task(task: Task, config: RunConfig) -> list[dict]:
-    """Simulate one task and score every method: its rows of ``episodes.csv``.
+def _steps_text(steps) -> str:
+    return ";".join("" if s < 0 else str(int(s)) for s in steps)
 
-    An exception is caught and recorded (class ``error``, with its message, on every
-    method's row), never dropped.
+
+def _round(v: float, digits: int = 4) -> str:
+    return repr(round(float(v), digits))
+
+
+def variant_scores(ep, scenario) -> dict:
+    """Every variant's per-step score in one simulated episode.
 
     Returns
     -------
-    list of dict
-        One row per method, keyed by :data:`COLUMNS`.
+    dict of str to (numpy.ndarray of int, numpy.ndarray of float)
+        Per variant, the steps and the scores (``nan``: no alarm at any threshold).
     """
-    base = {"episode": task.episode, "kind": task.kind, "index": task.index,
-            "seed": task.seed, "family": task.family}
+    out = {}
+    for v in variants().values():
+        p = ep.predictors.get(v.name)
+        context = p.context if p is not None else _Context(scenario)
+        out[v.name] = v.score(p, ep.records, context)
+    return out
+
+
+@dataclass(frozen=True)
+class _Context:
+    """What a baseline's score may read of the episode besides the records (the sensor)."""
+
+    scenario: object
+
+    @property
+    def lidar(self):
+        return self.scenario.lidar
+
+
+def run_task(task: Task, config: RunConfig) -> dict:
+    """Simulate one task and reduce every variant's score: its row of ``episodes.csv``.
+
+    An exception is caught and recorded (its message in ``error``), never dropped.
+
+    Returns
+    -------
+    dict
+        Keyed by :func:`columns` (missing keys are empty).
+    """
+    from lmcore.analysis.baselines import first_crossings
+
+    row = {"episode": task.episode, "split": task.split, "index": task.index,
+           "seed": task.seed, "family": task.family}
     try:
         scenario, ep, extra = simulate_task(task, config)
-        predictors = ep.predictors
+        scores = variant_scores(ep, scenario)
     except Exception as err:  # recorded with its seed, never silently dropped
-        message = f"{type(err).__name__}: {err}".replace("\n", " ")[:300]
-        return [{**base, "method": m, "class": "error", "error": message} for m in methods()]
-    base.update(sensor_range=scenario.lidar.range, eta=scenario.apf.eta,
-                fov_deg=scenario.lidar.fov_deg, rays=scenario.lidar.n_rays,
-                step=scenario.apf.step,
-                distance=round(float(np.hypot(*(scenario.goal - scenario.start))), 6),
-                world=json.dumps({k: (round(v, 6) if isinstance(v, float) else v)
-                                  for k, v in extra.items()}, sort_keys=True),
-                outcome=ep.outcome, steps=ep.steps, stuck_step=ep.stuck_step,
-                stuck_reason=ep.stuck_reason)
-    rows = []
-    for name in methods():
-        alarm = predictors[name].alarm
-        score = score_alarm(None if alarm is None else alarm.step, ep.stuck_step,
-                            config.horizon)
-        row = {**base, "method": name, "alarm_step": None if alarm is None else alarm.step,
-               "belief": None if alarm is None or alarm.belief is None
-               else round(float(alarm.belief), 6),
-               "lead": score.lead, "class": score.category}
-        score_attr = registered(name).score
-        if score_attr is not None:
-            recs = predictors[name].records
-            beliefs = np.array([getattr(r, score_attr) for r in recs], dtype=float)
-            steps = [r.t for r in recs]
-            row["gamma_alarms"] = ";".join("" if s is None else str(s)
-                                           for s in gamma_alarm_steps(beliefs, steps))
-            if np.isfinite(beliefs).any():
-                k = int(np.nanargmax(beliefs))
-                row["peak_belief"], row["peak_step"] = round(float(beliefs[k]), 6), steps[k]
-        rows.append(row)
-    return rows
+        row["error"] = f"{type(err).__name__}: {err}".replace("\n", " ")[:300]
+        return row
+    row.update(sensor_range=scenario.lidar.range, eta=scenario.apf.eta,
+               fov_deg=scenario.lidar.fov_deg, rays=scenario.lidar.n_rays,
+               step=scenario.apf.step,
+               distance=round(float(np.hypot(*(scenario.goal - scenario.start))), 6),
+               world=json.dumps({k: (round(v, 6) if isinstance(v, float) else v)
+                                 for k, v in extra.items()}, sort_keys=True),
+               outcome=ep.outcome, steps=ep.steps, stuck_step=ep.stuck_step,
+               stuck_reason=ep.stuck_reason)
+    if ep.stuck_step is not None:
+        row["stall_x"], row["stall_y"] = (_round(c, 6) for c in ep.final_position)
+    for v in variants().values():
+        steps, score = scores[v.name]
+        crossing = np.asarray(first_crossings(score, steps, v.thresholds), dtype=int)
+        row[v.name] = _steps_text(crossing)
+        if v.locates:
+            recs = {r.t: r for r in ep.predictors[v.name].records}
+            places = []
+            for s in sorted({int(c) for c in crossing if c >= 0}):
+                x = recs[s].x_lm
+                if x is not None:
+                    places.append(f"{s}:{_round(x[0])}:{_round(x[1])}")
+            row[f"{v.name}_xlm"] = "|".join(places)
+            if np.isfinite(score).any():
+                k = int(np.nanargmax(score))
+                row[f"{v.name}_peak"] = f"{_round(score[k], 6)}:{int(steps[k])}"
+    return row
 
 
-def run_chunk(tasks: list, config_json: dict) -> tuple[list[list[dict]], float]:
+def run_chunk(tasks: list, config_json: dict) -> tuple[list[dict], float]:
     """Run several tasks in a worker (process pool or Dask).
 
     Returns
     -------
-    rows : list of list of dict
-        Each task's rows (:func:`run_task`), in the order of ``tasks``.
+    rows : list of dict
+        Each task's row (:func:`run_task`), in the order of ``tasks``.
     cpu_s : float
-        The worker's CPU time for them, seconds (``time.process_time``): on a shared machine
-        a steadier measure of the work than the wall clock.
+        The worker's CPU time for them, seconds (``time.process_time``).
     """
     config = RunConfig.from_json(config_json)
     t0 = time.process_time()
@@ -370,36 +379,41 @@ def run_chunk(tasks: list, config_json: dict) -> tuple[list[list[dict]], float]:
 
 def _csv_text(rows: list[dict]) -> str:
     buf = io.StringIO()
-    writer = csv.DictWriter(buf, COLUMNS, lineterminator="\n")
+    cols = columns()
+    writer = csv.DictWriter(buf, cols, lineterminator="\n")
     for row in rows:
-        writer.writerow({k: "" if row.get(k) is None else row[k] for k in COLUMNS})
+        writer.writerow({k: "" if row.get(k) is None else row[k] for k in cols})
     return buf.getvalue()
 
 
 def _header() -> str:
-    return ",".join(COLUMNS) + "\n"
+    return ",".join(columns()) + "\n"
+
+
+def _log_text(path: Path) -> str:
+    """The text of a log, plain or gzip-compressed (``.gz``)."""
+    if path.suffix == ".gz":
+        with gzip.open(path, "rt", encoding="utf-8", newline="") as f:
+            return f.read()
+    return path.read_text(encoding="utf-8")
 
 
 def read_rows(path: str | os.PathLike) -> list[dict]:
-    """The rows of an ``episodes.csv``, of complete episodes only.
+    """The rows of an ``episodes.csv`` (or ``episodes.csv.gz``), complete lines only.
 
-    A run killed while writing may leave a torn last line, or an episode with fewer rows than
-    methods: both are left out (the episode is redone by ``--resume``).
+    A run killed while writing may leave a torn last line: it is left out (the episode is
+    redone by ``--resume``).
 
     Returns
     -------
     list of dict
         Values as strings (``""`` for none), in file order.
     """
-    text = Path(path).read_text(encoding="utf-8")
+    text = _log_text(Path(path))
     if not text.endswith("\n"):
         text = text[: text.rfind("\n") + 1]  # a torn last line
-    rows = [r for r in csv.DictReader(io.StringIO(text))
+    return [r for r in csv.DictReader(io.StringIO(text))
             if None not in r and None not in r.values()]
-    count: dict[str, int] = {}
-    for r in rows:
-        count[r["episode"]] = count.get(r["episode"], 0) + 1
-    return [r for r in rows if count[r["episode"]] == len(methods())]
 
 
 def _write_atomic(path: Path, data: str | bytes) -> None:
@@ -408,6 +422,14 @@ def _write_atomic(path: Path, data: str | bytes) -> None:
         write_atomically(path, lambda tmp: tmp.write_bytes(data))
     else:
         write_atomically(path, lambda tmp: tmp.write_text(data, encoding="utf-8"))
+
+
+def _gzip_bytes(text: str) -> bytes:
+    """Deterministic gzip (no time stamp, no file name): the same rows give the same bytes."""
+    buf = io.BytesIO()
+    with gzip.GzipFile(filename="", mode="wb", fileobj=buf, mtime=0, compresslevel=9) as f:
+        f.write(text.encode("utf-8"))
+    return buf.getvalue()
 
 
 # =============================================================================================
@@ -531,16 +553,6 @@ def _unlock_folder(out: Path, fd: int) -> None:
     os.close(fd)
 
 
-def _has_episodes(log: Path) -> bool:
-    """Whether a log holds anything after its header line."""
-    try:
-        with open(log, "rb") as f:
-            f.readline(1 << 16)
-            return bool(f.read(1))
-    except FileNotFoundError:
-        return False
-
-
 def _read_run_json(path: Path) -> dict:
     """``run.json``'s object, or a one-line :class:`BenchmarkError`."""
     from lmcore.scenarios.files import read_regular_text
@@ -561,6 +573,19 @@ def _read_run_json(path: Path) -> dict:
     return data
 
 
+def _has_episodes(out: Path) -> bool:
+    """Whether a folder holds a run's episodes: a log with anything after its header line,
+    or the compressed log of a finished run."""
+    if (out / "episodes.csv.gz").exists():
+        return True
+    try:
+        with open(out / "episodes.csv", "rb") as f:
+            f.readline(1 << 16)
+            return bool(f.read(1))
+    except FileNotFoundError:
+        return False
+
+
 _WHOLE = re.compile(r"-?[0-9]{1,18}")
 
 
@@ -576,32 +601,47 @@ def _finite(text: str) -> float | None:
     return value if math.isfinite(value) and len(text) < 40 else None
 
 
+def _crossings_problem(text: str, count: int, steps: int) -> str | None:
+    """What is wrong with a crossings field (``None``: nothing)."""
+    parts = text.split(";")
+    if len(parts) != count:
+        return f"expected {count} steps (or empty) separated by ';'"
+    last, ended = -1, False
+    for p in parts:
+        if p == "":
+            ended = True
+            continue
+        s = _whole(p)
+        if s is None or not 0 <= s <= steps:
+            return f"a step that is not a whole number in 0 to {steps}"
+        if ended or s < last:
+            return "steps that do not grow with the threshold"
+        last = s
+    return None
+
+
 def _row_problem(row: list, config: RunConfig, seen: set) -> str | None:
     """What is wrong with one row of ``episodes.csv`` for this run (``None``: nothing).
     Never quotes the file's content, only what the row should hold."""
-    if len(row) != len(COLUMNS):
-        return f"{len(row)} fields, expected {len(COLUMNS)}"
-    r = dict(zip(COLUMNS, row))
+    cols = columns()
+    if len(row) != len(cols):
+        return f"{len(row)} fields, expected {len(cols)}"
+    r = dict(zip(cols, row))
     episode = _whole(r["episode"])
     if episode is None:
         return "episode: not a whole number"
     n = config.task_count()
     if not 0 <= episode < n:
         return f"episode {episode} is not in this run (episodes 0 to {n - 1})"
+    if episode in seen:
+        return f"a second row of episode {episode}"
+    seen.add(episode)
     task = config.task(episode)
-    for key, want in (("kind", task.kind), ("index", str(task.index)),
-                      ("family", task.family), ("seed", "" if task.seed is None else str(task.seed))):
+    for key, want in (("split", task.split), ("index", str(task.index)),
+                      ("family", task.family), ("seed", str(task.seed))):
         if r[key] != want:
             return f"{key}: not that of episode {episode} of this run (expected {want})"
-    if r["method"] not in methods():
-        return f"method: unknown (expected one of {', '.join(methods())})"
-    if (episode, r["method"]) in seen:
-        return f"a second {r['method']} row of episode {episode}"
-    seen.add((episode, r["method"]))
-    classes = CATEGORIES + ("error",)
-    if r["class"] not in classes:
-        return f"class: unknown (expected one of {', '.join(classes)})"
-    if r["class"] == "error":
+    if r["error"]:
         return None
     from lmcore.method.simulator import OUTCOMES
 
@@ -614,40 +654,44 @@ def _row_problem(row: list, config: RunConfig, seen: set) -> str | None:
         value = _whole(r[key])
         if value is None or value < 0:
             return f"{key}: not a whole number >= 0"
-    if task.kind == "case" and (float(r["sensor_range"]) != task.sensor_range
-                                or float(r["eta"]) != task.eta):
-        return f"sensor_range and eta: not those of episode {episode} of this run"
-    got = {}
-    for key in ("stuck_step", "alarm_step", "lead", "peak_step"):
-        got[key] = None if r[key] == "" else _whole(r[key])
-        if r[key] != "" and got[key] is None:
-            return f"{key}: not a whole number"
-    for key in ("belief", "peak_belief"):
-        if r[key] != "" and not 0.0 <= (_finite(r[key]) if _finite(r[key]) is not None
-                                        else -1.0) <= 1.0:
-            return f"{key}: not a number in [0, 1]"
-    if (r["peak_belief"] == "") != (r["peak_step"] == ""):
-        return "peak_belief and peak_step: one without the other"
-    score = score_alarm(got["alarm_step"], got["stuck_step"], config.horizon)
-    if r["class"] != score.category or got["lead"] != score.lead:
-        return (f"class and lead: the alarm and stall steps of the row give {score.category}"
-                + ("" if score.lead is None else f" with lead {score.lead}"))
-    if registered(r["method"]).score is not None:
-        if r["alarm_step"] != "" and r["belief"] == "":
-            return "belief: missing for an alarm"
-        parts = r["gamma_alarms"].split(";")
-        if len(parts) != len(GAMMAS) or any(p != "" and _whole(p) is None for p in parts):
-            return f"gamma_alarms: expected {len(GAMMAS)} steps (or empty) separated by ';'"
+    steps = int(r["steps"])
+    stuck = r["outcome"] == "stuck"
+    if stuck != (r["stuck_step"] != ""):
+        return "stuck_step: given exactly when the outcome is stuck"
+    if stuck:
+        s = _whole(r["stuck_step"])
+        if s is None or not 0 <= s <= steps:
+            return f"stuck_step: not a whole number in 0 to {steps}"
+        if _finite(r["stall_x"]) is None or _finite(r["stall_y"]) is None:
+            return "stall_x, stall_y: not finite numbers (the robot's stall position)"
+    elif r["stall_x"] or r["stall_y"]:
+        return "stall_x, stall_y: given without a stall"
+    for v in variants().values():
+        problem = _crossings_problem(r[v.name], len(v.thresholds), steps)
+        if problem is not None:
+            return f"{v.name}: {problem}"
+        if v.locates:
+            for place in filter(None, r[f"{v.name}_xlm"].split("|")):
+                bits = place.split(":")
+                if (len(bits) != 3 or _whole(bits[0]) is None
+                        or any(_finite(b) is None for b in bits[1:])):
+                    return f"{v.name}_xlm: expected step:x:y separated by '|'"
+            peak = r[f"{v.name}_peak"]
+            if peak:
+                bits = peak.split(":")
+                if (len(bits) != 2 or _finite(bits[0]) is None or _whole(bits[1]) is None):
+                    return f"{v.name}_peak: expected belief:step"
     return None
 
 
 def read_checked_rows(path: str | os.PathLike, config: RunConfig) -> list[dict]:
-    """The rows of a run's ``episodes.csv`` for ``--resume``, each checked against the run.
+    """The rows of a run's ``episodes.csv`` (or ``.csv.gz``) for ``--resume``, each checked
+    against the run.
 
     What a killed run leaves is accepted and left out, as by :func:`read_rows`: a torn last
-    line (no newline) and an episode with fewer rows than methods. Anything else that a run
-    cannot have written (bytes that are not UTF-8, a row of another episode, seed or method,
-    a number that is not one, a class its steps do not give) is refused.
+    line (no newline). Anything else that a run cannot have written (bytes that are not
+    UTF-8, a row of another episode or seed, a number that is not one, crossings that do not
+    grow with the threshold) is refused.
 
     Raises
     ------
@@ -657,12 +701,14 @@ def read_checked_rows(path: str | os.PathLike, config: RunConfig) -> list[dict]:
     from lmcore.scenarios.files import read_regular_bytes
 
     path = Path(path)
-    # the largest log of MAX_EPISODES episodes with long error messages
-    limit = (config.task_count() + 1) * len(methods()) * 2048 + 4096
+    limit = (config.task_count() + 1) * 8192 + 4096  # the longest rows, with error messages
     try:
         data = read_regular_bytes(path, limit)
-    except OSError as err:
-        raise BenchmarkError(f"{path}: {err.strerror or err}: cannot resume") from None
+        if path.suffix == ".gz":
+            data = gzip.decompress(data)
+    except (OSError, EOFError) as err:
+        why = getattr(err, "strerror", None) or err
+        raise BenchmarkError(f"{path}: {why}: cannot resume") from None
     data = data[: data.rfind(b"\n") + 1]  # a torn last line
     try:
         text = data.decode("utf-8")
@@ -673,37 +719,27 @@ def read_checked_rows(path: str | os.PathLike, config: RunConfig) -> list[dict]:
     rows: list[dict] = []
     seen: set = set()
     line = 1
+    cols = columns()
     try:
-        if next(reader, None) != list(COLUMNS):
-            raise BenchmarkError(f"{path}: line 1: not the header of an episodes.csv "
-                                 f"(expected {','.join(COLUMNS[:3])},...): cannot resume")
+        if next(reader, None) != list(cols):
+            raise BenchmarkError(f"{path}: line 1: not the header of this version's "
+                                 f"episodes.csv (expected {','.join(cols[:3])},...): "
+                                 f"cannot resume")
         line = reader.line_num + 1
         for fields in reader:
             problem = _row_problem(fields, config, seen)
             if problem is not None:
                 raise BenchmarkError(f"{path}: line {line}: {problem}: cannot resume")
-            rows.append(dict(zip(COLUMNS, fields)))
+            rows.append(dict(zip(cols, fields)))
             line = reader.line_num + 1
     except csv.Error:
         raise BenchmarkError(f"{path}: line {line}: not a CSV row: cannot resume") from None
-    by_episode: dict[str, list] = {}
-    for r in rows:
-        by_episode.setdefault(r["episode"], []).append(r)
-    for e, rs in by_episode.items():
-        errors = sum(r["class"] == "error" for r in rs)
-        if len(rs) == len(methods()) and 0 < errors < len(rs):
-            raise BenchmarkError(f"{path}: episode {e}: some rows are errors and some not: "
-                                 f"cannot resume")
-    return [r for r in rows if len(by_episode[r["episode"]]) == len(methods())]
+    return rows
 
 
 # =============================================================================================
 # Scoring over many episodes
 # =============================================================================================
-
-
-def _num(v) -> float:
-    return math.nan if v in ("", None) else float(v)
 
 
 def _clean(x):
@@ -712,71 +748,214 @@ def _clean(x):
         return {k: _clean(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
         return [_clean(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _clean(x.tolist())
     if isinstance(x, (float, np.floating)):
         return None if not math.isfinite(x) else round(float(x), 6)
     if isinstance(x, np.integer):
         return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
     return x
 
 
-def _figures(cat: np.ndarray, lead: np.ndarray) -> tuple:
-    """Precision, recall and lead quartiles from category codes (CATEGORIES order) and leads."""
-    n = np.bincount(cat, minlength=len(CATEGORIES))
-    hit, early, false, miss = n[0], n[1], n[2], n[3]
-    alarms, stuck = hit + early + false, hit + early + miss
-    leads = lead[cat == 0]
-    q = np.percentile(leads, [25, 50, 75]) if leads.size else [math.nan] * 3
-    return (hit / alarms if alarms else math.nan, hit / stuck if stuck else math.nan,
-            float(q[1]), float(q[0]), float(q[2]))
+@dataclass
+class EpisodeTable:
+    """The episodes of a run as arrays (the rows of ``episodes.csv`` parsed once).
 
-
-def bootstrap_summary(cats: dict, leads: dict, rng: np.random.Generator,
-                      resamples: int = BOOTSTRAP) -> dict:
-    """Per method: counts, precision, recall and lead quartiles, each ``[value, low, high]``
-    with the bootstrap 95 % interval (percentiles 2.5 and 97.5 of the resampled figure).
-
-    Parameters
+    Attributes
     ----------
-    cats : dict of str to numpy.ndarray of int, shape (n,)
-        Per method, each episode's category as an index into
-        :data:`lmcore.analysis.scoring.CATEGORIES`; the same episodes in the same order for every
-        method (the resamples are paired).
-    leads : dict of str to numpy.ndarray of float, shape (n,)
-        Per method, each episode's lead in steps (``nan`` where none).
-    rng : numpy.random.Generator
-        Draws the resamples.
-    resamples : int
-
-    Returns
-    -------
-    dict
+    episode : numpy.ndarray of int, shape (n,)
+    split, family, outcome : numpy.ndarray of str, shape (n,)
+    sensor_range, eta : numpy.ndarray of float, shape (n,)
+        Metres; the repulsive gain as simulated.
+    stuck : numpy.ndarray of int, shape (n,)
+        The stall step, -1 where the episode did not stall.
+    stall : numpy.ndarray of float, shape (n, 2)
+        Where the robot stalled, metres (``nan`` where it did not).
+    crossings : dict of str to numpy.ndarray of int, shape (n, G)
+        Per variant, the first step its score reaches each threshold (-1 never).
+    xlm : dict of str to list of dict
+        Per locating variant and episode, ``{step: (x, y)}`` of ``X_lm`` at its crossings.
+    peak : dict of str to numpy.ndarray of float, shape (n, 2)
+        Per locating variant, the peak score and its step (``nan`` without one).
     """
-    n = len(next(iter(cats.values()))) if cats else 0
-    idx = rng.integers(0, n, size=(resamples, n)) if n else np.zeros((resamples, 0), int)
-    out = {}
-    for m, cat in cats.items():
-        value = _figures(cat, leads[m])
-        boot = np.array([_figures(cat[i], leads[m][i]) for i in idx]) if n else None
-        entry = {"counts": {c: int(np.sum(cat == k)) for k, c in enumerate(CATEGORIES)}}
-        for j, key in enumerate(("precision", "recall", "lead_median", "lead_q1", "lead_q3")):
-            if n:
-                col = boot[:, j]
-                col = col[np.isfinite(col)]
-                lo, hi = (np.percentile(col, [2.5, 97.5]) if col.size else (math.nan,) * 2)
-            else:
-                lo = hi = math.nan
-            entry[key] = [value[j], float(lo), float(hi)]
-        out[m] = entry
+
+    episode: np.ndarray
+    split: np.ndarray
+    family: np.ndarray
+    outcome: np.ndarray
+    sensor_range: np.ndarray
+    eta: np.ndarray
+    stuck: np.ndarray
+    stall: np.ndarray
+    crossings: dict
+    xlm: dict
+    peak: dict
+
+    @classmethod
+    def from_rows(cls, rows: list[dict]) -> "EpisodeTable":
+        """The table of the rows without an error, sorted by episode."""
+        rows = sorted((r for r in rows if not r["error"]), key=lambda r: int(r["episode"]))
+        n = len(rows)
+
+        def col(key, kind=str):
+            return np.array([kind(r[key]) for r in rows], dtype=object if kind is str else kind)
+
+        stuck = np.array([int(r["stuck_step"]) if r["stuck_step"] else -1 for r in rows],
+                         dtype=int)
+        stall = np.array([[float(r["stall_x"]), float(r["stall_y"])] if r["stall_x"]
+                          else [math.nan, math.nan] for r in rows], dtype=float).reshape(n, 2)
+        crossings, xlm, peak = {}, {}, {}
+        for v in variants().values():
+            g = len(v.thresholds)
+            crossings[v.name] = np.array(
+                [[int(s) if s else -1 for s in r[v.name].split(";")] for r in rows],
+                dtype=int).reshape(n, g)
+            if v.locates:
+                xlm[v.name] = [{int(a): (float(b), float(c)) for a, b, c in
+                                (p.split(":") for p in r[f"{v.name}_xlm"].split("|") if p)}
+                               for r in rows]
+                peak[v.name] = np.array(
+                    [[float(x) for x in r[f"{v.name}_peak"].split(":")]
+                     if r[f"{v.name}_peak"] else [math.nan, math.nan] for r in rows],
+                    dtype=float).reshape(n, 2)
+        return cls(col("episode", int), col("split"), col("family"), col("outcome"),
+                   col("sensor_range", float), col("eta", float), stuck, stall, crossings,
+                   xlm, peak)
+
+    def __len__(self) -> int:
+        return int(self.episode.size)
+
+    def select(self, mask) -> "EpisodeTable":
+        """The episodes where ``mask`` holds."""
+        mask = np.asarray(mask, dtype=bool)
+        idx = np.flatnonzero(mask)
+        return EpisodeTable(
+            self.episode[mask], self.split[mask], self.family[mask], self.outcome[mask],
+            self.sensor_range[mask], self.eta[mask], self.stuck[mask], self.stall[mask],
+            {k: v[mask] for k, v in self.crossings.items()},
+            {k: [v[i] for i in idx] for k, v in self.xlm.items()},
+            {k: v[mask] for k, v in self.peak.items()})
+
+    def alarm(self, variant: str, k: int) -> np.ndarray:
+        """The first alarm of a variant at its threshold ``k``, -1 where none, shape (n,)."""
+        return self.crossings[variant][:, k]
+
+
+def stall_rate_interval(stalled: int, n: int) -> list:
+    """The stall rate with its Wilson 95 % interval, ``[rate, low, high]`` (``nan`` for
+    ``n = 0``)."""
+    if n == 0:
+        return [math.nan] * 3
+    z = 1.959964
+    p = stalled / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return [p, max(0.0, centre - half), min(1.0, centre + half)]
+
+
+def _worlds(t: EpisodeTable, config: RunConfig) -> dict:
+    """Per split and family: outcomes, the stall rate with its interval, early stalls, and
+    the stall rate per sensor range and per gain; the families outside
+    :data:`BALANCE_WARN`."""
+    out, warnings = {}, []
+    for split in SPLITS:
+        fams = {}
+        for fam in config.families:
+            s = t.select((t.split == split) & (t.family == fam))
+            n = len(s)
+            stalled = int(np.sum(s.stuck >= 0))
+            outcomes = {o: int(np.sum(s.outcome == o)) for o in sorted(set(s.outcome))}
+            rate = stall_rate_interval(stalled, n)
+            by = {}
+            for key, values in (("sensor_range", s.sensor_range), ("eta", s.eta)):
+                by[key] = {f"{x:g}": stall_rate_interval(int(np.sum((values == x) & (s.stuck >= 0))),
+                                                         int(np.sum(values == x)))[:1]
+                           + [int(np.sum(values == x))] for x in sorted(set(values))}
+            fams[fam] = {"episodes": n, "stalled": stalled, "stall_rate": rate,
+                         "early_stalls": int(np.sum((s.stuck >= 0)
+                                                    & (s.stuck < ev.MIN_STALL_STEP))),
+                         "outcomes": outcomes, "by": by}
+            if n and (rate[2] < BALANCE_WARN[0] or rate[1] > BALANCE_WARN[1]):
+                warnings.append(f"{split} split: {fam} stalls in {100 * rate[0]:.1f} % "
+                                f"[{100 * rate[1]:.1f}, {100 * rate[2]:.1f}] of its {n} "
+                                f"episodes, outside {100 * BALANCE_WARN[0]:.0f}-"
+                                f"{100 * BALANCE_WARN[1]:.0f} %: its precision mostly "
+                                f"measures the base rate")
+        out[split] = fams
+    return {"splits": out, "warnings": warnings}
+
+
+def _candidates(t: EpisodeTable, method: str, horizon: int) -> list[dict]:
+    """Every operating point of a method (each variant at each threshold) on ``t``."""
+    out = []
+    for v in variants().values():
+        if v.method != method:
+            continue
+        c = ev.curve(t.crossings[v.name], t.stuck, horizon=horizon)
+        for k in range(len(v.thresholds)):
+            out.append({"variant": v.name, "k": k, "params": v.params,
+                        "value": v.shown[k], "precision": c["precision"][k],
+                        "recall": c["recall"][k], "median_lead": c["median_lead"][k]})
     return out
 
 
-def calibration(beliefs, stalled, bins: int = CALIBRATION_BINS) -> dict:
+def tune_all(t: EpisodeTable, horizon: int) -> dict:
+    """Every method's operating point chosen on ``t`` by :func:`lmcore.analysis.evaluation.tune`.
+
+    Returns
+    -------
+    dict of str to dict
+        Per method: ``variant``, ``k`` (index of its threshold), ``params``, ``value`` (the
+        threshold as its parameter reads), the development figures and the rule's ``reason``.
+    """
+    out = {}
+    for m in scored_methods():
+        chosen, reason = ev.tune(_candidates(t, m, horizon))
+        out[m] = {**chosen, "reason": reason}
+    return out
+
+
+def _point(t: EpisodeTable, variant: str, k: int, horizon: int) -> dict:
+    return ev.operating_point(t.alarm(variant, k), t.stuck, horizon=horizon)
+
+
+def _location(t: EpisodeTable, variant: str, k: int, horizon: int) -> dict | None:
+    """The error of ``X_lm`` at the alarm against where the robot stalled, over the hits."""
+    if variant not in t.xlm:
+        return None
+    alarm = t.alarm(variant, k)
+    codes, _lead = ev.classify(alarm, t.stuck, horizon=horizon)
+    hit = _is(codes, "hit")
+    xlm = np.full((len(t), 2), math.nan)
+    for i in np.flatnonzero(hit):
+        place = t.xlm[variant][i].get(int(alarm[i]))
+        if place is not None:
+            xlm[i] = place
+    err = ev.location_error(xlm[hit], t.stall[hit])
+    err = err[np.isfinite(err)]
+    if err.size == 0:
+        return {"n": 0, "median_m": math.nan, "q1_m": math.nan, "q3_m": math.nan}
+    q1, med, q3 = np.percentile(err, [25, 50, 75])
+    return {"n": int(err.size), "median_m": float(med), "q1_m": float(q1), "q3_m": float(q3)}
+
+
+def _is(codes, name: str) -> np.ndarray:
+    """Where the class codes of :func:`lmcore.analysis.evaluation.classify` are ``name``."""
+    codes = np.asarray(codes)
+    if codes.dtype.kind in "iu":
+        return codes == ev.CLASSES.index(name)
+    return codes == name
+
+
+def calibration(beliefs, stalled, bins: int = 10) -> dict:
     """A reliability diagram: binned belief against the fraction followed by a stall.
 
     Parameters
     ----------
     beliefs : array_like, shape (n,)
-        The belief at each alarm, in [0, 1].
+        A probability-like score per episode, in [0, 1].
     stalled : array_like of bool, shape (n,)
         Whether a stall followed within ``H`` steps.
     bins : int
@@ -806,188 +985,215 @@ def calibration(beliefs, stalled, bins: int = CALIBRATION_BINS) -> dict:
     return {"bins": rows, "ece": ece if b.size else math.nan, "n": int(b.size)}
 
 
-def _gamma_steps(row: dict) -> list:
-    return [None if s == "" else int(s) for s in row["gamma_alarms"].split(";")]
+def _evaluate(test: EpisodeTable, picks: dict, horizon: int, rng, with_intervals=True) -> dict:
+    """Every method at its picked operating point on ``test``: the figures, and their
+    bootstrap intervals (paired resamples within each family)."""
+    out = {m: _point(test, p["variant"], p["k"], horizon) for m, p in picks.items()}
+    if with_intervals and len(test):
+        alarms = {m: test.alarm(p["variant"], p["k"]) for m, p in picks.items()}
+        iv = ev.bootstrap_figures(alarms, test.stuck, test.family, rng, resamples=BOOTSTRAP,
+                                  horizon=horizon)
+        for m in out:
+            out[m]["intervals"] = iv[m]["all"]
+    return out
+
+
+def _defaults(horizon: int) -> dict:
+    """Each method's operating point at the project's default parameters (none for the
+    trivial baselines)."""
+    out = {}
+    for name, m in scored_methods().items():
+        if m.default is not None:
+            v = variants()[m.default[0]]
+            out[name] = {"variant": v.name, "k": m.default[1], "params": v.params,
+                         "value": v.shown[m.default[1]]}
+    return out
+
+
+def _verdict(test_table: dict, differences: dict) -> dict:
+    """Per real method, the trivial baselines it beats and those it does not: it beats one
+    when its recall is higher (the 95 % interval of the paired difference above 0) at a
+    precision at least the baseline's."""
+    trivial = [m for m, s in scored_methods().items() if s.trivial]
+    out = {}
+    for m, s in scored_methods().items():
+        if s.trivial:
+            continue
+        beats, not_beats = [], []
+        for b in trivial:
+            d = differences.get(f"{m} - {b}", {}).get("all")
+            if d is None:
+                continue
+            lo = d["recall"][1]
+            pm, pb = test_table[m]["precision"], test_table[b]["precision"]
+            ok = (lo is not None and math.isfinite(lo) and lo > 0
+                  and pm is not None and math.isfinite(pm)
+                  and (pb is None or not math.isfinite(pb) or pm >= pb))
+            (beats if ok else not_beats).append(b)
+        out[m] = {"beats": beats, "does_not_beat": not_beats}
+    return out
 
 
 def summarize_rows(rows: list[dict], config: RunConfig) -> dict:
     """``summary.json``: every figure of a run from its rows (strings, as read back).
 
     The rows are sorted by episode first, so the summary does not depend on the order the
-    episodes finished in; the bootstrap draws from a generator seeded with the run seed.
+    episodes finished in; the bootstrap draws from a generator seeded with the two seeds.
+    Tuning reads the development split only; the test split is evaluated once with the
+    tuned operating points (and once with the defaults).
     """
-    order = {m: i for i, m in enumerate(methods())}
-    rows = sorted(rows, key=lambda r: (int(r["episode"]), order[r["method"]]))
-    by_ep: dict[int, dict] = {}
-    for r in rows:
-        by_ep.setdefault(int(r["episode"]), {})[r["method"]] = r
-    errors = [{"episode": e, "seed": m[next(iter(m))]["seed"], "family": m[next(iter(m))]["family"],
-               "error": m[next(iter(m))]["error"]}
-              for e, m in by_ep.items() if m[next(iter(m))]["class"] == "error"]
-    good = {e: m for e, m in by_ep.items() if m[next(iter(m))]["class"] != "error"}
-    random_eps = [m for m in good.values() if m[next(iter(m))]["kind"] == "random"]
-    code = {c: k for k, c in enumerate(CATEGORIES)}
     H = config.horizon
-
-    def arrays(eps):
-        cats = {m: np.array([e[m]["class"] for e in eps]) for m in methods()}
-        cats = {m: np.array([code[c] for c in v], dtype=int) for m, v in cats.items()}
-        leads = {m: np.array([_num(e[m]["lead"]) for e in eps]) for m in methods()}
-        return cats, leads
-
+    errors = sorted(({"episode": int(r["episode"]), "split": r["split"], "seed": int(r["seed"]),
+                      "family": r["family"], "error": r["error"]}
+                     for r in rows if r["error"]), key=lambda e: e["episode"])
+    t = EpisodeTable.from_rows(rows)
+    dev, test = t.select(t.split == "dev"), t.select(t.split == "test")
+    rng = np.random.default_rng(np.random.SeedSequence([config.dev_seed, config.seed, 0xB007]))
     summary: dict = {"config": config.to_json(),
-                     "episodes": {"random": len([m for m in by_ep.values()
-                                                 if m[next(iter(m))]["kind"] == "random"]),
-                                  "case": len([m for m in by_ep.values()
-                                               if m[next(iter(m))]["kind"] == "case"]),
+                     "episodes": {"dev": int(len(dev)), "test": int(len(test)),
                                   "errors": len(errors)},
-                     "errors": errors}
-    rng = np.random.default_rng(np.random.SeedSequence([config.seed, 0xB007]))
-    cats, leads = arrays(random_eps)
-    summary["methods"] = bootstrap_summary(cats, leads, rng)
+                     "errors": errors, "worlds": _worlds(t, config),
+                     "methods": {m: {"label": s.label, "colour": s.colour,
+                                     "parameter": s.parameter, "trivial": s.trivial}
+                                 for m, s in scored_methods().items()}}
+    tuned = tune_all(dev, H) if len(dev) else {}
+    defaults = _defaults(H)
+    summary["tuning"] = tuned
+    test_tuned = _evaluate(test, tuned, H, rng) if tuned else {}
+    test_default = _evaluate(test, defaults, H, rng)
+    summary["test"] = {"tuned": test_tuned, "default": test_default}
 
-    # per family: outcomes and the figures (no intervals: the headline carries them)
+    curves = {}
+    for split, s in (("dev", dev), ("test", test)):
+        curves[split] = {}
+        for m, p in tuned.items():
+            v = variants()[p["variant"]]
+            c = ev.curve(s.crossings[v.name], s.stuck, horizon=H)
+            curves[split][m] = {"variant": v.name, "values": list(v.shown),
+                                **{k: c[k] for k in ("precision", "recall", "far",
+                                                     "balanced_precision", "median_lead")},
+                                "pr_auc": c["pr_auc"]}
+    summary["curves"] = curves
+
     fams = {}
     for fam in config.families:
-        eps = [e for e in random_eps if e[next(iter(e))]["family"] == fam]
-        c, l = arrays(eps)
-        outcomes: dict[str, int] = {}
-        reasons: dict[str, int] = {}
-        for e in eps:
-            outcomes[e[next(iter(e))]["outcome"]] = outcomes.get(e[next(iter(e))]["outcome"], 0) + 1
-            if e[next(iter(e))]["stuck_reason"]:
-                why = e[next(iter(e))]["stuck_reason"]
-                reasons[why] = reasons.get(why, 0) + 1
-        fams[fam] = {"episodes": len(eps), "outcomes": dict(sorted(outcomes.items())),
-                     "stuck_reasons": dict(sorted(reasons.items())),
-                     "methods": {m: dict(zip(("precision", "recall", "lead_median", "lead_q1",
-                                              "lead_q3"), _figures(c[m], l[m])))
-                                 | {"counts": {cc: int(np.sum(c[m] == k))
-                                               for k, cc in enumerate(CATEGORIES)}}
-                                 for m in methods()} if eps else {}}
+        s = test.select(test.family == fam)
+        fams[fam] = {m: _point(s, p["variant"], p["k"], H) for m, p in tuned.items()}
     summary["families"] = fams
 
-    # gamma curves from the reduced traces, never by re-simulating
-    curves = {}
-    for m in scored_methods():
-        steps = [_gamma_steps(e[m]) for e in random_eps]
-        stuck = [None if e[m]["stuck_step"] == "" else int(e[m]["stuck_step"])
-                 for e in random_eps]
-        curve = []
-        for j, g in enumerate(GAMMAS):
-            sc = [score_alarm(s[j], st, H) for s, st in zip(steps, stuck)]
-            c = np.array([code[x.category] for x in sc], dtype=int)
-            l = np.array([math.nan if x.lead is None else x.lead for x in sc])
-            p, r, med, q1, q3 = _figures(c, l)
-            curve.append({"gamma": g, "precision": p, "recall": r, "lead_median": med,
-                          "lead_q1": q1, "lead_q3": q3,
-                          "alarms": int(np.sum((c == 0) | (c == 1) | (c == 2)))})
-        curves[m] = curve
-    summary["gamma_curves"] = curves
+    if tuned and len(test):
+        alarms = {m: test.alarm(p["variant"], p["k"]) for m, p in tuned.items()}
+        names = list(tuned)
+        pairs = [(a, b) for i, a in enumerate(names) for b in names[i + 1:]]
+        diffs = {f"{a} - {b}": d for (a, b), d in ev.bootstrap_differences(
+            alarms, test.stuck, test.family, pairs, rng, resamples=BOOTSTRAP,
+            horizon=H).items()}
+        summary["differences"] = diffs
+        summary["verdict"] = _verdict(test_tuned, diffs)
+    else:
+        summary["differences"], summary["verdict"] = {}, {}
 
-    # calibration: the belief at the alarm, and the peak belief of each episode
+    lofo = {}
+    for fam in config.families:
+        picks = tune_all(dev.select(dev.family != fam), H) if len(dev) else {}
+        s = test.select(test.family == fam)
+        lofo[fam] = {m: {"variant": p["variant"], "value": p["value"],
+                         **_point(s, p["variant"], p["k"], H)} for m, p in picks.items()}
+    summary["leave_one_family_out"] = lofo
+
+    held = {}
+    if len(dev) and len(test):
+        r_star = float(max(config.ranges.sensor_range))
+        e_star = {f: float(np.max(t.eta[t.family == f])) for f in config.families
+                  if np.any(t.family == f)}
+        e_of = lambda s: np.array([e_star.get(f, math.nan) for f in s.family])
+        out_dev = (dev.sensor_range == r_star) | (dev.eta == e_of(dev))
+        in_test = (test.sensor_range == r_star) | (test.eta == e_of(test))
+        picks = tune_all(dev.select(~out_dev), H)
+        s = test.select(in_test)
+        held = {"sensor_range": r_star, "eta_largest_per_family": e_star,
+                "test_episodes": int(len(s)),
+                "methods": {m: {"variant": p["variant"], "value": p["value"],
+                                **_point(s, p["variant"], p["k"], H)} for m, p in picks.items()}}
+    summary["held_out_cells"] = held
+
+    summary["location"] = {m: _location(test, p["variant"], p["k"], H)
+                           for m, p in tuned.items() if p["variant"] in test.xlm}
     cal = {}
-    for m in scored_methods():
-        fired = [e[m] for e in random_eps if e[m]["alarm_step"] != ""]
-        hit = [r["class"] == "hit" for r in fired]  # a stall within H steps of the alarm
-        peaks = [e[m] for e in random_eps if e[m]["peak_belief"] != ""]
-        peak_hit = [r["stuck_step"] != "" and 0 <= int(r["stuck_step"]) - int(r["peak_step"])
-                    <= H for r in peaks]
-        cal[m] = {"at_alarm": calibration([float(r["belief"]) for r in fired], hit),
-                  "at_peak": calibration([float(r["peak_belief"]) for r in peaks], peak_hit)}
+    for name, peak in test.peak.items():
+        ok = np.isfinite(peak[:, 0])
+        followed = (test.stuck >= 0) & (test.stuck - np.nan_to_num(peak[:, 1], nan=-10**9)
+                                        <= H) & (test.stuck >= np.nan_to_num(peak[:, 1]))
+        cal[name] = calibration(np.clip(peak[ok, 0], 0.0, 1.0), followed[ok])
     summary["calibration"] = cal
-
-    # sensitivity: sensor range x eta per family (random draws), and the paper's cases
-    sens = {}
-    ranges, etas = config.ranges.sensor_range, config.ranges.eta
-    for fam in config.families:
-        eps = [e for e in random_eps if e[next(iter(e))]["family"] == fam]
-        grid = {}
-        for m in methods():
-            recall = np.full((len(ranges), len(etas)), math.nan)
-            lead = np.full_like(recall, math.nan)
-            count = np.zeros_like(recall)
-            for i, rho0 in enumerate(ranges):
-                for j, eta in enumerate(etas):
-                    cell = [e[m] for e in eps if float(e[m]["sensor_range"]) == rho0
-                            and _num(e[m]["eta"]) == eta * (OFFICE_ETA_SCALE if fam == "office" else 1.0)]
-                    stuck = [r for r in cell if r["class"] in ("hit", "early", "miss")]
-                    hits = [int(r["lead"]) for r in stuck if r["class"] == "hit"]
-                    count[i, j] = len(cell)
-                    if stuck:
-                        recall[i, j] = len(hits) / len(stuck)
-                    if hits:
-                        lead[i, j] = float(np.median(hits))
-            grid[m] = {"recall": recall.tolist(), "lead_median": lead.tolist(),
-                       "episodes": count.astype(int).tolist()}
-        sens[fam] = grid
-    cases = {}
-    for case in CASES:
-        eps = [e for e in good.values() if e[next(iter(e))]["family"] == f"case:{case}"]
-        if not eps:
-            continue
-        table = {}
-        for m in methods():
-            lead = np.full((len(CASE_RANGES), len(CASE_ETAS)), math.nan)
-            stall = np.full_like(lead, math.nan)
-            for e in eps:
-                r = e[m]
-                i, j = CASE_RANGES.index(float(r["sensor_range"])), CASE_ETAS.index(float(r["eta"]))
-                stall[i, j] = _num(r["stuck_step"])
-                if r["class"] in ("hit", "early"):
-                    lead[i, j] = float(r["lead"])
-            table[m] = {"lead": lead.tolist(), "stuck_step": stall.tolist()}
-        # the Bayesian lead over gamma at each cell, from the reduced trace
-        by_gamma = np.full((len(GAMMAS), len(CASE_RANGES), len(CASE_ETAS)), math.nan)
-        for e in eps:
-            r = e["dbf"]
-            i, j = CASE_RANGES.index(float(r["sensor_range"])), CASE_ETAS.index(float(r["eta"]))
-            if r["stuck_step"] != "":
-                for k, s in enumerate(_gamma_steps(r)):
-                    if s is not None and s <= int(r["stuck_step"]):
-                        by_gamma[k, i, j] = int(r["stuck_step"]) - s
-        table["dbf_lead_by_gamma"] = by_gamma.tolist()
-        cases[case] = table
-    fam_gamma = {}
-    for fam in config.families:
-        eps = [e for e in random_eps if e[next(iter(e))]["family"] == fam]
-        rec = []
-        for j in range(len(GAMMAS)):
-            sc = [score_alarm(_gamma_steps(e["dbf"])[j],
-                              None if e["dbf"]["stuck_step"] == "" else int(e["dbf"]["stuck_step"]),
-                              H) for e in eps]
-            stuck = [x for x in sc if x.category in ("hit", "early", "miss")]
-            rec.append(sum(x.category == "hit" for x in stuck) / len(stuck) if stuck else math.nan)
-        fam_gamma[fam] = rec
-    summary["sensitivity"] = {"ranges": list(ranges), "etas": list(etas),
-                              "families": sens, "case_ranges": list(CASE_RANGES),
-                              "case_etas": list(CASE_ETAS), "cases": cases,
-                              "gammas": list(GAMMAS), "dbf_recall_by_gamma": fam_gamma}
     return _clean(summary)
 
 
-def format_table(summary: dict) -> str:
-    """The headline table: per method precision, recall and median lead with 95 % intervals."""
-    def iv(v, pct=False):
-        if v[0] is None:
-            return "n/a"
-        f = (lambda x: f"{100 * x:.1f}") if pct else (lambda x: f"{x:.0f}")
-        lo = "?" if v[1] is None else f(v[1])
-        hi = "?" if v[2] is None else f(v[2])
-        return f"{f(v[0])} [{lo}, {hi}]"
+def _pct(v) -> str:
+    return "n/a" if v is None or not math.isfinite(v) else f"{100 * v:.1f}"
 
-    lines = [["method", "precision %", "recall %", "median lead (steps)", "hit", "early",
-              "false", "miss", "quiet"]]
-    for m, label in methods().items():
-        s = summary["methods"][m]
-        c = s["counts"]
-        lines.append([label, iv(s["precision"], True), iv(s["recall"], True),
-                      iv(s["lead_median"]), str(c["hit"]), str(c["early"]),
-                      str(c["false_alarm"]), str(c["miss"]), str(c["quiet"])])
-    widths = [max(len(r[i]) for r in lines) for i in range(len(lines[0]))]
+
+def _iv(point, iv, pct=True) -> str:
+    f = (lambda x: "?" if x is None or not math.isfinite(x) else f"{100 * x:.1f}") if pct \
+        else (lambda x: "?" if x is None or not math.isfinite(x) else f"{x:.0f}")
+    if point is None or not math.isfinite(point):
+        return "n/a"
+    if iv is None:
+        return f(point)
+    return f"{f(point)} [{f(iv[0])}, {f(iv[1])}]"
+
+
+def _param_text(pick: dict, parameter: str) -> str:
+    bits = [f"{k}={v}" for k, v in pick.get("params", {}).items()]
+    value = pick.get("value")
+    if value is not None:
+        bits.append(f"{parameter}={value:g}")
+    return ", ".join(bits)
+
+
+def format_table(summary: dict) -> str:
+    """The held-out table (tuned and default rows), the worlds' stall rates and the
+    verdict, as printed by ``lmcore benchmark``."""
+    meth = summary["methods"]
+    head = ["method", "parameters (dev)", "precision %", "bal. prec. %", "recall %",
+            "median lead", "PR AUC", "hit", "at stall", "early", "false", "miss", "quiet"]
+    lines = [head]
+    for which in ("tuned", "default"):
+        for m, s in summary["test"][which].items():
+            pick = (summary["tuning"] if which == "tuned" else _defaults(0)).get(m, {})
+            iv = s.get("intervals", {})
+            auc = summary["curves"].get("test", {}).get(m, {}).get("pr_auc")
+            c = s
+            lines.append([meth[m]["label"] + ("" if which == "tuned" else " (default)"),
+                          _param_text(pick, meth[m]["parameter"]),
+                          _iv(s["precision"], iv.get("precision")),
+                          _pct(s["balanced_precision"]),
+                          _iv(s["recall"], iv.get("recall")),
+                          _iv(s["median_lead"], iv.get("median_lead"), pct=False),
+                          "" if which == "default" or auc is None else f"{auc:.3f}",
+                          str(c["hit"]), str(c["at_stall"]), str(c["early"]),
+                          str(c["false_alarm"]), str(c["miss"]), str(c["quiet"])])
+    widths = [max(len(r[i]) for r in lines) for i in range(len(head))]
     fmt = lambda r: " | ".join(v.ljust(w) for v, w in zip(r, widths)).rstrip()
-    return "\n".join([fmt(lines[0]), "-+-".join("-" * w for w in widths)]
-                     + [fmt(r) for r in lines[1:]])
+    out = [fmt(lines[0]), "-+-".join("-" * w for w in widths)] + [fmt(r) for r in lines[1:]]
+    for split in SPLITS:
+        fams = summary["worlds"]["splits"][split]
+        out.append(f"stall rate, {split} split: " + "; ".join(
+            f"{f} {_pct(v['stall_rate'][0])} % [{_pct(v['stall_rate'][1])}, "
+            f"{_pct(v['stall_rate'][2])}]" for f, v in fams.items() if v["episodes"]))
+    early = sum(v["early_stalls"] for v in summary["worlds"]["splits"]["test"].values())
+    out.append(f"stalls before step {ev.MIN_STALL_STEP} left out of the test split: {early}")
+    for w in summary["worlds"]["warnings"]:
+        out.append(f"warning: {w}")
+    for m, v in summary.get("verdict", {}).items():
+        label = meth[m]["label"]
+        names = lambda xs: ", ".join(meth[x]["label"].removesuffix(" (trivial)") for x in xs)
+        if v["does_not_beat"]:
+            out.append(f"{label} does not beat the trivial baseline(s) {names(v['does_not_beat'])}"
+                       + (f" (it beats {names(v['beats'])})" if v["beats"] else ""))
+        else:
+            out.append(f"{label} beats every trivial baseline ({names(v['beats'])})")
+    return "\n".join(out)
 
 
 # =============================================================================================
@@ -1101,15 +1307,14 @@ def _dask_results(chunks, config_json, client, workers: int = 1):
 
 
 def _result_or_errors(fut, chunk):
-    """A chunk's rows and CPU time, or error rows for each of its tasks when its worker
+    """A chunk's rows and CPU time, or an error row for each of its tasks when its worker
     died."""
     try:
         return fut.result()
     except Exception as err:  # a worker lost (killed, out of memory): recorded, not dropped
         message = f"worker failed: {type(err).__name__}: {err}".replace("\n", " ")[:300]
-        return [[{"episode": t.episode, "kind": t.kind, "index": t.index, "seed": t.seed,
-                  "family": t.family, "method": m, "class": "error", "error": message}
-                 for m in methods()] for t in chunk], 0.0
+        return [{"episode": t.episode, "split": t.split, "index": t.index, "seed": t.seed,
+                 "family": t.family, "error": message} for t in chunk], 0.0
 
 
 @dataclass
@@ -1154,15 +1359,17 @@ def run_benchmark(config: RunConfig, out: str | os.PathLike, jobs: int = 1,
     Parameters
     ----------
     config : RunConfig
-        At most :data:`MAX_EPISODES` random episodes.
+        At most :data:`MAX_EPISODES` episodes (both splits); the splits' seeds differ.
     out : path-like
-        Folder of ``episodes.csv``, ``run.json``, ``summary.json`` and the figures.
+        Folder of ``episodes.csv.gz``, ``run.json``, ``tuning.json``, ``summary.json`` and
+        the figures.
     jobs : int
         Local processes (1: in this process). Ignored with ``scheduler`` or ``client``.
     scheduler : str, optional
         Address of a Dask distributed scheduler, e.g. ``tcp://127.0.0.1:8786``.
     resume : bool
-        Keep the finished episodes of ``out/episodes.csv`` and run only the others; the
+        Keep the finished episodes of ``out/episodes.csv`` (or of the finished run's
+        ``episodes.csv.gz``) and run only the others; the
         configuration must equal ``out/run.json``'s, and every row is checked
         (:func:`read_checked_rows`). An episode recorded as an error counts as finished (its
         error stays in the summary), unless ``retry_errors``.
@@ -1178,8 +1385,7 @@ def run_benchmark(config: RunConfig, out: str | os.PathLike, jobs: int = 1,
         With ``resume``: run the episodes recorded as errors again (e.g. after a fix, or an
         error of the host such as a ``MemoryError``); their old rows are dropped.
     overwrite : bool
-        Without ``resume``: replace an ``episodes.csv`` that holds episodes (refused
-        otherwise).
+        Without ``resume``: replace a run's episodes (refused otherwise).
 
     Returns
     -------
@@ -1190,18 +1396,22 @@ def run_benchmark(config: RunConfig, out: str | os.PathLike, jobs: int = 1,
     BenchmarkError
         In one line: ``--resume`` with another configuration or a damaged folder,
         ``retry_errors`` without ``resume``, ``resume`` with ``overwrite``, a finished run
-        without ``overwrite``, too many episodes, a folder in use, or a scheduler that cannot
-        be reached.
+        without ``overwrite``, too many episodes, a test seed equal to the development
+        seed, a folder in use, or a scheduler that cannot be reached.
     """
     if retry_errors and not resume:
         raise BenchmarkError("--retry-errors completes a run: it needs --resume")
     if resume and overwrite:
         raise BenchmarkError("--resume keeps the run's episodes and --overwrite replaces them: "
                              "give one of them")
-    if not 0 <= config.episodes <= MAX_EPISODES:
-        raise BenchmarkError(f"--episodes {config.episodes}: at most {MAX_EPISODES:,} random "
-                             f"episodes per run (the end of a run holds every row in memory, "
-                             f"~16 kB per episode); run more seeds for a larger study")
+    if not 0 <= config.task_count() <= MAX_EPISODES:
+        raise BenchmarkError(f"--episodes {config.episodes} and --dev-episodes "
+                             f"{config.dev_episodes}: at most {MAX_EPISODES:,} episodes per "
+                             f"run, both splits together (the end of a run holds every row "
+                             f"in memory); run more seeds for a larger study")
+    if config.seed == config.dev_seed:
+        raise BenchmarkError(f"--seed {config.seed} is also --dev-seed: the test split must "
+                             f"be held out from the development split (give another seed)")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     lock = _lock_folder(out)
@@ -1209,9 +1419,10 @@ def run_benchmark(config: RunConfig, out: str | os.PathLike, jobs: int = 1,
     bar = None
     try:
         log, run_json = out / "episodes.csv", out / "run.json"
+        packed = out / "episodes.csv.gz"
         config_json = config.to_json()
         done: list[dict] = []
-        if resume and log.exists():
+        if resume and (log.exists() or packed.exists()):
             if not run_json.exists():
                 raise BenchmarkError(f"{out}: no run.json: nothing to resume")
             before = _read_run_json(run_json)
@@ -1220,12 +1431,12 @@ def run_benchmark(config: RunConfig, out: str | os.PathLike, jobs: int = 1,
                 raise BenchmarkError(f"{out}: --resume needs the settings of the run it "
                                      f"completes (they differ in: "
                                      f"{', '.join(diff) or 'keys of their own'})")
-            done = read_checked_rows(log, config)
+            done = read_checked_rows(log if log.exists() else packed, config)
             if retry_errors:
-                failed = {r["episode"] for r in done if r["class"] == "error"}
-                done = [r for r in done if r["episode"] not in failed]
-        elif not resume and not overwrite and _has_episodes(log):
-            raise BenchmarkError(f"{log}: holds the episodes of a run: complete it with "
+                done = [r for r in done if not r["error"]]
+        elif not resume and not overwrite and _has_episodes(out):
+            where = log if log.exists() else packed
+            raise BenchmarkError(f"{where}: holds the episodes of a run: complete it with "
                                  f"--resume, or replace it with --overwrite")
         if scheduler is not None and client is None:
             try:
@@ -1262,8 +1473,8 @@ def run_benchmark(config: RunConfig, out: str | os.PathLike, jobs: int = 1,
         with open(log, "a", encoding="utf-8") as f:
             for _chunk, (per_task, chunk_cpu) in results:
                 cpu_s += chunk_cpu
-                for task_rows in per_task:
-                    f.write(_csv_text(task_rows))  # one write per episode: whole rows
+                for task_row in per_task:
+                    f.write(_csv_text([task_row]))  # one write per episode: a whole row
                 ran += len(per_task)
                 f.flush()
                 os.fsync(f.fileno())
@@ -1275,12 +1486,16 @@ def run_benchmark(config: RunConfig, out: str | os.PathLike, jobs: int = 1,
         seconds = time.perf_counter() - t0
 
         rows = read_rows(log)
-        order = {m: i for i, m in enumerate(methods())}
-        rows.sort(key=lambda r: (int(r["episode"]), order[r["method"]]))
-        _write_atomic(log, _header() + "".join(_csv_text([r]) for r in rows))
+        rows.sort(key=lambda r: int(r["episode"]))
+        _write_atomic(packed, _gzip_bytes(_header() + _csv_text(rows)))
+        log.unlink()
         summary = summarize_rows(rows, config)
         del rows
         _write_atomic(out / "summary.json", json.dumps(summary, indent=1, sort_keys=True) + "\n")
+        _write_atomic(out / "tuning.json", json.dumps(
+            {"rule": TUNING_RULE, "dev_seed": config.dev_seed,
+             "dev_episodes": summary["episodes"]["dev"], "horizon": config.horizon,
+             "methods": summary["tuning"]}, indent=1, sort_keys=True) + "\n")
         written = []
         if figures:
             from lmcore.analysis.benchmark_figures import all_figures

@@ -51,7 +51,8 @@ import numpy as np
 __all__ = ["HORIZON", "MIN_STALL_STEP", "PRECISION_TARGET", "CLASSES",
            "HIT", "AT_STALL", "EARLY", "MISS", "FALSE_ALARM", "QUIET", "EARLY_STALL",
            "classify", "operating_point", "curve", "average_precision", "tune",
-           "location_error", "weighted_median", "bootstrap_differences"]
+           "location_error", "weighted_median", "bootstrap_differences",
+           "bootstrap_figures"]
 
 #: Default horizon ``H`` in steps: an alarm more than ``H`` steps before the stall is early.
 HORIZON = 30
@@ -412,10 +413,72 @@ def bootstrap_differences(alarms: Mapping[str, np.ndarray], stuck, groups,
         interval over the resamples in which both sides are defined (``nan`` if none).
         Also ``n_positive``: the group's positives.
     """
-    names = list(alarms)
     for a, b in pairs:
         if a not in alarms or b not in alarms:
             raise KeyError(f"unknown method in pair {(a, b)}")
+    names = list(alarms)
+    resampled = _resampled_figures(alarms, stuck, groups, rng, resamples, horizon,
+                                   min_stall_step)
+    result = {tuple(pair): {} for pair in pairs}
+    for label, (data, boot) in resampled.items():
+        for a, b in pairs:
+            i, j = names.index(a), names.index(b)
+            result[(a, b)][label] = {
+                key: (float(data[key][i] - data[key][j]),
+                      *_interval(boot[key][:, i] - boot[key][:, j], level))
+                for key in ("recall", "median_lead")}
+            result[(a, b)][label]["n_positive"] = int(data["n_positive"])
+    return result
+
+
+def bootstrap_figures(alarms: Mapping[str, np.ndarray], stuck, groups,
+                      rng: np.random.Generator, resamples: int = 1000,
+                      horizon: int = HORIZON, min_stall_step: int = MIN_STALL_STEP,
+                      level: float = 0.95) -> dict:
+    """Bootstrap intervals of each method's own figures, from the same paired, stratified
+    resamples as :func:`bootstrap_differences`.
+
+    Parameters
+    ----------
+    alarms, stuck, groups, rng, resamples, horizon, min_stall_step, level
+        As in :func:`bootstrap_differences`.
+
+    Returns
+    -------
+    dict
+        ``result[method][group]`` for every group label (sorted) plus ``"all"``: per figure
+        (``precision``, ``recall``, ``balanced_precision``, ``median_lead``) the percentile
+        interval ``[low, high]`` over the resamples where it is defined.
+    """
+    names = list(alarms)
+    result = {name: {} for name in names}
+    for label, (_data, boot) in _resampled_figures(alarms, stuck, groups, rng, resamples,
+                                                   horizon, min_stall_step).items():
+        for m, name in enumerate(names):
+            result[name][label] = {key: list(_interval(boot[key][:, m], level))
+                                   for key in _FIGURES}
+    return result
+
+
+#: The figures :func:`_resampled_figures` resamples.
+_FIGURES = ("precision", "recall", "balanced_precision", "median_lead")
+
+
+def _resampled_figures(alarms, stuck, groups, rng, resamples, horizon, min_stall_step):
+    """Every method's figures on the data and on each resample, per group and ``"all"``.
+
+    Every resample draws episodes with replacement within each group, the same draw for
+    every method: a weight vector ``w[b, i]`` (how often episode ``i`` was drawn), so a
+    resample's counts are a matrix product ``w @ X`` with one column per count (positives,
+    negatives, and per method hits, alarms of the precision, false alarms and the onehot
+    leads ``1..H``).
+
+    Returns
+    -------
+    dict
+        ``label -> (data, boot)``: ``data[figure]`` shape (M,) (and ``data["n_positive"]``),
+        ``boot[figure]`` shape (B, M).
+    """
     s = np.asarray(stuck, dtype=np.int64)
     g = np.asarray(groups)
     if g.shape != s.shape:
@@ -423,26 +486,31 @@ def bootstrap_differences(alarms: Mapping[str, np.ndarray], stuck, groups,
     labels = sorted(set(g.tolist()), key=str)
     if "all" in labels:
         raise ValueError("'all' is reserved for the pooled result; rename that group")
+    names = list(alarms)
     n_m = len(names)
 
-    # one matrix of columns per episode: [positive | hit of each method | lead onehots]
-    columns = [(s >= min_stall_step).astype(float)]
-    hits, onehots = [], []
+    # one matrix of columns per episode: [positive, negative | per method: hit, alarm
+    # of the precision, false alarm | per method: lead onehots]
+    counts, onehots = [], []
     for name in names:
         codes, lead = classify(alarms[name], s, horizon, min_stall_step)
         hit = codes == HIT
+        counts += [hit, hit | (codes == EARLY) | (codes == FALSE_ALARM), codes == FALSE_ALARM]
         onehot = np.zeros((s.size, horizon))
         onehot[np.flatnonzero(hit), lead[hit] - 1] = 1.0    # lead 1..H -> column 0..H-1
-        hits.append(hit.astype(float))
         onehots.append(onehot)
-    X = np.column_stack(columns + hits + onehots)          # (n, 1 + M + M * H)
+    X = np.column_stack([s >= min_stall_step, s == -1] + counts + onehots).astype(float)
 
-    def split(sums):
-        """(positives, hits per method, lead histograms per method) from column sums."""
-        pos = sums[..., 0]
-        hit = sums[..., 1:1 + n_m]
-        hist = sums[..., 1 + n_m:].reshape(sums.shape[:-1] + (n_m, horizon))
-        return pos, hit, hist
+    def figures(sums):
+        """The figures, shape (..., M), from column sums, shape (..., columns)."""
+        pos, neg = sums[..., 0:1], sums[..., 1:2]
+        c = sums[..., 2:2 + 3 * n_m].reshape(sums.shape[:-1] + (n_m, 3))
+        hist = sums[..., 2 + 3 * n_m:].reshape(sums.shape[:-1] + (n_m, horizon))
+        recall, far = _ratio(c[..., 0], pos), _ratio(c[..., 2], neg)
+        lead = np.stack([weighted_median(hist[..., m, :].reshape(-1, horizon))
+                         for m in range(n_m)], axis=-1).reshape(recall.shape)
+        return {"precision": _ratio(c[..., 0], c[..., 1]), "recall": recall,
+                "balanced_precision": _ratio(recall, recall + far), "median_lead": lead}
 
     sums_b, sums_0 = {}, {}
     for label in labels:
@@ -453,22 +521,9 @@ def bootstrap_differences(alarms: Mapping[str, np.ndarray], stuck, groups,
         sums_0[label] = X[idx].sum(axis=0)                  # the data themselves
     sums_b["all"] = sum(sums_b[label] for label in labels)
     sums_0["all"] = sum(sums_0[label] for label in labels)
-
-    result = {tuple(pair): {} for pair in pairs}
+    out = {}
     for label in labels + ["all"]:
-        pos_b, hit_b, hist_b = split(sums_b[label])
-        pos_0, hit_0, hist_0 = split(sums_0[label][None, :])
-        recall_b = _ratio(hit_b, pos_b[:, None])            # (B, M)
-        recall_0 = _ratio(hit_0, pos_0[:, None])[0]         # (M,)
-        lead_b = np.column_stack([weighted_median(hist_b[:, m]) for m in range(n_m)])
-        lead_0 = np.array([weighted_median(hist_0[:, m])[0] for m in range(n_m)])
-        for a, b in pairs:
-            i, j = names.index(a), names.index(b)
-            result[(a, b)][label] = {
-                "recall": (float(recall_0[i] - recall_0[j]),
-                           *_interval(recall_b[:, i] - recall_b[:, j], level)),
-                "median_lead": (float(lead_0[i] - lead_0[j]),
-                                *_interval(lead_b[:, i] - lead_b[:, j], level)),
-                "n_positive": int(pos_0[0]),
-            }
-    return result
+        data = {k: v[0] for k, v in figures(sums_0[label][None, :]).items()}
+        data["n_positive"] = sums_0[label][0]
+        out[label] = (data, figures(sums_b[label]))
+    return out
