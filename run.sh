@@ -13,6 +13,11 @@
 #   bash run.sh book [--instructor]
 #                           set up, then build the book (static HTML) into build/book/; the
 #                           instructor's book, with the solutions, into build/book-instructor/
+#   bash run.sh results [ARGS]
+#                           set up, then regenerate the bundled benchmark (data/results/):
+#                           10,000 development episodes (seed 1) and 10,000 held-out test
+#                           episodes (seed 2027), then notebook 07 from them; ARGS go to
+#                           lmcore benchmark
 #   bash run.sh refresh     re-execute the committed notebooks and normalise them
 #   bash run.sh setup       only set up
 set -euo pipefail
@@ -80,9 +85,9 @@ run_tests() {
     echo "   browser suite: $((SECONDS - t0)) s"
     echo "== benchmark, quick mode (proves it runs; figures are rough)"
     "$VENV/bin/python" -m tools.bench --quick
-    echo "== random-world benchmark, quick: 40 episodes, then the same on a Dask LocalCluster"
+    echo "== random-world benchmark, quick: 40 development and 40 test episodes, then 20 + 20 on local processes and on a Dask LocalCluster"
     "$VENV/bin/lmcore" benchmark --episodes 40 --seed 7 --jobs 2 --out results/benchmark-quick \
-        --compare-dask 40
+        --overwrite --compare-dask 20
 }
 
 # The student lab's root, build/lab/, staged at each start (lab/README.md): copies of the
@@ -183,5 +188,11 @@ case "$cmd" in
     bench) setup; shift; "$VENV/bin/python" -m tools.bench "$@" ;;
     book) setup; shift; "$VENV/bin/python" scripts/build_book.py "$@" ;;
     refresh) setup; shift; "$VENV/bin/python" scripts/refresh_notebooks.py "$@" ;;
-    *) echo "usage: bash run.sh {reproduce|test|lab|demo|bench|book|refresh|setup}" >&2; exit 2 ;;
+    results) setup; shift
+        "$VENV/bin/lmcore" benchmark --episodes 10000 --dev-episodes 10000 --seed 2027 \
+            --dev-seed 1 --jobs 2 --out data/results --overwrite "$@"
+        "$VENV/bin/python" scripts/make_notebook07.py
+        "$VENV/bin/python" scripts/refresh_notebooks.py notebooks/07-how-often-does-it-work.ipynb ;;
+    *) echo "usage: bash run.sh {reproduce|test|lab|demo|bench|book|refresh|results|setup}" >&2
+        exit 2 ;;
 esac

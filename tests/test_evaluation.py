@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from lmcore.analysis.evaluation import (
-    CLASSES, HIT, average_precision, bootstrap_differences, classify, curve, location_error,
-    operating_point, tune, weighted_median)
+    CLASSES, HIT, average_precision, bootstrap_differences, bootstrap_figures, classify, curve,
+    location_error, operating_point, tune, weighted_median)
 
 
 def names(codes):
@@ -204,6 +204,23 @@ def test_bootstrap_identical_methods_and_one_group_difference():
     est, lo, hi = r[("a", "c")]["g1"]["recall"]
     assert est > 0 and lo > 0 and hi > lo        # c lost about half of a's hits in g1
     assert r[("a", "c")]["all"]["recall"][0] > 0
+
+
+def test_bootstrap_figures_bracket_each_method_and_share_the_differences_resamples():
+    alarms, stuck, groups, pairs = _bootstrap_data()
+    figs = bootstrap_figures(alarms, stuck, groups, np.random.default_rng(5), resamples=300)
+    assert set(figs) == set(alarms) and set(figs["a"]) == {"g0", "g1", "g2", "all"}
+    for name, alarm in alarms.items():
+        point = operating_point(alarm, stuck)
+        for key in ("precision", "recall", "balanced_precision", "median_lead"):
+            lo, hi = figs[name]["all"][key]
+            assert lo <= point[key] <= hi, (name, key, point[key], lo, hi)
+    # identical methods get identical intervals (paired resamples)
+    assert figs["a"] == figs["a_copy"]
+    # the same seed gives the same resamples as bootstrap_differences: a and c differ in g1
+    # only, so their g0 intervals are the same numbers
+    assert figs["a"]["g0"] == figs["c"]["g0"]
+    assert figs["a"]["g1"]["recall"] != figs["c"]["g1"]["recall"]
 
 
 def test_bootstrap_reserves_all():
