@@ -43,6 +43,7 @@ import numpy as np
 from lmcore.fastpath import Warmup, hypot, njit
 from lmcore.method.forces import as_points, repulsive_force
 from lmcore.method.simulator import Alarm, StepRecord, WorldContext
+from lmcore.predictors.method2 import scan_range_along_fast
 
 __all__ = [
     "SCHEMA",
@@ -274,7 +275,8 @@ def project_local_minimum(
     ``X_lm`` is "the projected point where ``F_tot = 0``" of Algorithm 1, read as the first
     ``s > 0`` where the force component along ``u`` changes sign (method.md section 5,
     step 2). The sign change is bracketed by stepping ``s`` by ``Delta / 2`` up to
-    ``s_max`` (the nearest obstacle along ``u``) and solved with :func:`scipy.optimize.brentq`.
+    ``s_max`` (the nearest obstacle along ``u`` as the scan at ``t0`` returned it) and solved
+    with :func:`scipy.optimize.brentq`.
 
     Parameters
     ----------
@@ -287,7 +289,9 @@ def project_local_minimum(
     step : float
         The robot's step ``Delta`` in metres.
     s_max : float
-        Search limit in metres, the distance to the nearest obstacle along ``u``.
+        Search limit in metres: the predictor passes the range the scan at ``t0`` returned
+        along ``u`` (:func:`lmcore.predictors.method2.scan_range_along`), ``rho0`` when it
+        has none.
 
     Returns
     -------
@@ -906,7 +910,9 @@ def _recognize_fast(hyp, position, heading, rho0, fov, ranges=None, ray_angles=N
 
 def _cast_fast(context, position, angle, max_range) -> float:
     """``cast_rays(context.grid, position, [angle], max_range)[0]`` on the episode's prepared
-    grid (one compiled scalar call, the same range)."""
+    grid (one compiled scalar call, the same range). A ray on the TRUE map: the predictor no
+    longer calls it (its search limit is read off the scan at ``t0``,
+    :func:`lmcore.predictors.method2.scan_range_along`)."""
     return context.scanner.cast(float(position[0]), float(position[1]), float(angle),
                                        float(max_range))
 
@@ -1221,9 +1227,11 @@ class DbfPredictor:
         if norm == 0.0:
             return None
         u = f_tot / norm
-        # search X_lm up to the nearest obstacle along u, as the robot's own sensor sees it
+        # search X_lm up to the nearest obstacle along u as the scan at t0 returned it
+        # (scan_range_along: the ray nearest to u; none outside the field of view): never
+        # a ray cast on the map, which would see what no LiDAR ray reached
         heading_u = math.atan2(u[1], u[0])
-        s_obstacle = _cast_fast(ctx, x_t0, heading_u, lidar.range)  # cast_rays, one ray
+        s_obstacle = scan_range_along_fast(record.angles, record.ranges, heading_u, lidar)
         s_max = s_obstacle if math.isfinite(s_obstacle) else lidar.range
         s_lm = _project_local_minimum_fast(
             x_t0, u, ctx.goal, record.points, apf.xi, apf.eta, lidar.range, apf.step, s_max

@@ -2,8 +2,15 @@
 
 Szczepanski et al. 2022 (*IEEE Access*, "predictive artificial potential field") could not be
 read in full; this is the reading the whole project uses, with its parameter exposed as an
-option: cast a ray along ``F_tot``; predict a local minimum when its horizon
-``lambda_horizon`` is shorter than ``lambda_stagnation / 2``.
+option: the horizon ``lambda_horizon`` is the range the LiDAR returned along ``F_tot``; predict
+a local minimum when it is shorter than ``lambda_stagnation / 2``.
+
+**Only what the sensor returned.** The horizon is read off the current scan
+(:func:`scan_range_along`: the ray nearest in angle to ``F_tot``, "no return" outside the field
+of view), never cast on the map: a ray along ``F_tot`` cast on the true map would see
+obstacles between the LiDAR's rays and behind the robot that the robot has never sensed
+(tests/test_leakage.py). :func:`method2_horizon`, that true-map ray, is kept for comparison
+only; the predictor does not call it.
 """
 
 from __future__ import annotations
@@ -13,10 +20,15 @@ import math
 
 import numpy as np
 
+from lmcore.fastpath import Warmup, njit
 from lmcore.method.sensor import cast_rays
 from lmcore.method.simulator import Alarm, StepRecord, WorldContext
 
-__all__ = ["SCHEMA", "Method2Params", "method2_horizon", "Method2Record", "Method2Predictor"]
+__all__ = ["SCHEMA", "Method2Params", "ray_half_spacing", "scan_range_along",
+           "scan_range_along_fast", "method2_scan_horizon", "method2_horizon", "Method2Record",
+           "Method2Predictor"]
+
+_TAU = 2.0 * math.pi
 
 
 #: The JSON Schema of this predictor's section of a scenario file (``baselines.method2``); bounds that
@@ -48,8 +60,140 @@ class Method2Params:
     lambda_stagnation: float | None = None
 
 
+def ray_half_spacing(lidar) -> float:
+    """Half the angle between two neighbouring rays of ``lidar``, in radians.
+
+    Parameters
+    ----------
+    lidar : Lidar
+        Field of view and ray count (:class:`lmcore.config.Lidar`).
+
+    Returns
+    -------
+    float
+        ``fov / (n_rays - 1) / 2`` below 360 degrees, ``pi / n_rays`` for a full circle
+        (whose rays are ``2 pi / n_rays`` apart, the last and the first included), and 0 for a
+        single ray below 360 degrees (it stands for its own direction only).
+    """
+    n = int(lidar.n_rays)
+    if lidar.fov_deg >= 360.0:
+        return math.pi / n
+    return 0.0 if n < 2 else lidar.fov / (n - 1) / 2.0
+
+
+def scan_range_along(angles: np.ndarray, ranges: np.ndarray, direction: float, lidar) -> float:
+    """What one scan says about the free distance along ``direction``: the range of the ray
+    nearest to it in angle, or "no return" when ``direction`` is outside the field of view.
+
+    The readable version (NumPy); the predictors call :func:`scan_range_along_fast`, the same
+    value to the bit. Only the scan is read, never the map, so the answer is what the robot
+    sensed.
+
+    Each ray stands for the directions within half a ray spacing of it (the sensor's angular
+    resolution): the answer is one real return, the one measured closest to ``direction``,
+    and is off by at most half a spacing in angle. (The smaller range of the two rays either
+    side would be a bound instead of a measurement, and would shorten the horizon whenever a
+    neighbouring ray meets an obstacle the direction itself clears.) A direction more than
+    half a spacing outside the outermost rays is outside the field of view: nothing was seen
+    there, so the answer is ``inf``, as for a ray without a return. A full circle has no
+    outside. On an exact tie between two rays the first in scan order (clockwise-most) counts.
+
+    Parameters
+    ----------
+    angles : numpy.ndarray, shape (n_rays,)
+        World-frame ray angles of the scan in radians (``StepRecord.angles``).
+    ranges : numpy.ndarray, shape (n_rays,)
+        Their ranges in metres, ``inf`` for no return (``StepRecord.ranges``).
+    direction : float
+        World-frame direction in radians (any real number; wrapped here).
+    lidar : Lidar
+        The sensor that made the scan (its field of view and ray count give the spacing,
+        :func:`ray_half_spacing`).
+
+    Returns
+    -------
+    float
+        The range in metres; ``inf`` with no return along the nearest ray, or outside the
+        field of view, or for an empty scan.
+    """
+    angles = np.asarray(angles, dtype=float)
+    if angles.size == 0:
+        return math.inf
+    # angle between each ray and the direction, wrapped to [0, pi]
+    off = np.abs(np.remainder(angles - direction + math.pi, _TAU) - math.pi)
+    nearest = int(np.argmin(off))
+    if lidar.fov_deg < 360.0 and off[nearest] > ray_half_spacing(lidar):
+        return math.inf  # outside the field of view: nothing seen there
+    return float(np.asarray(ranges, dtype=float)[nearest])
+
+
+@njit(cache=True, nogil=True)
+def _nearest_ray_kernel(angles, direction):  # pragma: no cover - compiled
+    """``(i, off)``: the index of the first ray with the least ``off``, the wrapped angle
+    between ray and ``direction`` (radians), and that ``off``: :func:`scan_range_along`'s
+    ``argmin``, in one pass with the same float operations."""
+    best, best_off = -1, math.inf
+    for i in range(angles.size):
+        off = abs((angles[i] - direction + math.pi) % _TAU - math.pi)
+        if off != off:  # NaN: argmin takes the first NaN
+            return i, off
+        if off < best_off:
+            best, best_off = i, off
+    return best, best_off
+
+
+#: Method II at every step: ~11 us in NumPy, ~1 us compiled.
+_SCAN_RANGE_WARMUP = Warmup(500)
+
+
+def scan_range_along_fast(angles, ranges, direction, lidar) -> float:
+    """:func:`scan_range_along` through :func:`_nearest_ray_kernel`: the same value to the
+    bit (tests/test_leakage.py), ~1 us instead of ~11 us; :func:`scan_range_along` itself
+    while warming up (see :class:`lmcore.fastpath.Warmup`). Method II and the DBF's search
+    limit call it. Same parameters and return value as :func:`scan_range_along`."""
+    if _SCAN_RANGE_WARMUP():
+        return scan_range_along(angles, ranges, direction, lidar)
+    angles = np.asarray(angles, dtype=float)
+    if angles.size == 0:
+        return math.inf
+    nearest, off = _nearest_ray_kernel(angles, float(direction))
+    if lidar.fov_deg < 360.0 and off > ray_half_spacing(lidar):
+        return math.inf
+    return float(ranges[nearest])
+
+
+def method2_scan_horizon(angles: np.ndarray, ranges: np.ndarray, f_tot: np.ndarray,
+                         lidar) -> float:
+    """Method II's horizon ``lambda_horizon``: what the scan returned along ``F_tot``.
+
+    Parameters
+    ----------
+    angles : numpy.ndarray, shape (n_rays,)
+        World-frame ray angles of the current scan in radians (``StepRecord.angles``).
+    ranges : numpy.ndarray, shape (n_rays,)
+        Their ranges in metres, ``inf`` for no return (``StepRecord.ranges``).
+    f_tot : numpy.ndarray, shape (2,)
+        Total force; only its direction is used (``atan2(0, 0) = 0`` for a zero force).
+    lidar : Lidar
+        The sensor (field of view, ray count).
+
+    Returns
+    -------
+    float
+        ``lambda_horizon`` in metres: :func:`scan_range_along` in the direction of
+        ``F_tot``, ``inf`` with no return there or outside the field of view.
+    """
+    direction = math.atan2(f_tot[1], f_tot[0])
+    return scan_range_along(angles, ranges, direction, lidar)
+
+
 def method2_horizon(grid, position: np.ndarray, f_tot: np.ndarray, rho0: float) -> float:
-    """Method II's horizon: the range of a ray cast from the robot along ``F_tot``.
+    """The range of a ray cast on the TRUE map from the robot along ``F_tot``.
+
+    Not what :class:`Method2Predictor` uses (it would see obstacles no LiDAR ray reached,
+    between the rays and behind the robot): the predictor reads its horizon off the scan,
+    :func:`method2_scan_horizon`. Kept for comparison, e.g. to measure how much the scan's
+    angular resolution changes the horizon.
 
     Parameters
     ----------
@@ -65,7 +209,7 @@ def method2_horizon(grid, position: np.ndarray, f_tot: np.ndarray, rho0: float) 
     Returns
     -------
     float
-        ``lambda_horizon`` in metres, ``inf`` when nothing is hit within ``rho0``.
+        The range in metres, ``inf`` when nothing is hit within ``rho0``.
     """
     direction = math.atan2(f_tot[1], f_tot[0])
     return float(cast_rays(grid, position, np.array([direction]), rho0)[0])
@@ -73,7 +217,8 @@ def method2_horizon(grid, position: np.ndarray, f_tot: np.ndarray, rho0: float) 
 
 def _method2_horizon_fast(context, position, f_tot, rho0) -> float:
     """:func:`method2_horizon` on the episode's prepared grid (one compiled scalar call, the
-    same range); ``context`` is the predictor's :class:`WorldContext`."""
+    same range); ``context`` is a :class:`WorldContext`. The true map: not used by the
+    predictor."""
     direction = math.atan2(f_tot[1], f_tot[0])
     return context.scanner.cast(float(position[0]), float(position[1]), direction,
                                        float(rho0))
@@ -81,7 +226,8 @@ def _method2_horizon_fast(context, position, f_tot, rho0) -> float:
 
 @dataclass
 class Method2Record:
-    """Method II at one step: ``horizon`` in metres (``inf`` with no hit), ``predicted``."""
+    """Method II at one step: ``horizon`` in metres (``inf`` when the scan has no return
+    along ``F_tot``, or ``F_tot`` points outside the field of view), ``predicted``."""
 
     t: int
     horizon: float
@@ -90,6 +236,9 @@ class Method2Record:
 
 class Method2Predictor:
     """Method II (horizon along ``F_tot``) as an observer of the simulator; a reconstruction.
+
+    It reads only the step records (the current scan and ``F_tot``) and the sensor's
+    parameters from the :class:`WorldContext`, never its map.
 
     Parameters
     ----------
@@ -117,8 +266,10 @@ class Method2Predictor:
 
     def observe(self, record: StepRecord) -> Alarm | None:
         """Observe one step; returns the alarm if it fires at this step."""
-        horizon = _method2_horizon_fast(self.context, record.position, record.f_tot,
-                                        self.context.lidar.range)  # method2_horizon
+        # method2_scan_horizon: the current scan's return along F_tot (never the map)
+        horizon = scan_range_along_fast(record.angles, record.ranges,
+                                         math.atan2(record.f_tot[1], record.f_tot[0]),
+                                         self.context.lidar)
         predicted = horizon < self.lambda_stagnation / 2.0
         self.records.append(Method2Record(record.t, horizon, predicted))
         if predicted and self.alarm is None:
