@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from lmcore.predictors.method2 import method2_horizon
+from lmcore.predictors.method2 import method2_scan_horizon
 from lmcore.predictors.method1 import _method1_predicts_fast, method1_predicts, passage_gaps
 from lmcore.config import Lidar
 from lmcore.predictors.method1 import Method1Params
@@ -67,14 +67,22 @@ def test_no_hit_means_no_prediction():
 
 
 def test_method2_horizon_against_a_wall():
-    # a wall whose lower face is at y = 3.0 (a multiple of the 0.05 m cell): the ray along
-    # F_tot = (0, 1) from (5, 1) enters it after exactly 2.0 m
+    # a wall whose lower face is at y = 3.0 (a multiple of the 0.05 m cell), sensed by the
+    # robot's own scan (181 rays over 180 deg, heading +y): the ray along F_tot = (0, 1)
+    # from (5, 1) is the middle ray, which enters the wall after exactly 2.0 m
     grid = rasterize(empty_grid(10, 10, 0.05), [Rectangle((0.0, 3.0), (10.0, 3.5))])
-    assert method2_horizon(grid, np.array([5.0, 1.0]), np.array([0.0, 1.0]), 5.0) == pytest.approx(2.0)
+    lidar = Lidar(n_rays=181, fov_deg=180.0, range=5.0)
+
+    def horizon(x, y, f_tot):
+        heading = math.pi / 2
+        ranges = scan(grid, np.array([x, y]), heading, lidar)
+        return method2_scan_horizon(lidar.angles(heading), ranges, np.array(f_tot), lidar)
+
+    assert horizon(5.0, 1.0, (0.0, 1.0)) == pytest.approx(2.0)
     # 2.0 < lambda_stagnation / 2 = 2.5: predicted; from y = 0.4 the horizon is 2.6: not
-    assert method2_horizon(grid, np.array([5.0, 0.4]), np.array([0.0, 3.0]), 5.0) == pytest.approx(2.6)
-    # pointing away from the wall: nothing within rho0
-    assert method2_horizon(grid, np.array([5.0, 1.0]), np.array([0.0, -1.0]), 5.0) == math.inf
+    assert horizon(5.0, 0.4, (0.0, 3.0)) == pytest.approx(2.6)
+    # pointing away from the wall, behind the robot: outside the field of view, no return
+    assert horizon(5.0, 1.0, (0.0, -1.0)) == math.inf
 
 
 # ----------------------------------------------------------------- issue 9

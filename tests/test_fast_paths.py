@@ -18,11 +18,11 @@ import pytest
 
 from lmcore.predictors import dbf, method1, method2
 from lmcore.method import forces, simulator
-from lmcore.predictors.method2 import _method2_horizon_fast, method2_horizon
+from lmcore.predictors.method2 import scan_range_along
 from lmcore.predictors.method1 import _method1_predicts_fast, method1_predicts
 from lmcore.config import Lidar
 from lmcore.predictors.method1 import Method1Params
-from lmcore.predictors.dbf import (AreaRaster, _aoi_cells, _aoi_fast, _brent_root, _cast_fast,
+from lmcore.predictors.dbf import (AreaRaster, _aoi_cells, _aoi_fast, _brent_root,
                         _force_along_kernel, _force_along_lower_bound, _parallel_angle,
                         _project_local_minimum_fast, _recognize_fast, aoi_mask, force_along,
                         group_a_points, project_local_minimum, sector_mask)
@@ -90,14 +90,12 @@ def test_scan_points_is_scan_then_hit_points(seed, x, y, heading, n, rho0):
 @given(seed=st.integers(0, 6), x=st.floats(-1.0, 13.0), y=st.floats(-1.0, 13.0),
        fx=st.floats(-5.0, 5.0), fy=st.floats(-5.0, 5.0), rho0=st.floats(0.5, 10.0))
 def test_single_rays_are_cast_rays(seed, x, y, fx, fy, rho0):
-    # Method II's horizon and Algorithm 1's search limit: one ray on the prepared grid
+    # the simulator's check of a move: one ray on the prepared grid
     grid = _random_world(seed)
     context = WorldContext(grid=grid, goal=np.zeros(2), apf=None, lidar=Lidar(range=rho0))
-    position, f_tot = np.array([x, y]), np.array([fx, fy])
-    assert same(_method2_horizon_fast(context, position, f_tot, rho0),
-                method2_horizon(grid, position, f_tot, rho0))
+    position = np.array([x, y])
     angle = math.atan2(fy, fx)
-    assert same(_cast_fast(context, position, angle, rho0),
+    assert same(context.scanner.cast(x, y, angle, rho0),
                 cast_rays(grid, position, np.array([angle]), rho0)[0])
 
 
@@ -444,10 +442,6 @@ def _reference_forces(x, y, goal_x, goal_y, points, xi, eta, rho0):
     return float(f_att[0]), float(f_att[1]), float(f_rep[0]), float(f_rep[1])
 
 
-def _reference_cast(context, position, angle, max_range):
-    return float(cast_rays(context.grid, position, np.array([angle]), max_range)[0])
-
-
 def _reference_sense(scanner, x, y, heading):
     # one scan and its hit points, the readable way: (angles, ranges, points)
     position = np.array((x, y))
@@ -467,13 +461,11 @@ def _with_readable_references(monkeypatch):
     monkeypatch.setattr(dbf, "_aoi_fast", lambda raster, *args: (
         lambda aoi: (aoi, *_aoi_cells(raster, aoi)))(aoi_mask(*raster.centers(), *args)))
     monkeypatch.setattr(dbf, "_recognize_fast", _reference_recognize)
-    monkeypatch.setattr(dbf, "_cast_fast", _reference_cast)
+    monkeypatch.setattr(dbf, "scan_range_along_fast", scan_range_along)
     monkeypatch.setattr(dbf, "_parallel_angle", lambda f_att, f_rep: angle_between(f_att, -f_rep))
     # Methods I and II
     monkeypatch.setattr(method1, "_method1_predicts_fast", method1_predicts)
-    monkeypatch.setattr(method2, "_method2_horizon_fast",
-                        lambda context, position, f_tot, rho0: method2_horizon(
-                            context.grid, position, f_tot, rho0))
+    monkeypatch.setattr(method2, "scan_range_along_fast", scan_range_along)
 
 
 def _run(scenario, occlusion=False):

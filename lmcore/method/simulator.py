@@ -123,8 +123,13 @@ class Alarm:
 
 @dataclass(frozen=True)
 class WorldContext:
-    """What a predictor may use besides the step records: the map (to cast extra rays with
-    the robot's own sensor model), the goal and the parameters of the field and sensor."""
+    """The episode's world, as the simulator holds it: the map, the goal and the parameters
+    of the field and sensor.
+
+    A predictor may read the goal and the parameters; the map (``grid``, ``scanner``) is the
+    simulator's. It holds what the sensor never returned (obstacles between the rays, behind
+    the robot, past the range), so a predictor that read it would see more than the robot:
+    every registered predictor is checked for that (tests/test_leakage.py)."""
 
     grid: "OccupancyGrid"
     goal: np.ndarray
@@ -134,8 +139,8 @@ class WorldContext:
     @cached_property
     def scanner(self) -> Scanner:
         """The robot's LiDAR on this map (:class:`lmcore.method.sensor.Scanner`), built on
-        first use and shared by the simulator and the predictors for the episode: a
-        predictor casts an extra ray with ``context.scanner.cast(x, y, angle, max_range)``."""
+        first use for the episode: the simulator scans with it and checks each move with
+        ``scanner.cast(x, y, angle, max_range)``."""
         return Scanner(self.grid, self.lidar)
 
 

@@ -908,15 +908,6 @@ def _recognize_fast(hyp, position, heading, rho0, fov, ranges=None, ray_angles=N
             hyp.ra.reshape(-1), hyp._aoi_idx)
 
 
-def _cast_fast(context, position, angle, max_range) -> float:
-    """``cast_rays(context.grid, position, [angle], max_range)[0]`` on the episode's prepared
-    grid (one compiled scalar call, the same range). A ray on the TRUE map: the predictor no
-    longer calls it (its search limit is read off the scan at ``t0``,
-    :func:`lmcore.predictors.method2.scan_range_along`)."""
-    return context.scanner.cast(float(position[0]), float(position[1]), float(angle),
-                                       float(max_range))
-
-
 def _parallel_angle(f_att, f_rep) -> float:
     """``angle_between(f_att, -f_rep)`` on Python floats: the same operations (a vector is
     zero when both components are; cross and dot in the same order; NumPy's arctan2)."""

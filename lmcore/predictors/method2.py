@@ -9,8 +9,7 @@ a local minimum when it is shorter than ``lambda_stagnation / 2``.
 (:func:`scan_range_along`: the ray nearest in angle to ``F_tot``, "no return" outside the field
 of view), never cast on the map: a ray along ``F_tot`` cast on the true map would see
 obstacles between the LiDAR's rays and behind the robot that the robot has never sensed
-(tests/test_leakage.py). :func:`method2_horizon`, that true-map ray, is kept for comparison
-only; the predictor does not call it.
+(tests/test_leakage.py).
 """
 
 from __future__ import annotations
@@ -21,11 +20,10 @@ import math
 import numpy as np
 
 from lmcore.fastpath import Warmup, njit
-from lmcore.method.sensor import cast_rays
 from lmcore.method.simulator import Alarm, StepRecord, WorldContext
 
 __all__ = ["SCHEMA", "Method2Params", "ray_half_spacing", "scan_range_along",
-           "scan_range_along_fast", "method2_scan_horizon", "method2_horizon", "Method2Record",
+           "scan_range_along_fast", "method2_scan_horizon", "Method2Record",
            "Method2Predictor"]
 
 _TAU = 2.0 * math.pi
@@ -185,43 +183,6 @@ def method2_scan_horizon(angles: np.ndarray, ranges: np.ndarray, f_tot: np.ndarr
     """
     direction = math.atan2(f_tot[1], f_tot[0])
     return scan_range_along(angles, ranges, direction, lidar)
-
-
-def method2_horizon(grid, position: np.ndarray, f_tot: np.ndarray, rho0: float) -> float:
-    """The range of a ray cast on the TRUE map from the robot along ``F_tot``.
-
-    Not what :class:`Method2Predictor` uses (it would see obstacles no LiDAR ray reached,
-    between the rays and behind the robot): the predictor reads its horizon off the scan,
-    :func:`method2_scan_horizon`. Kept for comparison, e.g. to measure how much the scan's
-    angular resolution changes the horizon.
-
-    Parameters
-    ----------
-    grid : OccupancyGrid
-        The world (the same ray caster as the LiDAR).
-    position : numpy.ndarray, shape (2,)
-        Robot position in metres.
-    f_tot : numpy.ndarray, shape (2,)
-        Total force; only its direction is used.
-    rho0 : float
-        Sensor range in metres.
-
-    Returns
-    -------
-    float
-        The range in metres, ``inf`` when nothing is hit within ``rho0``.
-    """
-    direction = math.atan2(f_tot[1], f_tot[0])
-    return float(cast_rays(grid, position, np.array([direction]), rho0)[0])
-
-
-def _method2_horizon_fast(context, position, f_tot, rho0) -> float:
-    """:func:`method2_horizon` on the episode's prepared grid (one compiled scalar call, the
-    same range); ``context`` is a :class:`WorldContext`. The true map: not used by the
-    predictor."""
-    direction = math.atan2(f_tot[1], f_tot[0])
-    return context.scanner.cast(float(position[0]), float(position[1]), direction,
-                                       float(rho0))
 
 
 @dataclass
