@@ -8,31 +8,68 @@ so :func:`write_world` writes it as a file the explorer reopens. A world is a pu
 machine, in any process and under any scheduler. The benchmark derives each episode's seed
 from its run seed and index with :func:`episode_seed` (``numpy.random.SeedSequence``).
 
+Balance. A benchmark of local-minimum predictors needs worlds that trap the robot about as
+often as they let it through, in every family and at every drawn gain; otherwise it
+measures the base rate, not prediction. So every family first draws a **layout**
+(``World.params["layout"]``), one of
+
+``clear``
+    the obstacle leaves the straight route open (off the line, a wide gap, a free lane):
+    the robot is deflected at most;
+``near_miss``
+    the route grazes the obstacle (the line meets a wall near its end, a gap about as wide
+    as the robot passes, a shape beside the line, a door): it gets through or not;
+``trap``
+    the obstacle blocks the route (the line meets a wall far from its ends, runs into a
+    U-trap's mouth or a gap too narrow to pass, into a large shape, through an office
+    wall): the robot nearly always stalls,
+
+with the family's probabilities (``*_LAYOUTS``), tuned so that each family stalls (episode
+outcome ``stuck``) in about half of its episodes on development run seeds 100-199 (the
+project's own development and test run seeds were never generated for this). The layouts
+differ in geometry, not in a coin flip: a trap world and a clear world look different.
+
 The families (:data:`FAMILIES`), each placed relative to the segment from start to goal
 (``d`` is its length, drawn from ``ranges.distance``):
 
 ``wall``
     A long thick segment (4-30 m, 0.3-0.6 m thick) across the line to the goal, 35-70 % of the
-    way, at a random angle (up to 75 deg off perpendicular) and lateral offset (the line
-    meets it anywhere along it, or just misses an end).
+    way, at a random angle (up to 75 deg off perpendicular; a trap's up to
+    :data:`TRAP_ANGLE`). ``end_margin`` (metres, across the line) is how far the wall's
+    nearer end reaches past the line: clear -4..-1.5 (the line misses the end by 1.5-4 m),
+    near miss -1.5..1.5, trap 2 m up to the wall's middle.
 ``gap``
-    Two blocks with a gap of 0.3-2.5 m between them (a plain gap in a wall when the blocks are
-    short, a hallway up to 10 m long when they are deep); a 0.5 m robot passes the wider ones.
+    Two blocks with a gap between them (a plain gap in a wall when the blocks are short, a
+    hallway up to 10 m long, ending 3 m before the goal, when they are deep); the line
+    passes through the gap (``offset``, metres off its middle). ``gap_width`` is
+    drawn relative to :func:`passable_width` at the drawn ``eta`` (``passable_width``):
+    trap 0.3-0.85 of it, near miss 0.85-1.3, clear 1.3-2.0.
 ``u_trap``
     Three walls open towards the robot: width 3-12 m, depth 2-8 m, the side walls splayed by
-    -20..30 deg (the opening angle), the whole turned by up to 30 deg.
+    -20..30 deg (the opening angle), the whole turned by up to 30 deg. ``offset`` (metres)
+    moves its axis off the line to the goal: trap within 0.5 of its half width (the line
+    runs into the mouth), near miss 0.8-1.3 (past a side wall), clear 1.3-2.0 (beside it).
 ``clutter``
     Random circles, rotated rectangles and star-shaped polygons at a random density
-    (0.5-8 % of an 8 m wide strip along the line from start to goal).
+    (0.5-8 % of an 8 m wide strip along the line from start to goal), none within
+    :data:`CLUTTER_GOAL_CLEARANCE` of the goal. Clear: none within :data:`CLUTTER_LANE`
+    of the line (a free lane); near miss: one large shape beside the line, grazing it;
+    trap: one large shape across the line.
 ``mixture``
-    One of wall, gap or U-trap with light clutter around it.
+    One of wall, gap or U-trap (``base``, its layout drawn from :data:`MIXTURE_LAYOUTS`)
+    with light clutter around it (a free lane when the layout is clear).
 ``office``
     The bundled office map (``data/maps/office.yaml``) with a random start and goal in free
-    space; indoor gains (its own ``eta`` scale, :data:`OFFICE_ETA_SCALE`).
+    space (the goal :data:`OFFICE_GOAL_CLEARANCE` off the walls); indoor gains (its own
+    ``eta`` scale, :data:`OFFICE_ETA_SCALE`). The layout is the straight route's: clear
+    (in one room or the corridor, :data:`LINE_CLEARANCE` off the walls), near miss
+    (through a door or by a corner), trap (through a wall).
 
 Sensor range, field of view, ray count, ``eta`` and ``Delta`` are drawn from the choices in
 :class:`WorldRanges` (one choice fixes a parameter). Start and goal lie in free space with
-``clearance`` metres to the nearest occupied cell and at least ``ranges.distance[0]`` apart.
+``clearance`` metres to the nearest occupied cell and at least ``ranges.distance[0]`` apart;
+:func:`generate_world` draws again until they do and raises ``ValueError`` (naming family
+and seed) after :data:`MAX_TRIES` failed draws.
 """
 
 from __future__ import annotations
@@ -46,14 +83,19 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["FAMILIES", "WorldRanges", "World", "episode_seed", "generate_world",
-           "world_scenario", "write_world", "OFFICE_ETA_SCALE"]
+           "world_scenario", "write_world", "OFFICE_ETA_SCALE", "passable_width"]
 
 #: The families of :func:`generate_world`, in the order the benchmark cycles through them.
 FAMILIES = ("wall", "gap", "u_trap", "clutter", "mixture", "office")
 
-#: The office family's ``eta`` is the drawn one times this: its corridors are 2 m wide and
-#: its sensor sees ~181 hit points at a time, so outdoor gains (10-100) pin the robot where
-#: it starts (the bundled office scenario uses 0.1 for the same reason).
+#: The layouts every family draws (see the module's docstring).
+LAYOUTS = ("clear", "near_miss", "trap")
+
+#: The office family's ``eta`` is the drawn one times this. Its rooms, 2.2 m corridor and
+#: 1 m doors put walls 0.5-3 m from the robot on every side: at the geometric families'
+#: gains the passable width (:func:`passable_width`) is 1.4-3 m, so no door or corridor
+#: passes and a goal 1.5 m off a wall is out of reach (99.9 % of episodes stalled); times
+#: 0.01 it is 0.3-0.65 m, so the doors pass and the route's layout decides.
 OFFICE_ETA_SCALE = 0.01
 
 #: Side of the square map of the geometric families, metres (0.05 m cells: 600 x 600).
@@ -62,8 +104,74 @@ MAP_SIZE = 30.0
 #: Start-goal distance of the office family, metres (its map is 20 m x 15 m).
 OFFICE_DISTANCE = (6.0, 14.0)
 
-#: Tries to place a world whose start and goal are free before the generator gives up.
-MAX_TRIES = 50
+#: Draws of a world whose start and goal are free before :func:`generate_world` raises
+#: ``ValueError`` (in practice a world needs 1-10; the office's clear layout 1-20).
+MAX_TRIES = 200
+
+# The layouts' probabilities per family, tuned on development run seeds 100-119 (60
+# episodes each) so that each family stalls in 44-55 % of its episodes. Stall rates per
+# layout (clear / near miss / trap) there: wall 4 / 32 / 98 %, gap 2 / 38 / 99 %, u_trap
+# 16 / 59 / 92 %, clutter 10 / 13 / 74 %, mixture 17 / 58 / 97 %, office 1 / 1 / 91 %.
+#: Layout probabilities of the wall family.
+WALL_LAYOUTS = {"clear": 0.3, "near_miss": 0.35, "trap": 0.35}
+#: Layout probabilities of the U-trap family.
+U_LAYOUTS = {"clear": 1 / 3, "near_miss": 1 / 3, "trap": 1 / 3}
+#: Layout probabilities of the gap family.
+GAP_LAYOUTS = {"clear": 0.3, "near_miss": 0.35, "trap": 0.35}
+#: Layout probabilities of the clutter family (a single shape traps less often).
+CLUTTER_LAYOUTS = {"clear": 0.2, "near_miss": 0.2, "trap": 0.6}
+#: Layout probabilities of the mixture family's base obstacle (its clutter adds stalls).
+MIXTURE_LAYOUTS = {"clear": 0.5, "near_miss": 0.3, "trap": 0.2}
+#: Layout probabilities of the office family (a random pair is nearly always a trap).
+OFFICE_LAYOUTS = {"clear": 0.25, "near_miss": 0.25, "trap": 0.5}
+
+#: Largest angle off perpendicular of a trap wall, degrees (a steeper wall slides the
+#: robot off its end).
+TRAP_ANGLE = 45.0
+
+#: Gap width in metres that the unicycle robot passes about half the time at ``eta = 1``
+#: (``rho0`` 3-10 m, 181 rays over 180 deg, ``Delta = 0.1`` m), measured on development
+#: seeds; :func:`passable_width` scales it with the gain.
+PASS_WIDTH = 3.0
+
+#: Half width in metres of the clutter family's free lane along the line (clear layout).
+CLUTTER_LANE = 1.0
+#: No clutter shape comes nearer the goal than this, metres (a goal among shapes is
+#: out of the field's reach: the robot stalls beside it).
+CLUTTER_GOAL_CLEARANCE = 1.5
+#: Most shapes a clutter world draws (bounding the loop when the lane rejects many).
+CLUTTER_DRAWS = 2000
+
+#: Least distance in metres from the office family's goal to a wall (nearer, the walls'
+#: repulsion holds the robot off the goal).
+OFFICE_GOAL_CLEARANCE = 1.5
+#: The office's clear route stays this far from every wall, metres (more than half a door).
+LINE_CLEARANCE = 0.6
+#: A near-miss route stays this far (one cell) from the walls: it crosses none.
+_ROUTE_CLEARANCE = {"clear": LINE_CLEARANCE, "near_miss": 0.05}
+
+
+def passable_width(eta: float) -> float:
+    """The gap width the APF robot passes about half the time at gain ``eta``, metres.
+
+    ``PASS_WIDTH * eta ** (1/3)``. Near a gap's edges the repulsion of the sensed points
+    falls as ``eta / d**3`` (``(1/d - 1/rho0) / d**2`` for ``d << rho0``), so the width at
+    which it balances the attraction grows as the cube root of the gain. :data:`PASS_WIDTH`
+    was measured on gap worlds of development seeds: about half of the gaps this wide
+    stall, at each ``eta`` of 0.1-1 and sensor range of 3-10 m; nearly all below 0.85
+    times it, few above 1.3 times it.
+
+    Parameters
+    ----------
+    eta : float
+        Repulsive gain of the scenario (``apf.eta``).
+
+    Returns
+    -------
+    float
+        Width in metres (1.39 m at ``eta = 0.1``, 3.0 m at 1).
+    """
+    return PASS_WIDTH * float(eta) ** (1.0 / 3.0)
 
 
 @dataclass(frozen=True)
@@ -75,7 +183,12 @@ class WorldRanges:
     sensor_range : tuple of float
         ``rho0`` in metres (also Method II's ``lambda_stagnation``).
     eta : tuple of float
-        Repulsive gain (office: times :data:`OFFICE_ETA_SCALE`).
+        Repulsive gain (office: times :data:`OFFICE_ETA_SCALE`), dimensionless as the
+        simulator's ``apf.eta`` (force per hit point ``eta (1/d - 1/rho0) / d**2``). The
+        defaults 0.1-1 are the paper's 10-100 divided by 100: the robot sums the force
+        over all 181 hit points of its scan, which puts ~100 points of a nearby wall in
+        range, so 10-100 pinned it in front of every obstacle (80-100 % of episodes
+        stalled whatever the layout, and no gap of up to 2.5 m passed).
     fov_deg : tuple of float
         Field of view in degrees.
     rays : tuple of int
@@ -95,7 +208,7 @@ class WorldRanges:
     """
 
     sensor_range: tuple = (3.0, 5.0, 7.0, 10.0)
-    eta: tuple = (10.0, 25.0, 50.0, 100.0)
+    eta: tuple = (0.1, 0.25, 0.5, 1.0)
     fov_deg: tuple = (180.0,)
     rays: tuple = (181,)
     step: tuple = (0.1,)
@@ -121,8 +234,10 @@ class World:
     data : dict
         The scenario's JSON object (contract format, version 1).
     params : dict
-        The drawn parameters, for the benchmark's table (``sensor_range``, ``eta``, ...,
-        and the family's own, e.g. ``gap_width``).
+        The drawn parameters, for the benchmark's table (``sensor_range`` in metres,
+        ``eta`` as drawn, before :data:`OFFICE_ETA_SCALE`, ..., ``distance`` in metres,
+        ``layout``, one of :data:`LAYOUTS`, and the family's own, e.g. ``gap_width``,
+        ``offset`` and ``end_margin`` in metres; see the module's docstring).
     """
 
     family: str
@@ -180,87 +295,168 @@ def _frame(start, goal):
     return d, dist, u, np.array([-u[1], u[0]])
 
 
-def _wall(rng, start, goal, params) -> list:
+def _layout(rng, probabilities: dict) -> str:
+    """One of ``probabilities``' keys, drawn with those probabilities."""
+    names = list(probabilities)
+    weights = np.array([probabilities[k] for k in names], dtype=float)
+    return names[int(rng.choice(len(names), p=weights / weights.sum()))]
+
+
+def _wall(rng, start, goal, params, layout=None) -> list:
+    """The wall family's obstacle (module docstring); ``layout`` drawn unless given."""
     d, dist, u, _n = _frame(start, goal)
-    across = _rotate(np.array([-u[1], u[0]]), math.radians(rng.uniform(-75.0, 75.0)))
-    length = rng.uniform(4.0, 30.0)
-    centre = start + rng.uniform(0.35, 0.7) * d + rng.uniform(-0.5, 0.5) * length * across
+    layout = layout or _layout(rng, WALL_LAYOUTS)
+    steepest = TRAP_ANGLE if layout == "trap" else 75.0
+    angle = rng.uniform(-steepest, steepest)
+    across = _rotate(np.array([-u[1], u[0]]), math.radians(angle))
+    # end margin: how far the wall's nearer end lies past the line to the goal, measured
+    # across the line (< 0: the line misses the end by that much)
+    lo, hi = {"clear": (-4.0, -1.5), "near_miss": (-1.5, 1.5), "trap": (2.0, 15.0)}[layout]
+    cos_a = math.cos(math.radians(angle))  # across the line per metre along the wall
+    length = rng.uniform(max(4.0, 2.0 * lo / cos_a + 0.5), 30.0)  # a trap's reaches 2 m past
+    margin = rng.uniform(lo, min(hi, 0.5 * length * cos_a))
+    side = 1.0 if rng.random() < 0.5 else -1.0
+    frac = rng.uniform(0.35, 0.7)
+    # the line meets the wall's line at start + frac d; the wall's centre is this far along
+    # the wall from there
+    centre = start + frac * d + side * (length / 2 - margin / cos_a) * across
     thickness = rng.uniform(0.3, 0.6)
-    params.update(wall_length=length, wall_angle_deg=math.degrees(
+    params.update(layout=layout, wall_length=length, end_margin=float(margin),
+                  wall_angle_deg=math.degrees(
         math.atan2(across[1], across[0]) - math.atan2(u[1], u[0])) % 360.0)
     return [_segment(centre - across * length / 2, centre + across * length / 2, thickness)]
 
 
-def _gap(rng, start, goal, params) -> list:
+def _gap(rng, start, goal, params, layout=None) -> list:
+    """The gap family's two blocks (module docstring); its width is relative to
+    :func:`passable_width` at ``params["eta"]``."""
     d, dist, u, _n = _frame(start, goal)
     across = _rotate(np.array([-u[1], u[0]]), math.radians(rng.uniform(-20.0, 20.0)))
-    width = rng.uniform(0.3, 2.5)
+    layout = layout or _layout(rng, GAP_LAYOUTS)
+    lo, hi = {"clear": (1.3, 2.0), "near_miss": (0.85, 1.3), "trap": (0.3, 0.85)}[layout]
+    width = max(0.3, rng.uniform(lo, hi) * passable_width(params["eta"]))
     depth = rng.choice([rng.uniform(0.3, 1.0), rng.uniform(1.0, 10.0)])
-    depth = float(min(depth, 0.5 * dist))
+    frac = rng.uniform(0.4, 0.7)  # where the line meets the hallway's mouth
+    depth = float(min(depth, 0.5 * dist, (1.0 - frac) * dist - 3.0))  # ends 3 m before the goal
     arm = rng.uniform(5.0, 14.0)  # each block's extent across the line
-    along = np.array([-across[1], across[0]])  # the hallway's axis
-    centre = start + rng.uniform(0.4, 0.7) * d + rng.uniform(-0.5, 0.5) * width * across
-    centre = centre + along * depth / 2  # the hallway's near end at the drawn point
-    offset = (width + arm) / 2
-    params.update(gap_width=width, gap_depth=depth, passable=bool(width > 0.6))
-    return [_box(centre - across * offset, across, arm, depth),
-            _box(centre + across * offset, across, arm, depth)]
+    along = np.array([across[1], -across[0]])  # the hallway's axis, towards the goal
+    offset = rng.uniform(-0.5, 0.5) * width
+    centre = start + frac * d + offset * across
+    centre = centre + along * depth / 2  # the hallway's mouth at the drawn point
+    half = (width + arm) / 2
+    params.update(layout=layout, gap_width=width, gap_depth=depth, offset=float(offset),
+                  passable_width=passable_width(params["eta"]))
+    return [_box(centre - across * half, across, arm, depth),
+            _box(centre + across * half, across, arm, depth)]
 
 
-def _u_trap(rng, start, goal, params) -> list:
+def _u_trap(rng, start, goal, params, layout=None) -> list:
+    """The U-trap family's three walls (module docstring)."""
     d, dist, u, _n = _frame(start, goal)
+    layout = layout or _layout(rng, U_LAYOUTS)
     u = _rotate(u, math.radians(rng.uniform(-30.0, 30.0)))  # the trap's axis
     n = np.array([-u[1], u[0]])
     width = rng.uniform(3.0, 12.0)
     depth = rng.uniform(2.0, 8.0)
     splay = math.radians(rng.uniform(-20.0, 30.0))  # > 0: the mouth wider than the back
     thickness = rng.uniform(0.3, 0.5)
-    back = start + rng.uniform(0.55, 0.8) * d  # the middle of the back wall
+    # lateral offset of the trap's axis off the line to the goal, relative to its half width
+    lo, hi = {"clear": (1.3, 2.0), "near_miss": (0.8, 1.3), "trap": (0.0, 0.5)}[layout]
+    offset = rng.uniform(lo, hi) * width / 2 * (1.0 if rng.random() < 0.5 else -1.0)
+    back = start + rng.uniform(0.55, 0.8) * d + offset * n  # the middle of the back wall
     left_back, right_back = back + n * width / 2, back - n * width / 2
     left_mouth = left_back + _rotate(-u, -splay) * depth
     right_mouth = right_back + _rotate(-u, splay) * depth
-    params.update(u_width=width, u_depth=depth, u_splay_deg=math.degrees(splay))
+    params.update(layout=layout, u_width=width, u_depth=depth,
+                  u_splay_deg=math.degrees(splay), offset=float(offset))
     return [_segment(left_back, right_back, thickness),
             _segment(left_back, left_mouth, thickness),
             _segment(right_back, right_mouth, thickness)]
 
 
-def _clutter(rng, start, goal, params, density=None) -> list:
+def _random_shape(rng, centre, scale: float = 1.0):
+    """A circle, a rotated rectangle or a star-shaped polygon about ``centre``, its sizes
+    times ``scale``: ``(obstacle, area in m^2, radius in m of a disc about centre that
+    holds it)``."""
+    kind = rng.integers(3)
+    if kind == 0:
+        r = rng.uniform(0.2, 1.2) * scale
+        return ({"type": "circle", "center": [float(centre[0]), float(centre[1])],
+                 "radius": float(r)}, math.pi * r * r, r)
+    if kind == 1:
+        a, b = rng.uniform(0.3, 2.5, size=2) * scale
+        along = _rotate(np.array([1.0, 0.0]), rng.uniform(0.0, math.pi))
+        return _box(centre, along, a, b), a * b, 0.5 * math.hypot(a, b)
+    k = int(rng.integers(5, 9))
+    angles = np.sort(rng.uniform(0.0, 2 * math.pi, size=k))
+    radii = rng.uniform(0.3, 1.3, size=k) * scale
+    pts = centre + np.column_stack((radii * np.cos(angles), radii * np.sin(angles)))
+    area = 0.5 * abs(float(np.dot(pts[:, 0], np.roll(pts[:, 1], -1))
+                           - np.dot(pts[:, 1], np.roll(pts[:, 0], -1))))
+    return ({"type": "polygon", "points": [[float(x), float(y)] for x, y in pts]}, area,
+            float(radii.max()))
+
+
+def _shifted(obstacle: dict, by) -> dict:
+    """A contract obstacle moved by the vector ``by`` (metres)."""
+    dx, dy = float(by[0]), float(by[1])
+    if obstacle["type"] == "circle":
+        (x, y) = obstacle["center"]
+        return {**obstacle, "center": [x + dx, y + dy]}
+    return {**obstacle, "points": [[x + dx, y + dy] for x, y in obstacle["points"]]}
+
+
+def _clutter(rng, start, goal, params, density=None, layout=None, feature=True) -> list:
+    """The clutter family's shapes (module docstring). ``feature=False`` (the mixture's
+    light clutter) leaves out the layout's one large shape."""
     d, dist, u, n = _frame(start, goal)
+    layout = layout or _layout(rng, CLUTTER_LAYOUTS)
     density = rng.uniform(0.005, 0.08) if density is None else density
     band = 8.0  # the cluttered strip: 2 x 4 m either side of the line, start to goal
     target = density * dist * band
+    # how near the line to the goal a shape may come: clear keeps a free lane, the others
+    # let shapes graze it
+    lane = CLUTTER_LANE if layout == "clear" else 0.0
     shapes, covered = [], 0.0
-    while covered < target:
+    if feature and layout in ("trap", "near_miss"):  # one large shape 35-75 % of the way:
+        # across the line (trap), or beside it, the line within 0.4 m of its holding disc's
+        # edge (near miss)
+        centre = start + rng.uniform(0.35, 0.75) * d
+        shape, area, r = _random_shape(rng, centre, scale=2.2)
+        side = 1.0 if rng.random() < 0.5 else -1.0
+        shift = (rng.uniform(-0.3, 0.3) if layout == "trap"
+                 else side * (r + rng.uniform(-0.4, 0.4)))
+        shapes.append(_shifted(shape, shift * n))
+        covered += area
+    for _ in range(CLUTTER_DRAWS):
+        if covered >= target:
+            break
         centre = start + rng.uniform(0.15, 0.95) * d + rng.uniform(-band / 2, band / 2) * n
-        kind = rng.integers(3)
-        if kind == 0:
-            r = rng.uniform(0.2, 1.2)
-            shapes.append({"type": "circle", "center": [float(centre[0]), float(centre[1])],
-                           "radius": float(r)})
-            covered += math.pi * r * r
-        elif kind == 1:
-            a, b = rng.uniform(0.3, 2.5, size=2)
-            along = _rotate(np.array([1.0, 0.0]), rng.uniform(0.0, math.pi))
-            shapes.append(_box(centre, along, a, b))
-            covered += a * b
-        else:
-            k = int(rng.integers(5, 9))
-            angles = np.sort(rng.uniform(0.0, 2 * math.pi, size=k))
-            radii = rng.uniform(0.3, 1.3, size=k)
-            pts = centre + np.column_stack((radii * np.cos(angles), radii * np.sin(angles)))
-            shapes.append({"type": "polygon", "points": [[float(x), float(y)] for x, y in pts]})
-            covered += 0.5 * abs(float(np.dot(pts[:, 0], np.roll(pts[:, 1], -1))
-                                       - np.dot(pts[:, 1], np.roll(pts[:, 0], -1))))
-    params.update(density=float(density), shapes=len(shapes))
+        shape, area, r = _random_shape(rng, centre)
+        along = min(max(float(np.dot(centre - start, u)), 0.0), dist)
+        off_line = float(np.hypot(*(centre - start - along * u))) - r
+        off_goal = float(np.hypot(*(centre - goal))) - r
+        if off_line < lane or off_goal < CLUTTER_GOAL_CLEARANCE:
+            continue  # in the free lane, or crowding the goal
+        shapes.append(shape)
+        covered += area
+    params.update(layout=layout, density=float(density), shapes=len(shapes))
     return shapes
 
 
 def _mixture(rng, start, goal, params) -> list:
+    """The mixture family: a wall, gap or U-trap of a layout drawn from
+    :data:`MIXTURE_LAYOUTS`, and light clutter (with a free lane when it is clear)."""
     base = ("wall", "gap", "u_trap")[int(rng.integers(3))]
     params["base"] = base
-    shapes = {"wall": _wall, "gap": _gap, "u_trap": _u_trap}[base](rng, start, goal, params)
-    return shapes + _clutter(rng, start, goal, params, density=rng.uniform(0.01, 0.04))
+    layout = _layout(rng, MIXTURE_LAYOUTS)
+    shapes = {"wall": _wall, "gap": _gap, "u_trap": _u_trap}[base](rng, start, goal, params,
+                                                                   layout)
+    light = {}  # the clutter's own layout is not the world's
+    clutter = _clutter(rng, start, goal, light, density=rng.uniform(0.01, 0.04),
+                       layout="clear" if layout == "clear" else "near_miss", feature=False)
+    params.update(density=light["density"], shapes=light["shapes"])
+    return shapes + clutter
 
 
 _PLACERS = {"wall": _wall, "gap": _gap, "u_trap": _u_trap, "clutter": _clutter,
@@ -272,6 +468,7 @@ _PLACERS = {"wall": _wall, "gap": _gap, "u_trap": _u_trap, "clutter": _clutter,
 # ---------------------------------------------------------------------------------------------
 
 
+@functools.lru_cache(maxsize=16)
 def _disc_offsets(radius: float, res: float) -> np.ndarray:
     k = int(math.ceil(radius / res))
     r, c = np.mgrid[-k:k + 1, -k:k + 1]
@@ -331,6 +528,101 @@ def _point_in_polygon(pts: np.ndarray, p: np.ndarray) -> bool:
     return bool(np.count_nonzero(crosses & (xs > x)) % 2)
 
 
+@functools.lru_cache(maxsize=8)
+def _office_near(clearance: float) -> np.ndarray:
+    """The office map's cells within ``clearance`` metres of an occupied cell (a boolean
+    array of the grid's shape), computed once per process (Euclidean distance transform)."""
+    from scipy.ndimage import distance_transform_edt
+
+    grid = _office()
+    return distance_transform_edt(~grid.occupied) * grid.resolution < clearance
+
+
+def _office_clear(points: np.ndarray, clearance: float) -> np.ndarray:
+    """Whether each point (shape (k, 2), metres) lies in the office map and ``clearance``
+    metres from every occupied cell."""
+    grid, near = _office(), _office_near(clearance)
+    pts = np.atleast_2d(points)
+    row = np.floor((pts[:, 1] - grid.origin[1]) / grid.resolution).astype(int)
+    col = np.floor((pts[:, 0] - grid.origin[0]) / grid.resolution).astype(int)
+    inside = (row >= 0) & (col >= 0) & (row < near.shape[0]) & (col < near.shape[1])
+    ok = np.zeros(len(pts), dtype=bool)
+    ok[inside] = ~near[row[inside], col[inside]]
+    return ok
+
+
+@functools.lru_cache(maxsize=4)
+def _office_free_cells(clearance: float) -> np.ndarray:
+    """``(row, col)`` of the office map's cells ``clearance`` metres off every wall, at
+    least 1.5 m inside the map's edges, shape (k, 2)."""
+    grid = _office()
+    free = ~_office_near(clearance)
+    rows, cols = np.indices(free.shape)
+    m = int(round(1.5 / grid.resolution))
+    free &= (rows >= m) & (cols >= m) & (rows < free.shape[0] - m) & (cols < free.shape[1] - m)
+    return np.column_stack(np.nonzero(free))
+
+
+def _office_ray(start: np.ndarray, u: np.ndarray, length: float) -> np.ndarray:
+    """Points every half cell along the ray ``start + s u``, ``0 <= s <= length`` (metres)."""
+    s = np.arange(0.0, length + 1e-9, _office().resolution / 2)
+    return start + s[:, None] * u
+
+
+def _office_start_goal(rng, layout: str, clearance: float):
+    """A start and goal in the office map, ``OFFICE_DISTANCE`` apart (metres), whose
+    straight route is of the given layout (:func:`_office_route`).
+
+    ``trap``: a start and goal drawn anywhere (most such pairs are in different rooms).
+    ``clear`` and ``near_miss``: a start in free space, then a goal drawn among the points
+    of 72 rays from it that the route reaches as that layout (uniformly over the points),
+    since few random pairs see each other. ``None`` when there is no such point; the pair
+    may also have a start or goal too near a wall: the caller checks and draws again.
+    """
+    grid = _office()
+    if layout == "trap":
+        return _start_goal(rng, grid.width, grid.height, OFFICE_DISTANCE)
+    # the start: a cell a cell more than the path's clearance off the walls (so it is free)
+    cells = _office_free_cells(max(clearance, _ROUTE_CLEARANCE[layout])
+                               + grid.resolution)
+    if len(cells) == 0:
+        return None
+    r, c = cells[rng.integers(len(cells))]
+    start = (np.array(grid.origin, dtype=float)
+             + (np.array([c, r]) + rng.uniform(0.0, 1.0, 2)) * grid.resolution)
+    angles = rng.uniform(0.0, 2 * math.pi) + np.arange(72) * (2 * math.pi / 72)
+    u = np.column_stack((np.cos(angles), np.sin(angles)))
+    s = np.arange(0.0, OFFICE_DISTANCE[1] + 1e-9, grid.resolution / 2)
+    pts = (start + s[None, :, None] * u[:, None, :]).reshape(-1, 2)  # 72 rays x len(s)
+    shape = (len(angles), len(s))
+    # a point is reached "clear" while the ray has stayed LINE_CLEARANCE off the walls,
+    # "near_miss" while it has stayed off them but not that far
+    wide = np.cumprod(_office_clear(pts, LINE_CLEARANCE).reshape(shape), axis=1).astype(bool)
+    if layout == "clear":
+        reached = wide
+    else:
+        free = _office_clear(pts, _ROUTE_CLEARANCE["near_miss"]).reshape(shape)
+        reached = np.cumprod(free, axis=1).astype(bool) & ~wide
+    fits = reached & _office_clear(pts, OFFICE_GOAL_CLEARANCE).reshape(shape)
+    k, j = np.nonzero(fits & (s >= OFFICE_DISTANCE[0])[None, :])
+    if k.size == 0:
+        return None  # no such point from this start
+    i = int(rng.integers(k.size))
+    return start, pts.reshape(*shape, 2)[k[i], j[i]]
+
+
+def _office_route(start: np.ndarray, goal: np.ndarray) -> str:
+    """The layout of the straight route ``start -> goal`` in the office map: ``clear``
+    (it stays :data:`LINE_CLEARANCE` metres off every wall: one room or the corridor),
+    ``near_miss`` (it stays a cell off the walls but passes closer than that: through a
+    door or by a corner) or ``trap`` (it crosses a wall)."""
+    dist = float(np.hypot(*(goal - start)))
+    pts = _office_ray(start, (goal - start) / dist, dist)
+    if _office_clear(pts, LINE_CLEARANCE).all():
+        return "clear"
+    return "near_miss" if _office_clear(pts, _ROUTE_CLEARANCE["near_miss"]).all() else "trap"
+
+
 @functools.lru_cache(maxsize=1)
 def _office():
     """The bundled office map's grid, loaded once per process."""
@@ -376,13 +668,16 @@ def generate_world(family: str, seed: int, ranges: WorldRanges = WorldRanges()) 
     Returns
     -------
     World
-        Its ``data`` is a valid scenario (start and goal free, ``clearance`` from any
-        obstacle, at least ``ranges.distance[0]`` apart).
+        Its ``data`` is a valid scenario (start and goal free, ``clearance`` metres from any
+        obstacle, at least ``ranges.distance[0]`` metres apart; the office's goal
+        :data:`OFFICE_GOAL_CLEARANCE` metres off the walls), its ``params`` what was drawn,
+        the layout included.
 
     Raises
     ------
     ValueError
-        For an unknown family, or when :data:`MAX_TRIES` draws gave no free start and goal.
+        For an unknown family, or when :data:`MAX_TRIES` draws gave no free start and goal
+        (the message names the family and the seed; e.g. a ``clearance`` no point has).
     """
     if family not in FAMILIES:
         raise ValueError(f"unknown family {family!r} (choose from {', '.join(FAMILIES)})")
@@ -393,20 +688,31 @@ def generate_world(family: str, seed: int, ranges: WorldRanges = WorldRanges()) 
               "step": float(pick(ranges.step))}
     eta = params["eta"] * (OFFICE_ETA_SCALE if family == "office" else 1.0)
     grid = _office() if family == "office" else None
+    office_layout = _layout(rng, OFFICE_LAYOUTS) if family == "office" else None
     for _ in range(MAX_TRIES):
-        extra = {}
+        extra = {"eta": params["eta"]}  # the gap family sizes its gap to the gain
         if family == "office":
-            start, goal = _start_goal(rng, grid.width, grid.height, OFFICE_DISTANCE)
+            pair = _office_start_goal(rng, office_layout, ranges.clearance)
             obstacles = []
-            free = all(_is_clear_on_grid(grid, p, ranges.clearance) for p in (start, goal))
+            if pair is None:
+                continue
+            start, goal = pair
+            free = (_is_clear_on_grid(grid, start, ranges.clearance)
+                    and _is_clear_on_grid(grid, goal, max(ranges.clearance,
+                                                          OFFICE_GOAL_CLEARANCE))
+                    and _office_route(start, goal) == office_layout)
+            extra["layout"] = office_layout
         else:
             start, goal = _start_goal(rng, MAP_SIZE, MAP_SIZE, ranges.distance)
             obstacles = [o for o in _PLACERS[family](rng, start, goal, extra)
                          if _overlaps_map(o)]  # a shape wholly outside is a scenario error
-            free = all(_clearance(o, p) >= ranges.clearance
-                       for o in obstacles for p in (start, goal))
+            free = bool(obstacles) and all(  # an obstacle on the map, start and goal clear
+                _clearance(o, p) >= ranges.clearance for o in obstacles for p in (start, goal))
         if free:
             break
+    else:
+        raise ValueError(f"generate_world({family!r}, {seed}): no free start and goal in "
+                         f"{MAX_TRIES} tries")
     params.update(extra)
     params["distance"] = float(np.hypot(*(goal - start)))
     if family == "office":
