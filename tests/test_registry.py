@@ -108,14 +108,21 @@ def test_a_toy_predictor_runs_from_the_command_line(toy, capsys):
 
 def test_a_toy_predictor_gets_benchmark_rows_and_a_colour(toy):
     from lmcore.analysis import methods as scored
-    from lmcore.analysis.benchmark import RunConfig, Task, run_task
+    from lmcore.analysis.benchmark import RunConfig, columns, run_task, summarize_rows
 
-    assert list(scored.methods())[-2:] == ["toy", "dbf_literal"]
+    assert list(scored.methods())[-1] == "toy"  # after the built-in ones and the baselines
     assert scored.method_colours()["toy"] == "#17becf"
-    config = RunConfig(episodes=1, seed=3)
-    rows = run_task(Task(episode=0, kind="random", index=0, seed=3, family="wall"), config)
-    toy_rows = [r for r in rows if r["method"] == "toy"]
-    assert len(toy_rows) == 1 and toy_rows[0]["alarm_step"] == 3
+    assert "toy" in columns()
+    config = RunConfig(episodes=1, dev_episodes=1, seed=3, dev_seed=4, families=("wall",))
+    rows = [run_task(task, config) for task in config.iter_tasks()]
+    # scored by its own alarm: one operating point, crossed at its alarm step
+    assert [r["toy"] for r in rows] == ["3", "3"]
+    rows = [{c: "" if r.get(c) is None else str(r[c]) for c in columns()} for r in rows]
+    summary = summarize_rows(rows, config)
+    assert summary["methods"]["toy"]["label"] == "Toy (alarm at a step)"
+    assert summary["tuning"]["toy"]["variant"] == "toy"
+    assert summary["test"]["default"]["toy"]["hit"] + summary["test"]["default"]["toy"]["early"] \
+        + summary["test"]["default"]["toy"]["false_alarm"] == 1  # it alarmed in the episode
 
 
 def test_a_toy_predictor_is_a_row_of_the_explorers_table(toy):

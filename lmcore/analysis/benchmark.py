@@ -107,7 +107,7 @@ _RUN_JSON_BYTES = 1_000_000
 def base_columns() -> tuple[str, ...]:
     """The columns of ``episodes.csv`` every episode has (before the variants')."""
     return ("episode", "split", "index", "seed", "family", "sensor_range", "eta", "fov_deg",
-            "rays", "step", "distance", "world", "outcome", "steps", "stuck_step",
+            "rays", "apf_step", "distance", "world", "outcome", "steps", "stuck_step",
             "stuck_reason", "stall_x", "stall_y", "error")
 
 
@@ -292,7 +292,9 @@ def variant_scores(ep, scenario) -> dict:
     out = {}
     for v in variants().values():
         p = ep.predictors.get(v.name)
-        context = p.context if p is not None else _Context(scenario)
+        context = getattr(p, "context", None)  # a registered predictor need not keep it
+        if context is None:
+            context = _Context(scenario)
         out[v.name] = v.score(p, ep.records, context)
     return out
 
@@ -330,7 +332,7 @@ def run_task(task: Task, config: RunConfig) -> dict:
         return row
     row.update(sensor_range=scenario.lidar.range, eta=scenario.apf.eta,
                fov_deg=scenario.lidar.fov_deg, rays=scenario.lidar.n_rays,
-               step=scenario.apf.step,
+               apf_step=scenario.apf.step,  # not "step": the trivial baseline's column
                distance=round(float(np.hypot(*(scenario.goal - scenario.start))), 6),
                world=json.dumps({k: (round(v, 6) if isinstance(v, float) else v)
                                  for k, v in extra.items()}, sort_keys=True),
@@ -647,7 +649,7 @@ def _row_problem(row: list, config: RunConfig, seen: set) -> str | None:
 
     if r["outcome"] not in OUTCOMES:
         return f"outcome: unknown (expected one of {', '.join(OUTCOMES)})"
-    for key in ("sensor_range", "eta", "fov_deg", "step", "distance"):
+    for key in ("sensor_range", "eta", "fov_deg", "apf_step", "distance"):
         if _finite(r[key]) is None:
             return f"{key}: not a finite number"
     for key in ("rays", "steps"):
@@ -1144,22 +1146,31 @@ def _iv(point, iv, pct=True) -> str:
 
 
 def _param_text(pick: dict, parameter: str) -> str:
-    bits = [f"{k}={v}" for k, v in pick.get("params", {}).items()]
+    shown = variants().get(pick.get("variant"))
+    bits = [f"{k}={v}" for k, v in _in_order(pick.get("params", {}),
+                                            shown.params if shown is not None else ())]
     value = pick.get("value")
     if value is not None:
         bits.append(f"{parameter}={value:g}")
     return ", ".join(bits)
 
 
+def _in_order(d: dict, order) -> list:
+    """``d``'s items, its keys in ``order`` first (``summary.json`` has its keys sorted)."""
+    order = list(order)
+    return sorted(d.items(), key=lambda kv: order.index(kv[0]) if kv[0] in order
+                  else len(order))
+
+
 def format_table(summary: dict) -> str:
     """The held-out table (tuned and default rows), the worlds' stall rates and the
-    verdict, as printed by ``lmcore benchmark``."""
+    verdict, as printed by ``lmcore benchmark`` (the same from ``summary.json`` read back)."""
     meth = summary["methods"]
     head = ["method", "parameters (dev)", "precision %", "bal. prec. %", "recall %",
             "median lead", "PR AUC", "hit", "at stall", "early", "false", "miss", "quiet"]
     lines = [head]
     for which in ("tuned", "default"):
-        for m, s in summary["test"][which].items():
+        for m, s in _in_order(summary["test"][which], scored_methods()):
             pick = (summary["tuning"] if which == "tuned" else _defaults(0)).get(m, {})
             iv = s.get("intervals", {})
             auc = summary["curves"].get("test", {}).get(m, {}).get("pr_auc")
@@ -1180,12 +1191,13 @@ def format_table(summary: dict) -> str:
         fams = summary["worlds"]["splits"][split]
         out.append(f"stall rate, {split} split: " + "; ".join(
             f"{f} {_pct(v['stall_rate'][0])} % [{_pct(v['stall_rate'][1])}, "
-            f"{_pct(v['stall_rate'][2])}]" for f, v in fams.items() if v["episodes"]))
+            f"{_pct(v['stall_rate'][2])}]"
+            for f, v in _in_order(fams, summary["config"]["families"]) if v["episodes"]))
     early = sum(v["early_stalls"] for v in summary["worlds"]["splits"]["test"].values())
     out.append(f"stalls before step {ev.MIN_STALL_STEP} left out of the test split: {early}")
     for w in summary["worlds"]["warnings"]:
         out.append(f"warning: {w}")
-    for m, v in summary.get("verdict", {}).items():
+    for m, v in _in_order(summary.get("verdict", {}), scored_methods()):
         label = meth[m]["label"]
         names = lambda xs: ", ".join(meth[x]["label"].removesuffix(" (trivial)") for x in xs)
         if v["does_not_beat"]:
