@@ -66,6 +66,7 @@ tuning = json.loads((results / "tuning.json").read_text())
 config = RunConfig.from_json(summary["config"])
 rows = read_rows(results / "episodes.csv.gz")
 labels = {m: s["label"] for m, s in summary["methods"].items()}
+order = summary["order"]  # the methods in display order (summary.json sorts its keys)
 print(f"{summary['episodes']['dev']} development episodes (seed {config.dev_seed}), "
       f"{summary['episodes']['test']} test episodes (seed {config.seed}), "
       f"{summary['episodes']['errors']} errors; H = {config.horizon} steps")"""),
@@ -77,7 +78,7 @@ generator aims at 40-60 %; the command warns when a family's interval lies wholl
     code("""splits = summary["worlds"]["splits"]
 print(f"{'family':8s} " + "  ".join(f"{s + ' stall % [95 % interval]':>30s}" for s in splits)
       + "   stalls before step 10 (test)")
-for fam in splits["test"]:
+for fam in config.families:
     cells = []
     for s in splits:
         v = splits[s][fam]
@@ -103,7 +104,8 @@ Every method over its own threshold, on the test split (the variant chosen on th
 development split). The filled dot is the tuned operating point, the open one the default.
 A curve above and to the right of another is better at every threshold."""),
     code("""display(bf.pr_figure(summary))
-for m, c in summary["curves"]["test"].items():
+for m in order:
+    c = summary["curves"]["test"][m]
     dev_auc = summary["curves"]["dev"][m]["pr_auc"]
     print(f"{labels[m]:32s} average precision: development {dev_auc:.3f}, test {c['pr_auc']:.3f}")"""),
     md("""## Does a real predictor beat the trivial baselines?
@@ -112,7 +114,8 @@ The rule: a method beats a baseline when its recall is higher with the 95 % inte
 paired difference above zero, at a precision at least the baseline's. The sentences below
 are printed from the data."""),
     code("""t = summary["test"]["tuned"]
-for m, v in summary["verdict"].items():
+for m in [m for m in order if m in summary["verdict"]]:
+    v = summary["verdict"][m]
     print(f"{labels[m]}: precision {100 * t[m]['precision']:.1f} %, recall {100 * t[m]['recall']:.1f} %")
     for b in v["beats"] + v["does_not_beat"]:
         d = summary["differences"].get(f"{m} - {b}")
@@ -127,12 +130,12 @@ choice made on the development split *without* that family (leave one family out
 method whose dot falls far below its bar was tuned to the family it is tested on."""),
     code("""fams = summary["families"]
 lofo = summary["leave_one_family_out"]
-print(f"{'family':8s} " + " ".join(f"{m[:11]:>11s}" for m in t))
-for fam in fams:
+print(f"{'family':8s} " + " ".join(f"{m[:11]:>11s}" for m in order))
+for fam in config.families:
     print(f"{fam:8s} " + " ".join(
         "        n/a" if fams[fam][m]['recall'] is None else
         f"{100 * fams[fam][m]['recall']:5.1f}/{100 * (lofo[fam][m]['recall'] or 0):5.1f}"
-        for m in t))
+        for m in order))
 print("(recall %: tuned on all families / tuned without this family)")"""),
     code("""display(bf.families_figure(summary))"""),
     md("""## Held-out sensors and gains
@@ -143,8 +146,8 @@ they never saw?"""),
     code("""h = summary["held_out_cells"]
 print(f"held out: sensor range {h['sensor_range']:g} m and each family's largest eta; "
       f"{h['test_episodes']} test episodes")
-for m, v in h["methods"].items():
-    full = t[m]
+for m in order:
+    v, full = h["methods"][m], t[m]
     prec = "n/a" if v["precision"] is None else f"{100 * v['precision']:.1f} %"
     print(f"  {labels[m]:32s} recall {100 * (v['recall'] or 0):5.1f} % (tuned on all: "
           f"{100 * (full['recall'] or 0):5.1f} %), precision {prec}")"""),
@@ -153,7 +156,8 @@ for m, v in h["methods"].items():
 The DBF also predicts *where* the robot will stall (`X_lm`, where the ray along the
 robot's motion meets the obstacle). Its error against where the robot did stall, over the
 hits on the test split:"""),
-    code("""for m, loc in summary["location"].items():
+    code("""for m in [m for m in order if m in summary["location"]]:
+    loc = summary["location"][m]
     if loc["n"]:
         print(f"{labels[m]}: {loc['n']} hits, X_lm error median {loc['median_m']:.2f} m "
               f"(quartiles {loc['q1_m']:.2f}-{loc['q3_m']:.2f} m)")"""),

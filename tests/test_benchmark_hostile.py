@@ -297,6 +297,24 @@ def test_resume_refuses_random_bytes_in_the_log(finished, tmp_path, capsys):
         assert "episodes.csv.gz: " in err and "cannot resume" in err, err
 
 
+def test_resume_refuses_a_compressed_log_that_inflates_past_what_the_run_can_hold(
+        finished, tmp_path, capsys):
+    # a gzip bomb: small on disk (within the compressed-size cap), huge once inflated; it
+    # is refused after reading at most the cap, never inflated whole
+    import gzip
+
+    out = copy_of(finished, tmp_path)
+    write_log(out, b"", "episodes.csv.gz")
+    (out / "episodes.csv.gz").write_bytes(gzip.compress(b"0" * 50_000_000, 9))
+    err = one_line(capsys, main([*ARGS, "--out", str(out), "--resume"]))
+    assert "inflates to more than" in err and "cannot resume" in err, err
+    # two members (as a concatenated gzip) are read as one log
+    text = log_text(finished).encode()
+    cut = text.index(b"\n", len(text) // 2) + 1
+    (out / "episodes.csv.gz").write_bytes(gzip.compress(text[:cut]) + gzip.compress(text[cut:]))
+    assert main([*ARGS, "--out", str(out), "--resume"]) == 0
+
+
 @pytest.mark.parametrize("content", [b'{\n  "episodes": 6, "se', b"[1, 2]\n",
                                      b"\xff\xfe\x00garbage", b"", b"[" * 100000])
 def test_resume_refuses_a_damaged_run_json(content, finished, tmp_path, capsys):

@@ -686,6 +686,30 @@ def _row_problem(row: list, config: RunConfig, seen: set) -> str | None:
     return None
 
 
+def _gunzip_at_most(data: bytes, limit: int, path: Path) -> bytes:
+    """``data`` decompressed (gzip, one or more members), refused in one line past ``limit``
+    bytes: a small file that would inflate to gigabytes never fills the memory."""
+    import zlib
+
+    out, rest = [], data
+    size = 0
+    while rest:
+        d = zlib.decompressobj(16 + zlib.MAX_WBITS)
+        try:
+            chunk = d.decompress(rest, limit + 1 - size)
+        except zlib.error as err:
+            raise OSError(f"not a gzip file ({err})") from None
+        size += len(chunk)
+        out.append(chunk)
+        if size > limit or d.unconsumed_tail:
+            raise BenchmarkError(f"{path}: inflates to more than {limit:,} bytes, more than "
+                                 f"this run's rows can hold: cannot resume")
+        if not d.eof:
+            raise EOFError("compressed file ended before the end-of-stream marker was reached")
+        rest = d.unused_data
+    return b"".join(out)
+
+
 def read_checked_rows(path: str | os.PathLike, config: RunConfig) -> list[dict]:
     """The rows of a run's ``episodes.csv`` (or ``.csv.gz``) for ``--resume``, each checked
     against the run.
@@ -707,7 +731,7 @@ def read_checked_rows(path: str | os.PathLike, config: RunConfig) -> list[dict]:
     try:
         data = read_regular_bytes(path, limit)
         if path.suffix == ".gz":
-            data = gzip.decompress(data)
+            data = _gunzip_at_most(data, limit, path)
     except (OSError, EOFError) as err:
         why = getattr(err, "strerror", None) or err
         raise BenchmarkError(f"{path}: {why}: cannot resume") from None
@@ -1057,7 +1081,8 @@ def summarize_rows(rows: list[dict], config: RunConfig) -> dict:
                      "errors": errors, "worlds": _worlds(t, config),
                      "methods": {m: {"label": s.label, "colour": s.colour,
                                      "parameter": s.parameter, "trivial": s.trivial}
-                                 for m, s in scored_methods().items()}}
+                                 for m, s in scored_methods().items()},
+                     "order": list(scored_methods())}  # summary.json sorts its keys
     tuned = tune_all(dev, H) if len(dev) else {}
     defaults = _defaults(H)
     summary["tuning"] = tuned

@@ -30,13 +30,19 @@ def _short(summary: dict, m: str) -> str:
             .replace(" (trivial)", "*"))
 
 
+def _order(summary: dict, names) -> list:
+    """``names`` in the run's display order (``summary.json`` has its keys sorted)."""
+    order = summary.get("order", [])
+    return sorted(names, key=lambda m: order.index(m) if m in order else len(order))
+
+
 def worlds_figure(summary: dict) -> Figure:
     """Each family's stall rate on both splits, with its Wilson 95 % interval, against the
     40-60 % the generator aims at and the 30-70 % outside which the command warns."""
     fig = Figure(figsize=(WIDTH, 2.8), layout="constrained")
     ax = fig.subplots()
     splits = summary["worlds"]["splits"]
-    fams = list(next(iter(splits.values())))
+    fams = [f for f in summary["config"]["families"] if f in splits["test"]]
     ax.axhspan(40, 60, color="0.9", zorder=0, label="aim: 40-60 %")
     for y in (30, 70):
         ax.axhline(y, color="0.6", lw=0.8, ls="--", zorder=0)
@@ -62,7 +68,8 @@ def pr_figure(summary: dict) -> Figure:
     fig = Figure(figsize=(WIDTH, 4.0), layout="constrained")
     ax = fig.subplots()
     curves = summary["curves"].get("test", {})
-    for m, c in curves.items():
+    for m in _order(summary, curves):
+        c = curves[m]
         meta = summary["methods"][m]
         r = np.array([_nan(x) for x in c["recall"]]) * 100
         p = np.array([_nan(x) for x in c["precision"]]) * 100
@@ -97,7 +104,7 @@ def headline_figure(summary: dict) -> Figure:
     fig = Figure(figsize=(WIDTH, 3.3), layout="constrained")
     axes = fig.subplots(1, 3)
     tuned = summary["test"]["tuned"]
-    names = list(tuned)
+    names = _order(summary, tuned)
     for ax, key, title, scale in zip(axes, ("precision", "recall", "median_lead"),
                                      ("precision (%)", "recall (%)", "median lead (steps)"),
                                      (100, 100, 1)):
@@ -123,8 +130,8 @@ def families_figure(summary: dict) -> Figure:
     the family (leave one family out, dots)."""
     fig = Figure(figsize=(WIDTH, 3.2), layout="constrained")
     ax = fig.subplots()
-    fams = list(summary["families"])
-    names = list(summary["test"]["tuned"])
+    fams = [f for f in summary["config"]["families"] if f in summary["families"]]
+    names = _order(summary, summary["test"]["tuned"])
     width = 0.8 / max(1, len(names))
     for k, m in enumerate(names):
         x = np.arange(len(fams)) + (k - (len(names) - 1) / 2) * width
