@@ -90,7 +90,8 @@ run_tests() {
         --overwrite --compare-dask 20
 }
 
-# The student lab's root, build/lab/, staged at each start (lab/README.md): copies of the
+# The student lab's root, build/lab/, staged at each start (lab/README.md) by tools/lab.py,
+# the same code that stages the browser suite's server (tests/browser): copies of the
 # notebooks, notebooks/apps, notebooks/exercises/student, docs/*.md and data, so that the
 # notebooks' links (../docs/method.md) and the files they name (data/scenarios/wall.json)
 # resolve; never the solutions, the exercises' README or nbgrader_config.py. Copies, not
@@ -98,18 +99,7 @@ run_tests() {
 # stays as the student left it; one the student did not change (the same as its last staged
 # copy, kept in build/lab-staged/) follows the repository. docs/ and data/ are renewed.
 stage_lab() {
-    local root=build/lab staged=build/lab-staged f
-    mkdir -p "$root/notebooks/apps" "$root/notebooks/exercises/student" "$root/docs"
-    for f in notebooks/*.ipynb notebooks/apps/*.ipynb notebooks/exercises/student/*.ipynb; do
-        if [ ! -e "$root/$f" ] || cmp -s "$root/$f" "$staged/$f"; then
-            mkdir -p "$(dirname "$staged/$f")"
-            cp "$f" "$root/$f" && cp "$f" "$staged/$f"
-        fi
-    done
-    rm -rf "$root/docs" "$root/data"
-    mkdir -p "$root/docs"
-    cp docs/*.md "$root/docs/"
-    cp -r data "$root/data"
+    "$VENV/bin/python" -m tools.lab build/lab --staged build/lab-staged
 }
 
 # The lab's servers find lmcore: the venv's bin first on PATH (and VIRTUAL_ENV), inherited

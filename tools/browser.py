@@ -100,8 +100,9 @@ def _free_port() -> int:
 
 
 class _Server:
-    """A private server (JupyterLab or Voila) serving a copy of ``notebooks/`` on 127.0.0.1
-    with a token, stopped by its own process id (:meth:`stop`).
+    """A private server (JupyterLab or Voila) serving a copy of ``notebooks/`` (JupyterLab:
+    the student lab staged from it, :class:`LabServer`) on 127.0.0.1 with a token, stopped
+    by its own process id (:meth:`stop`).
 
     The copy lives in a temporary folder, so autosave or a saved scene never touches the
     repository. Settings, workspaces and configuration are private and default.
@@ -119,7 +120,7 @@ class _Server:
 
     def __init__(self, notebooks, log=None):
         self.root = Path(tempfile.mkdtemp(prefix="lmcore-lab-"))
-        shutil.copytree(notebooks, self.root / "notebooks")
+        self._stage(Path(notebooks))
         self.token = secrets.token_hex(16)
         self.port = _free_port()
         self.log_path = Path(log) if log else self.root / "server.log"
@@ -145,6 +146,9 @@ class _Server:
         root = str(Path(__file__).resolve().parents[1])
         env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
         return env
+
+    def _stage(self, notebooks: Path) -> None:
+        shutil.copytree(notebooks, self.root / "notebooks")
 
     def _args(self) -> list[str]:
         raise NotImplementedError  # each server says how it is started
@@ -196,15 +200,30 @@ class _Server:
 
 
 class LabServer(_Server):
-    """A private JupyterLab serving a copy of ``notebooks/`` on 127.0.0.1 with a token.
+    """A private JupyterLab serving the student lab on 127.0.0.1 with a token.
 
+    Its root holds what ``bash run.sh lab`` serves a student, staged by the same code
+    (:func:`tools.lab.stage_lab`, from the repository holding ``notebooks``): the notebooks,
+    ``apps/``, ``exercises/student/``, ``docs/*.md`` and ``data/``, so the notebooks' links
+    to ``../docs/method.md`` and the files they name resolve as they do for a student.
     Default settings except the news and update checks (their pop-up would cover the page).
-    See :class:`_Server` for the parameters.
+
+    Parameters
+    ----------
+    notebooks : path-like
+        The repository's ``notebooks/`` folder; the lab is staged from its parent.
+    log : path-like, optional
+        Where the server's output goes (default: in the temporary folder).
     """
 
     def __init__(self, notebooks, log=None):
         super().__init__(notebooks, log)
         self._PROBE = f"/api/status?token={self.token}"
+
+    def _stage(self, notebooks: Path) -> None:
+        from .lab import stage_lab
+
+        stage_lab(self.root, repo=notebooks.resolve().parent)
 
     def _args(self) -> list[str]:
         jupyter = Path(sys.executable).with_name("jupyter")

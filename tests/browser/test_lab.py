@@ -181,3 +181,48 @@ def test_player_slider_and_play(notebook, artefact):
     assert result["fps"] >= 10, f"Play advanced at {result['fps']:.1f} steps/s"
     assert result["canvas_fps"] >= 10, f"the canvas changed {result['canvas_fps']:.1f} times/s"
     assert result["after_stop_changes"] == 0, "the step kept changing after Play stopped"
+
+
+#: The notebook whose links to docs/method.md are followed (01: the forces, section 3).
+LINKED = [n for n in NOTEBOOKS if n.startswith("01")]
+
+#: The rendered links to docs/method.md (JupyterLab resolves ``../docs/method.md`` against
+#: the notebook's folder and writes the download URL, ``/files/docs/method.md?_xsrf=...``).
+_METHOD_LINKS = """() => Array.from(document.querySelectorAll(
+    '.jp-NotebookPanel:not(.lm-mod-hidden) .jp-RenderedMarkdown a'))
+  .filter((a) => new URL(a.href).pathname.endsWith('docs/method.md'))
+  .map((a) => ({path: new URL(a.href).pathname, href: a.href}))"""
+#: The links as written in the notebook's markdown cells (the model, every cell).
+_WRITTEN = """() => window.lmPanel.content.model.sharedModel.cells
+  .filter((c) => c.cell_type === 'markdown')
+  .flatMap((c) => Array.from(c.source.matchAll(/\\]\\(([^)#\\s]*docs\\/method\\.md)/g),
+                             (m) => m[1]))"""
+
+_STATUS = """async (url) => (await fetch(url, {credentials: 'same-origin'})).status"""
+
+
+@pytest.mark.parametrize("notebook", LINKED, indirect=True)
+def test_method_link_and_data_file_are_reachable(notebook, lab_server):
+    """Issue 20, item 5: the server's root is the student lab's (``tools/lab.py``, as
+    ``bash run.sh lab`` stages it). In the rendered notebook each link to
+    ``../docs/method.md`` is fetched from the page as JupyterLab resolved it (its ``href``):
+    200, not 404; ``data/scenarios/wall.json``, which 00 asks the reader to open, is in the
+    lab's file browser (the contents API lists it; it downloads)."""
+    page = notebook.page.page
+    written = page.evaluate(_WRITTEN)
+    assert written and set(written) == {"../docs/method.md"}, written
+    links = lb.wait_for(lambda: page.evaluate(_METHOD_LINKS), 30,
+                        f"{notebook.name}: a rendered link to ../docs/method.md")
+    statuses = {link["href"]: page.evaluate(_STATUS, link["href"]) for link in links}
+    print(f"\n{notebook.name}: {len(written)} links to ../docs/method.md, {len(links)} "
+          f"rendered, {links[0]['path']}: HTTP {statuses[links[0]['href']]}")
+    assert all(link["path"] == "/files/docs/method.md" for link in links), links
+    bad = {href: status for href, status in statuses.items() if status != 200}
+    assert not bad, f"{notebook.name}: links to docs/method.md answered {bad}"
+    listed = page.evaluate("""async () => (await window.jupyterapp.serviceManager.contents
+        .get('data/scenarios', {content: true})).content.map((item) => item.name)""")
+    assert "wall.json" in listed, f"data/scenarios in the lab's file browser: {listed}"
+    download = page.evaluate("""async () => await window.jupyterapp.serviceManager.contents
+        .getDownloadUrl('data/scenarios/wall.json')""")
+    assert page.evaluate(_STATUS, download) == 200, download
+    assert not (lab_server.root / "notebooks" / "exercises" / "solutions").exists()
