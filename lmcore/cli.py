@@ -71,7 +71,11 @@ def _parser() -> argparse.ArgumentParser:
 
     rep = sub.add_parser("reproduce", help="the paper's Table 1 from the bundled scenarios")
     rep.add_argument("--out", metavar="DIR", default="results",
-                     help="folder for the figures (default: results/)")
+                     help="folder for the figures (default: results/); its own earlier "
+                          "figures are replaced, another file of the same name is not")
+    rep.add_argument("--overwrite", action="store_true",
+                     help="let reproduce replace a file of DIR with one of its figures' names "
+                          "that lmcore did not write")
 
     _add_benchmark_parser(sub)
     return parser
@@ -145,7 +149,7 @@ def _save_png(fig, path: Path) -> None:
 def cmd_run(args) -> int:
     """``lmcore run``: one episode, a summary or the contract's JSON."""
     from lmcore.analysis.experiment import run_scenario
-    from lmcore.scenarios.gains import moving_away_warning
+    from lmcore.scenarios.gains import moving_away_warning, stopped_short_note
 
     if args.plot is not None and not args.plot.lower().endswith(".png"):
         raise UsageError(f"--plot: the figure is written as PNG, name it *.png (got {shown_name(args.plot)})")
@@ -157,6 +161,11 @@ def cmd_run(args) -> int:
     warning = moving_away_warning(scenario, episode)
     if warning is not None:
         print(f"lmcore run: warning: {warning}", file=sys.stderr)
+    # a map run that ends short of a goal in plain sight says why, on stderr (stdout of
+    # --json stays one JSON object)
+    note = stopped_short_note(scenario, episode) if scenario.ros_map is not None else None
+    if note is not None:
+        print(f"lmcore run: note: {note}", file=sys.stderr)
     if args.plot is not None:
         from lmcore.labs.plotting import episode_figure
 
@@ -435,12 +444,38 @@ def _check_outputs(args, scenario) -> None:
                              "--overwrite to replace it, or another name")
 
 
+def _check_reproduce_outputs(out: Path, names, inputs, overwrite: bool) -> None:
+    """Refuse, before anything is simulated, a ``--out`` that is no folder, a figure name in
+    it that is an input of the run (a link to a bundled scenario), or an existing file of a
+    figure's name that is no figure lmcore wrote (unless ``overwrite``): the rule of
+    ``--plot`` (:func:`_written_by_lmcore`)."""
+    if os.path.lexists(out) and not out.is_dir():
+        raise UsageError(f"--out {shown_name(out)}: exists and is not a folder; give a folder "
+                         "for the figures")
+    foreign = []
+    for name in names:
+        path = out / name
+        for inp in inputs:
+            if _same_file(path, inp):
+                raise UsageError(f"--out {shown_name(out)}: {shown_name(name)} is the bundled "
+                                 f"scenario {shown_name(Path(inp).name)}, an input of this "
+                                 "run; lmcore never writes over its inputs (choose another "
+                                 "--out)")
+        if os.path.lexists(path) and not overwrite and not _written_by_lmcore("--plot", path):
+            foreign.append(name)
+    if foreign:
+        more = f" (and {len(foreign) - 1} more of its names)" if len(foreign) > 1 else ""
+        raise UsageError(f"--out {shown_name(out)}: {shown_name(foreign[0])} exists and is not "
+                         f"a figure lmcore wrote{more}; give --overwrite to replace it, or "
+                         "another --out")
+
+
 def cmd_reproduce(args) -> int:
     """``lmcore reproduce``: Table 1 beside the paper's numbers under both vehicle models,
     and an analogue of every figure of the paper."""
     from lmcore.analysis.experiment import run_scenario
-    from lmcore.labs.paper import (format_table1, paper_figures, paper_table1, table1,
-                                   with_obstacle_ii, with_vehicle_model)
+    from lmcore.labs.paper import (PAPER_FIGURE_NAMES, format_table1, paper_figures,
+                                   paper_table1, table1, with_obstacle_ii, with_vehicle_model)
     from lmcore.labs.plotting import episode_figure
     from lmcore.scenarios.scenario import data_dir, load_scenario
 
@@ -448,6 +483,10 @@ def cmd_reproduce(args) -> int:
     out = Path(args.out)
     episodes, scenarios = {}, {}
     cases = list(reference["cases"].items())
+    _check_reproduce_outputs(
+        out, [f"{case}.png" for case, _ in cases] + list(PAPER_FIGURE_NAMES),
+        [data_dir() / "scenarios" / ref["scenario"] for _, ref in cases],
+        getattr(args, "overwrite", False))
     for i, (case, ref) in enumerate(cases, 1):
         path = data_dir() / "scenarios" / ref["scenario"]
         print(f"[{i}/{len(cases)}] simulating {ref['label']} ({path.name}) ...",

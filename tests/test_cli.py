@@ -114,3 +114,40 @@ def test_reproduce_prints_table1_and_writes_figures(tmp_path):
         with Image.open(tmp_path / "res" / f"{name}.png") as image:
             assert image.width <= 960 and image.height >= 300, name
     assert "[1/2]" in res.stderr  # progress is shown
+
+
+def test_reproduce_out_replaces_its_own_figures_only(tmp_path):
+    """Issue 20, item 13 for ``reproduce --out DIR``: the rule of ``--plot``. A user's own
+    file with one of reproduce's names (here a PNG lmcore did not draw) is refused before
+    anything is simulated, in one line, and kept; ``--overwrite`` replaces it; reproduce's
+    own earlier figures (lmcore's ``Software`` chunk) are replaced without it."""
+    from PIL import Image
+
+    from lmcore.cli import PNG_SOFTWARE
+    from lmcore.labs.paper import PAPER_FIGURE_NAMES
+    from lmcore.scenarios.files import png_text
+
+    out = tmp_path / "res"
+    out.mkdir()
+    mine = out / "fig4_maps.png"
+    Image.new("RGB", (8, 8), "red").save(mine)
+    kept = mine.read_bytes()
+    res = lmcore("reproduce", "--out", str(out))
+    assert res.returncode == 2, res.stdout
+    assert res.stderr.count("\n") == 1 and "Traceback" not in res.stderr, res.stderr
+    assert "fig4_maps.png exists and is not a figure lmcore wrote" in res.stderr
+    assert "--overwrite" in res.stderr and "[1/2]" not in res.stderr  # nothing simulated
+    assert mine.read_bytes() == kept and [p.name for p in out.iterdir()] == ["fig4_maps.png"]
+    # a file where the folder should be
+    res = lmcore("reproduce", "--out", str(mine))
+    assert res.returncode == 2 and "is not a folder" in res.stderr and mine.read_bytes() == kept
+
+    res = lmcore("reproduce", "--out", str(out), "--overwrite")
+    assert res.returncode == 0, res.stderr
+    assert png_text(mine, "Software") == PNG_SOFTWARE
+    names = sorted(p.name for p in out.iterdir())
+    assert names == sorted(["wall.png", "hallway.png", *PAPER_FIGURE_NAMES])  # all checked
+    before = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
+    res = lmcore("reproduce", "--out", str(out))  # its own earlier outputs: replaced
+    assert res.returncode == 0, res.stderr
+    assert all(p.stat().st_mtime_ns != before[p.name] for p in out.iterdir())

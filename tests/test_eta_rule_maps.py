@@ -84,3 +84,57 @@ def test_goal_cap_balances_the_push_back_at_the_goal():
     ranges = gains.scan(grid, p, 0.0, lidar)
     force = gains.repulsive_force(p, gains.hit_points(p, lidar.angles(0.0), ranges), 1.0, lidar.rho0)
     assert cap <= 0.1 / (gains.SAFETY * -force[0]) + 1e-12
+
+
+# -- an eta set by hand that stops short: the run says why (issue 20, item 17's leftover) ----
+def _lmcore(*args):
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "lmcore", *args], capture_output=True,
+                          text=True, timeout=300)
+
+
+def test_run_that_stops_short_of_a_free_goal_says_why(tmp_path):
+    """The corridor's goal 0.5 m before its end wall, at the formula's eta without the goal
+    cap (set by hand): stuck about a metre short with nothing in between. The text run and
+    the ``--json`` run print one note on stderr with the distance and eta and a smaller eta
+    to try; with that eta the goal is reached (and no note); ``--json``'s stdout stays one
+    JSON object."""
+    import json
+    import re
+
+    path = _corridor(tmp_path)
+    s, _ = _run(path, [6.0, 1.5], [9.5, 1.5])
+    formula = eta_for_map(s.grid, s.start, s.goal, s.lidar, s.apf, s.stuck, s.vehicle).formula
+    where = ["run", "--map", str(path), "--start", "6,1.5", "--goal", "9.5,1.5"]
+    text = _lmcore(*where, "--set", f"apf.eta={formula:.3g}")
+    assert text.returncode == 0, text.stderr
+    notes = [line for line in text.stderr.splitlines() if line.startswith("lmcore run: note:")]
+    assert len(notes) == 1, text.stderr
+    short = float(re.search(r"stopped (\d+\.\d+) m short of the goal \(stuck\) with nothing "
+                            r"between", notes[0]).group(1))
+    assert f"{short:.2f} m from the goal" in text.stdout and 0.15 < short <= 2.0
+    assert f"apf.eta = {formula:.3g}" in notes[0] and "move the goal" in notes[0]
+    hint = re.search(r"--set apf.eta=([0-9.e+-]+)\)", notes[0]).group(1)
+    assert float(hint) < formula
+
+    as_json = _lmcore(*where, "--set", f"apf.eta={formula:.3g}", "--json")
+    assert as_json.returncode == 0, as_json.stderr
+    out = json.loads(as_json.stdout)  # the whole of stdout: one JSON object
+    assert as_json.stdout.count("\n") == 1 and out["outcome"] == "stuck"
+    assert [line for line in as_json.stderr.splitlines() if "note:" in line] == notes
+
+    followed = _lmcore(*where, "--set", f"apf.eta={hint}", "--json")
+    assert json.loads(followed.stdout)["outcome"] == "goal", followed.stderr
+    assert "note:" not in followed.stderr
+
+
+def test_no_note_at_a_local_minimum_behind_a_wall(bundled):
+    """The bundled wall: stuck in front of the wall, which lies between the robot and the
+    goal; a local minimum, not a goal out of reach: no note, however near."""
+    from lmcore.scenarios.gains import stopped_short_note
+
+    s, ep = bundled("wall")
+    assert ep.outcome == "stuck"
+    assert stopped_short_note(s, ep, radius=1e9) is None

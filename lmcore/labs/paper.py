@@ -20,7 +20,7 @@ from lmcore.method.simulator import Episode
 from lmcore.predictors import predictors
 
 __all__ = ["paper_table1", "Table1Row", "table1", "format_table1", "with_vehicle_model",
-           "with_obstacle_ii", "PAPER_FIGURE_WIDTH", "draw_vehicle", "draw_apf_view",
+           "with_obstacle_ii", "PAPER_FIGURE_WIDTH", "PAPER_FIGURE_NAMES", "draw_vehicle", "draw_apf_view",
            "occupied_runs", "draw_occupied_angle", "draw_paper_steps", "paper_figures"]
 
 
@@ -344,6 +344,12 @@ def draw_paper_steps(ax, alarm_step: int | None, stall_step: int | None):
 def _zoom(ax, center, half_width: float, aspect: float = 0.8):
     ax.set_xlim(center[0] - half_width, center[0] + half_width)
     ax.set_ylim(center[1] - half_width * aspect, center[1] + half_width * aspect)
+
+
+#: The file names of :func:`paper_figures`, in its order (``lmcore reproduce`` checks them
+#: before it draws anything).
+PAPER_FIGURE_NAMES = ("fig1_apf_view.png", "fig2_areas.png", "fig3_occupied_angle.png",
+                      "fig4_maps.png", "fig5_methods.png", "fig6_belief.png")
 
 
 def paper_figures(scenarios: dict, episodes: dict, reference: dict, obstacle_ii=None) -> dict:

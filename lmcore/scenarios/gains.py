@@ -60,7 +60,7 @@ from lmcore.method.sensor import cast_rays, hit_points, scan
 from lmcore.method.simulator import simulate
 
 __all__ = ["EtaChoice", "wall_push", "start_clearance", "scan_push", "goal_cap", "moves_away",
-           "eta_for_map", "suggested_eta", "moving_away_warning"]
+           "eta_for_map", "suggested_eta", "moving_away_warning", "stopped_short_note"]
 
 #: Rays of the clearance scan: 360, 1 deg apart.
 CLEARANCE_RAYS = 360
@@ -78,6 +78,10 @@ GOAL_RADII = 6
 
 #: Most halvings of eta while the first steps move away from the goal.
 MAX_HALVINGS = 30
+
+#: Within this distance (m) of the goal, a map run that stopped with nothing between the
+#: robot and the goal says why (:func:`stopped_short_note`).
+SHORT_OF_GOAL = 2.0
 
 
 @dataclass(frozen=True)
@@ -372,3 +376,65 @@ def moving_away_warning(scenario, episode, steps: int = WARNING_STEPS) -> str | 
             f"repulsion dominates; lower apf.eta (now {scenario.apf.eta:.3g}) or sensor.range "
             f"(now {scenario.lidar.range:g} m): with --set apf.eta={suggested:g} the first "
             "steps get closer to the goal")
+
+
+def stopped_short_note(scenario, episode, radius: float = SHORT_OF_GOAL) -> str | None:
+    """One plain line when the robot stopped short of a goal it could see (issue 20, item 17).
+
+    The goal cap of :func:`eta_for_map` keeps the rule's ``eta`` from settling short of a
+    free goal near a wall, but an ``eta`` set by hand (``--set apf.eta=...``), or a goal the
+    cap's points miss, can still let the obstacles round the goal balance the pull ``xi d``,
+    which shrinks near the goal.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A scenario on a map (``scenario.grid``).
+    episode : Episode
+        Its episode.
+    radius : float
+        Only a run that ends within this many metres of the goal gets the note.
+
+    Returns
+    -------
+    str or None
+        The note, with the distance to the goal, ``eta``, the pull and the push back at the
+        final position and a smaller ``eta`` to try (the pull at least :data:`SAFETY` times
+        the push there and on the way in, :func:`goal_cap` from the final position), or a
+        goal farther from the obstacles; None when the episode did
+        not end ``stuck`` or ``max_steps``, ended farther than ``radius`` (or within the
+        goal tolerance), or something lies between the robot and the goal.
+    """
+    if episode.outcome not in ("stuck", "max_steps"):
+        return None
+    p = np.asarray(episode.final_position, dtype=float)
+    goal = np.asarray(scenario.goal, dtype=float)
+    d = float(np.hypot(*(goal - p)))
+    tolerance = scenario.vehicle.goal_tolerance
+    if tolerance is None:
+        tolerance = scenario.apf.step
+    if not (tolerance < d <= radius) or not math.isfinite(d):
+        return None
+    toward = math.atan2(goal[1] - p[1], goal[0] - p[0])
+    if float(cast_rays(scenario.grid, p, np.array([toward]), d)[0]) < d:
+        return None  # an obstacle between: a local minimum, not a goal out of reach
+    lidar = scenario.lidar
+    force = repulsive_force(p, hit_points(p, lidar.angles(toward),
+                                          scan(scenario.grid, p, toward, lidar)),
+                            1.0, lidar.rho0)
+    back = float(np.dot(force, (p - goal) / d))  # per unit eta, away from the goal
+    eta, xi = scenario.apf.eta, scenario.apf.xi
+    where = (f"stopped {d:.2f} m short of the goal ({episode.outcome}) with nothing between "
+             "the robot and it")
+    if back > 0.0:
+        # the pull at least SAFETY times the push here and, as the rule's cap checks, on
+        # the way in from here to the goal tolerance
+        here = xi * d / (SAFETY * back)
+        hint = float(f"{min(here, goal_cap(scenario.grid, p, goal, lidar, xi, tolerance)):.2g}")
+        return (f"{where}: there the repulsion of the obstacles near the goal "
+                f"(apf.eta = {eta:.3g}, a push back of {eta * back:.3g}) matches the pull "
+                f"(apf.xi x {d:.2f} m = {xi * d:.3g}); lower it (e.g. --set apf.eta={hint:g}) "
+                "or move the goal away from them")
+    return (f"{where}: the pull there (apf.xi x {d:.2f} m = {xi * d:.3g}) did not bring it "
+            f"closer at apf.eta = {eta:.3g}; lower apf.eta (--set apf.eta={eta / 4:.2g}) or "
+            "move the goal away from the obstacles")
