@@ -403,7 +403,9 @@ def stopped_short_note(scenario, episode, radius: float = SHORT_OF_GOAL) -> str 
         the push there and on the way in, :func:`goal_cap` from the final position), or a
         goal farther from the obstacles; None when the episode did
         not end ``stuck`` or ``max_steps``, ended farther than ``radius`` (or within the
-        goal tolerance), or something lies between the robot and the goal.
+        goal tolerance), something lies between the robot and the goal, or the push back
+        there (``eta`` times its part away from the goal) is under ``1/SAFETY`` of the
+        pull (then repulsion is not why it stopped, e.g. ``max_steps`` ran out on the way).
     """
     if episode.outcome not in ("stuck", "max_steps"):
         return None
@@ -424,17 +426,14 @@ def stopped_short_note(scenario, episode, radius: float = SHORT_OF_GOAL) -> str 
                             1.0, lidar.rho0)
     back = float(np.dot(force, (p - goal) / d))  # per unit eta, away from the goal
     eta, xi = scenario.apf.eta, scenario.apf.xi
-    where = (f"stopped {d:.2f} m short of the goal ({episode.outcome}) with nothing between "
-             "the robot and it")
-    if back > 0.0:
-        # the pull at least SAFETY times the push here and, as the rule's cap checks, on
-        # the way in from here to the goal tolerance
-        here = xi * d / (SAFETY * back)
-        hint = float(f"{min(here, goal_cap(scenario.grid, p, goal, lidar, xi, tolerance)):.2g}")
-        return (f"{where}: there the repulsion of the obstacles near the goal "
-                f"(apf.eta = {eta:.3g}, a push back of {eta * back:.3g}) matches the pull "
-                f"(apf.xi x {d:.2f} m = {xi * d:.3g}); lower it (e.g. --set apf.eta={hint:g}) "
-                "or move the goal away from them")
-    return (f"{where}: the pull there (apf.xi x {d:.2f} m = {xi * d:.3g}) did not bring it "
-            f"closer at apf.eta = {eta:.3g}; lower apf.eta (--set apf.eta={eta / 4:.2g}) or "
-            "move the goal away from the obstacles")
+    if not eta * back >= xi * d / SAFETY:
+        return None  # the push back is small beside the pull: repulsion is not why it stopped
+    # a smaller eta: the pull at least SAFETY times the push here and, as the rule's cap
+    # checks, on the way in from here to the goal tolerance
+    here = xi * d / (SAFETY * back)
+    hint = float(f"{min(here, goal_cap(scenario.grid, p, goal, lidar, xi, tolerance)):.2g}")
+    return (f"stopped {d:.2f} m short of the goal ({episode.outcome}) with nothing between "
+            f"the robot and it: there the repulsion of the obstacles near the goal "
+            f"(apf.eta = {eta:.3g}, a push back of {eta * back:.3g}) matches the pull "
+            f"(apf.xi x {d:.2f} m = {xi * d:.3g}); lower it (e.g. --set apf.eta={hint:g}) "
+            "or move the goal away from them")
