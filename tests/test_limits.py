@@ -305,3 +305,60 @@ def test_a_segment_of_subnormal_length_rasterises_without_overflow():
         out = rasterize(grid, [Segment((-1.0, 2.0), (-1.0 + 2.2250738585072014e-308, 2.0), 0.25),
                                Segment((0.0, 2.0), (2.2250738585072014e-308, 2.0), 0.25)])
     assert out.occupied[10, 0]
+
+
+# ---------------------------------------------------------------------------------------------
+# Work: the cells rasterisation tests (issue 20, item 14's leftover)
+# ---------------------------------------------------------------------------------------------
+
+def _circles_file(path, count: int) -> str:
+    """``count`` circles of radius 1000 m centred 850 m left of the largest map (a 353 m
+    square at 0.05 m): each covers the map's left 150 m, so each costs its clipped box."""
+    data = {"version": 1, "name": "many", "map": {
+        "width": 353, "height": 353, "resolution": 0.05,
+        "obstacles": [{"type": "circle", "center": [-850, 176.5], "radius": 1000}] * count},
+        "start": [300, 10], "goal": [340, 20]}
+    path.write_text(json.dumps(data))
+    return str(path)
+
+
+def test_rasterisation_work_has_its_own_limit_through_lmcore_run(tmp_path):
+    """10,000 circles each covering part of a 353 m map: ~2e11 cell tests, ~9 minutes of
+    drawing before this limit; now refused at once with one line naming the limit (exit 2)."""
+    import subprocess
+    import sys
+    import time
+
+    path = _circles_file(tmp_path / "many.json", 10_000)
+    t0 = time.monotonic()
+    res = subprocess.run([sys.executable, "-m", "lmcore", "run", path], capture_output=True,
+                         text=True, timeout=60)
+    took = time.monotonic() - t0
+    assert res.returncode == 2 and res.stdout == "", res.stderr
+    assert res.stderr.count("\n") == 1 and "Traceback" not in res.stderr, res.stderr
+    assert ("many.json: map.obstacles: drawing them into the map would take 211,941,200,000 "
+            "cell tests, more than 2,000,000,000, the stated limit "
+            "lmcore.scenarios.limits.MAX_RASTER_CELL_TESTS") in res.stderr
+    assert took < 20, f"refused after {took:.1f} s"
+
+
+def test_raster_work_counts_boxes_and_skips_what_fills():
+    from lmcore.method.world import Circle, Polygon, raster_work
+
+    grid = empty_grid(10.0, 10.0, 0.1)  # 100 x 100 cells
+    assert raster_work(grid, []) == 0
+    # a small circle: its 2 m box (20 x 20 cells) and the spare cells round it
+    assert raster_work(grid, [Circle((5.0, 5.0), 1.0)]) == 24 * 24
+    # a polygon tests its box once per edge
+    square = Polygon([(4.0, 4.0), (6.0, 4.0), (6.0, 6.0), (4.0, 6.0)])
+    assert raster_work(grid, [square]) == 4 * 24 * 24
+    # a circle holding the whole map fills it: it and every later shape cost nothing
+    assert raster_work(grid, [Circle((5.0, 5.0), 1e5)] + [Circle((-850, 5.0), 900)] * 100) == 0
+    # off the map: nothing
+    assert raster_work(grid, [Circle((50.0, 50.0), 1.0)]) == 0
+    # the bundled scenarios are far within the limit
+    from lmcore.scenarios.scenario import bundled_scenarios, load_scenario
+
+    for name, path in bundled_scenarios().items():
+        s = load_scenario(path)
+        assert raster_work(s.grid, s.obstacles) < limits.MAX_RASTER_CELL_TESTS / 1000, name

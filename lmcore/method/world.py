@@ -25,6 +25,7 @@ from typing import Iterable
 
 import numpy as np
 __all__ = [
+    "raster_work",
     "Rectangle",
     "Circle",
     "Polygon",
@@ -618,9 +619,10 @@ def _cell_span(lo: float, hi: float, start: float, res: float) -> tuple[int, int
     return first, max(first, last)
 
 
-def _fill_centres(occupied: np.ndarray, grid: OccupancyGrid, shape: Obstacle) -> None:
-    """Mark the cells whose centre lies in ``shape``, testing only its bounding box."""
-    rows, cols = occupied.shape
+def _box(shape_rc: tuple[int, int], grid: OccupancyGrid, shape: Obstacle):
+    """The cells ``(r0, r1, c0, c1)`` of ``shape``'s bounding box clipped to the map (one
+    spare each side), or None when it misses the map."""
+    rows, cols = shape_rc
     res, (ox, oy) = grid.resolution, grid.origin
     xmin, ymin, xmax, ymax = shape.bounds()
     # Cells whose centre ox + (c + 0.5) res can lie in [xmin, xmax], one spare each side.
@@ -629,12 +631,70 @@ def _fill_centres(occupied: np.ndarray, grid: OccupancyGrid, shape: Obstacle) ->
     r0 = max(0, math.floor((ymin - oy) / res - 0.5) - 1)
     r1 = min(rows, math.ceil((ymax - oy) / res - 0.5) + 2)
     if c0 >= c1 or r0 >= r1:
+        return None
+    return r0, r1, c0, c1
+
+
+def _fills_box(grid: OccupancyGrid, shape: Obstacle, box) -> bool:
+    """Whether the convex ``shape`` holds the four corner centres of ``box`` (so every one)."""
+    if not isinstance(shape, (Circle, Rectangle, Segment)):
+        return False
+    r0, r1, c0, c1 = box
+    res, (ox, oy) = grid.resolution, grid.origin
+    xs = ox + (np.array([c0, c1 - 1, c0, c1 - 1]) + 0.5) * res
+    ys = oy + (np.array([r0, r0, r1 - 1, r1 - 1]) + 0.5) * res
+    return bool(np.all(shape.contains(xs, ys)))
+
+
+def raster_work(grid: OccupancyGrid, obstacles: Iterable[Obstacle]) -> int:
+    """The cell tests :func:`rasterize` makes at most for ``obstacles`` on ``grid``.
+
+    Each shape tests the cells of its bounding box clipped to the map (a polygon once per
+    edge), unless it holds the box's corner centres (it fills the box without a test);
+    once one shape fills the whole map, or when the map is occupied already, the rest cost
+    nothing. Computed from the shapes' boxes alone, before anything is drawn; the limit on
+    it is :data:`lmcore.scenarios.limits.MAX_RASTER_CELL_TESTS`.
+
+    Parameters
+    ----------
+    grid : OccupancyGrid
+    obstacles : iterable of Obstacle
+
+    Returns
+    -------
+    int
+        The number of cell tests (an upper bound: a box found fully occupied while drawing
+        is skipped).
+    """
+    rows, cols = grid.occupied.shape
+    if grid.occupied.all():
+        return 0
+    work = 0
+    for shape in obstacles:
+        box = _box((rows, cols), grid, shape)
+        if box is None:
+            continue
+        if _fills_box(grid, shape, box):
+            if box == (0, rows, 0, cols):
+                break  # the whole map is occupied: no later shape costs a test
+            continue
+        r0, r1, c0, c1 = box
+        edges = len(shape.points) if isinstance(shape, Polygon) else 1
+        work += (r1 - r0) * (c1 - c0) * edges
+    return work
+
+
+def _fill_centres(occupied: np.ndarray, grid: OccupancyGrid, shape: Obstacle) -> None:
+    """Mark the cells whose centre lies in ``shape``, testing only its bounding box."""
+    res, (ox, oy) = grid.resolution, grid.origin
+    box = _box(occupied.shape, grid, shape)
+    if box is None:
         return  # entirely outside the map
+    r0, r1, c0, c1 = box
     window = occupied[r0:r1, c0:c1]
     xs = ox + (np.arange(c0, c1) + 0.5) * res
     ys = oy + (np.arange(r0, r1) + 0.5) * res
-    if isinstance(shape, (Circle, Rectangle, Segment)) and bool(np.all(shape.contains(
-            xs[[0, -1, 0, -1]], ys[[0, 0, -1, -1]]))):
+    if _fills_box(grid, shape, box):
         # a convex shape holding the four corner centres holds every centre between them:
         # a shape far larger than the map fills it without a test per cell
         window[...] = True
@@ -746,7 +806,8 @@ def rasterize(grid: OccupancyGrid, obstacles: Iterable[Obstacle]) -> OccupancyGr
     already fully occupied is skipped, and once the whole map is occupied the remaining
     shapes cost nothing: 10,000 circles of 1000 m on a 150 m map take one fill, not 10,000
     tests of every cell. Shapes that each cover part of a large map still cost their clipped
-    box each (open in issue 20, item 14).
+    box each: :func:`raster_work` counts those tests, and a scenario needing more than
+    :data:`lmcore.scenarios.limits.MAX_RASTER_CELL_TESTS` is refused before it is drawn.
     """
     occupied = grid.occupied.copy()
     full = bool(occupied.all())

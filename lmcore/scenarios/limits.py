@@ -11,7 +11,8 @@ measured (:data:`MEMORY_BOUND_BYTES` is the figure the README states): the map (
 :data:`MAX_MAP_CELLS` bytes, plus the sensor's free-space map), the per-step records (at most
 :data:`MAX_RAY_READINGS` ray readings of 32 bytes) and the Bayesian predictor's area rasters
 (at most :data:`MAX_AREA_CELLS` cells per hypothesis, and :data:`MAX_AREA_SNAPSHOT_CELLS`
-one-byte cells over all the per-step copies it keeps for drawing).
+one-byte cells over all the per-step copies it keeps for drawing). The time of drawing the
+obstacles into the map is bounded by :data:`MAX_RASTER_CELL_TESTS`.
 """
 
 import math
@@ -74,6 +75,13 @@ MAX_AREA_CELLS = 4_000_000
 #: cell). 17,361 steps at the default 8 m / 0.1 m. Measured worst case: a 1e6-cell raster for
 #: 1000 steps with the stuck detector off, 1.6 GB peak (README).
 MAX_AREA_SNAPSHOT_CELLS = 1_000_000_000
+
+#: Most cell tests rasterising a scenario's obstacles may take (``lmcore.method.world.
+#: raster_work``: each shape's bounding box clipped to the map, a polygon's once per edge; a
+#: shape that fills its box, or the whole map, costs none). 2e9 tests take ~5 s (circles)
+#: to ~20 s (polygons); 40 circles each covering half of the largest map (a 354 m square
+#: at 0.05 m) are within it, 10,000 such circles (5e11 tests, hours) are refused at once.
+MAX_RASTER_CELL_TESTS = 2_000_000_000
 
 #: Longest scenario name and description, in characters.
 MAX_NAME_CHARS = 200

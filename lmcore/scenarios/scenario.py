@@ -55,6 +55,8 @@ from lmcore.scenarios.problems import (DEFAULT_MAX_STEPS, GOT_MAX_CHARS, fidelit
 from lmcore.scenarios.sections import params_from_json, params_to_json, section, sections
 from lmcore.scenarios.gains import eta_for_map
 from lmcore.method.world import EDGE_TOL, OccupancyGrid, empty_grid, obstacle_from_dict, obstacle_to_dict, rasterize
+from lmcore.method.world import raster_work
+from lmcore.scenarios.limits import MAX_RASTER_CELL_TESTS
 from lmcore.scenarios.rosmap import MapWarning, MapError, load_ros_map
 from lmcore.scenarios.files import FileRefused, read_regular_text, write_atomically
 
@@ -677,6 +679,15 @@ def _build(
     problems.extend(fidelity_problems(data, distance))
 
     unknown = map_d.get("unknown", "free")
+    if base_grid is not None and (grid is None or len(sound) < len(obstacles)):
+        work = raster_work(_driven_map(base_grid, unknown), [o for _i, o in sound])
+        if work > MAX_RASTER_CELL_TESTS:
+            # its own line, before any cell is drawn (issue 20, item 14)
+            raise ScenarioError(_format(source, problems + [(("map", "obstacles"), (
+                f"drawing them into the map would take {work:,} cell tests, more than "
+                f"{MAX_RASTER_CELL_TESTS:,}, the stated limit "
+                "lmcore.scenarios.limits.MAX_RASTER_CELL_TESTS (each shape costs its bounding "
+                "box on the map: use fewer or smaller shapes)"))]))
     if base_grid is not None:
         if grid is None or len(sound) < len(obstacles):
             checked_grid = rasterize(_driven_map(base_grid, unknown), [o for _i, o in sound])
