@@ -120,9 +120,27 @@ for m in [m for m in order if m in summary["verdict"]]:
     for b in v["beats"] + v["does_not_beat"]:
         d = summary["differences"].get(f"{m} - {b}")
         est, lo, hi = d["all"]["recall"]
+        lead, llo, lhi = d["all"]["median_lead"]
         word = "beats" if b in v["beats"] else "does not beat"
         print(f"  {word} {labels[b]} (precision {100 * t[b]['precision']:.1f} %): "
-              f"recall difference {100 * est:+.1f} points [{100 * lo:+.1f}, {100 * hi:+.1f}]")"""),
+              f"recall difference {100 * est:+.1f} points [{100 * lo:+.1f}, {100 * hi:+.1f}], "
+              f"median lead difference {lead:+.0f} steps [{llo:+.0f}, {lhi:+.0f}]")"""),
+    md("""## How far ahead?
+
+A hit may come 1 to 30 steps before the stall. An alarm one step ahead is barely more than a
+detection; the robot needs room to act on it (notebook 09's question). So beside the recall,
+the fraction of stalls announced at least 10 steps (1 m at the bundled step) ahead, and the
+median lead, at the tuned and at the default operating points:"""),
+    code("""print(f"{'method':40s} {'recall %':>9s} {'>= 10 ahead %':>14s} {'median lead':>12s}")
+for which in ("tuned", "default"):
+    for m in [m for m in order if m in summary["test"][which]]:
+        v = summary["test"][which][m]
+        name = labels[m] + ("" if which == "tuned" else " (default)")
+        lead = "n/a" if v["median_lead"] is None else f"{v['median_lead']:.0f}"
+        print(f"{name:40s} {100 * v['recall']:9.1f} {100 * v['recall_lead_10']:14.1f} {lead:>12s}")
+best = max((m for m in order if m in t), key=lambda m: t[m]["recall_lead_10"])
+print(f"most stalls announced >= 10 steps ahead at its tuned point: {labels[best]} "
+      f"({100 * t[best]['recall_lead_10']:.1f} %)")"""),
     md("""## Per family, and tuned without the family
 
 Recall per family on the test split at the tuned operating points (bars), and with every
@@ -173,23 +191,41 @@ for r in test_rows:
     print(f"episode {r['episode']} ({r['family']}, seed {r['seed']}): {r['outcome']}, "
           f"same row: {same}")
     assert same"""),
+    md("""## What this says about the paper's question
+
+Printed from the summary, so that it stays true if the run changes:"""),
+    code("""real = [m for m in order if m in summary["verdict"]]
+trivial = [m for m in order if summary["methods"][m]["trivial"]]
+best_real = max(real, key=lambda m: t[m]["recall"])
+best_trivial = max(trivial, key=lambda m: t[m]["recall"])
+winners = [m for m in real if not summary["verdict"][m]["does_not_beat"]]
+print(f"On {summary['episodes']['test']} held-out worlds, tuned on others by one rule:")
+print(f"- the real predictor announcing the most stalls 1 to {config.horizon} steps ahead is "
+      f"{labels[best_real]}: {100 * t[best_real]['recall']:.1f} % at precision "
+      f"{100 * t[best_real]['precision']:.1f} %, median lead {t[best_real]['median_lead']:.0f} steps;")
+print(f"- the best trivial baseline is {labels[best_trivial]}: {100 * t[best_trivial]['recall']:.1f} % "
+      f"at precision {100 * t[best_trivial]['precision']:.1f} %, median lead "
+      f"{t[best_trivial]['median_lead']:.0f} steps;")
+print("- a real predictor that beats every trivial baseline: "
+      + (", ".join(labels[m] for m in winners) if winners else "none."))"""),
     md("""## Exercises
 
 Each needs only the notebook's own data (`summary`, `tuning`, `rows`), no new run.
 
-1. **Another rule.** `tuning["methods"]` holds each method's choice on the development split.
-   The rule asks for precision >= 0.9. Write a function that picks, for the DBF, the
-   threshold with the highest recall at precision >= 0.8 from `summary["curves"]["dev"]["dbf"]`
-   (`values`, `precision`, `recall`), and read its test figures from
-   `summary["curves"]["test"]["dbf"]` at the same index. Does the looser rule help on the
-   test split?
-2. **Base rate.** For one family, compute the precision of "alarm in every episode" from the
-   stall rate in `summary["worlds"]["splits"]["test"]`. Compare it with the balanced
-   precision column of the table: why is balanced precision the fairer number to compare
-   across families?
-3. **Detection or prediction?** Count, from `summary["test"]["default"]`, the alarms "at the
-   stall" of each method at its default parameters. Which method would look better if those
-   counted as hits, and by how much recall?"""),
+1. **Another rule.** `tuning["methods"]["dbf"]` holds the DBF's choice on the development
+   split and the rule's `reason`: no `gamma` gave it a precision of 0.9. Pick instead the
+   `gamma` with the highest recall at a precision of at least 0.7 on the development split,
+   from `summary["curves"]["dev"]["dbf"]` (`values`, `precision`, `recall`), and read its test
+   figures at the same index of `summary["curves"]["test"]["dbf"]`. What does the looser rule
+   buy in recall on the test split, and what does it cost in precision?
+2. **Base rate.** Imagine a predictor that fires 5 steps before every stall and at some step
+   of every episode that does not stall. From the test split's stall rates
+   (`summary["worlds"]["splits"]["test"]`), what would its precision be in each family? Its
+   recall and false-alarm rate are both 1: what is its balanced precision, and why is that the
+   fairer number to compare across families?
+3. **Detection or prediction?** From `summary["test"]["default"]`, count each method's alarms
+   "at the stall" (`at_stall`) at its default parameters. What would its recall be if they
+   counted as hits (`(hit + at_stall) / n_positive`)? Which method gains the most?"""),
 ]
 
 

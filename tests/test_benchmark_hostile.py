@@ -18,6 +18,7 @@ import time
 import pytest
 
 from lmcore.analysis import benchmark as bm
+from lmcore.analysis.methods import variants
 from lmcore.analysis.benchmark import BenchmarkError, RunConfig, read_rows, run_benchmark
 from lmcore.cli import main
 
@@ -235,7 +236,8 @@ DAMAGED_LOGS = {
                                            "dbf: a step that is not a whole number in 0 to"),
     "crossings that shrink": (_edit_row(11, "dbf", _gammas("2;1")), 11,
                               "dbf: steps that do not grow with the threshold"),
-    "too few crossings": (_edit_row(12, "method2", "1;2"), 12, "method2: expected 13 steps"),
+    "too few crossings": (_edit_row(12, "method2", "1;2"), 12,
+                          f"method2: expected {len(variants()['method2'].thresholds)} steps"),
     "a damaged X_lm": (_edit_row(13, "dbf_xlm", "garbage"), 13, "dbf_xlm: expected step:x:y"),
     "a damaged peak": (_edit_row(2, "dbf_literal_peak", "1:2:3"), 2,
                        "dbf_literal_peak: expected belief:step"),

@@ -8,7 +8,7 @@ from hypothesis import given, settings, strategies as st
 
 from lmcore.analysis.evaluation import (
     CLASSES, HIT, average_precision, bootstrap_differences, bootstrap_figures, classify, curve,
-    location_error, operating_point, tune, weighted_median)
+    location_error, operating_point, tune, weighted_median, wilson_interval)
 
 
 def names(codes):
@@ -129,7 +129,7 @@ def test_tune_picks_highest_recall_at_target_then_lead_then_first():
              dict(id="c", precision=0.90, recall=0.5, median_lead=8),   # 0.9 reaches 0.9
              dict(id="d", precision=0.80, recall=0.9, median_lead=10),  # below target
              dict(id="e", precision=0.93, recall=0.5, median_lead=8)]   # ties c: c first
-    chosen, reason = tune(table)
+    chosen, reason = tune(table, key="precision")
     assert chosen["id"] == "c"
     assert reason == "recall at precision >= 0.9"
 
@@ -140,10 +140,10 @@ def test_tune_without_a_point_at_target_takes_highest_precision():
              dict(id="c", precision=0.8, recall=0.4, median_lead=1),
              dict(id="d", precision=0.8, recall=0.4, median_lead=9),    # ties c: c first
              dict(id="e", precision=float("nan"), recall=1.0, median_lead=3)]
-    chosen, reason = tune(table)
+    chosen, reason = tune(table, key="precision")
     assert chosen["id"] == "c"
     assert reason == "no point reaches precision 0.9: highest precision"
-    assert tune(table, target=0.5)[0]["id"] == "a"
+    assert tune(table, target=0.5, key="precision")[0]["id"] == "a"
 
 
 # --------------------------------------------------------------------------- location
@@ -287,3 +287,25 @@ def test_weighted_median_equals_numpy_median(hists):
             assert value == np.median(sample)
         else:
             assert math.isnan(value)
+
+
+def test_tune_by_default_asks_for_the_precision_with_95_percent_confidence():
+    # two alarms, both hits: precision 1, but its Wilson low end is 0.34: no operating point
+    # of "precision >= 0.9" (the bundled run's Method II chose such a point, recall 0.0,
+    # under the plain rule); 600 hits of 605 alarms (low end 0.98) is one
+    tiny = {"id": "tiny", "precision": 1.0, "precision_low": wilson_interval(2, 2)[1],
+            "recall": 0.001, "median_lead": 1}
+    solid = {"id": "solid", "precision": 600 / 605, "precision_low": wilson_interval(600, 605)[1],
+             "recall": 0.13, "median_lead": 8}
+    loose = {"id": "loose", "precision": 0.7, "precision_low": 0.68, "recall": 0.45,
+             "median_lead": 15}
+    assert wilson_interval(2, 2)[1] == pytest.approx(0.342, abs=1e-3)
+    chosen, reason = tune([tiny, loose, solid])
+    assert chosen["id"] == "solid" and "95 % confidence" in reason
+    assert tune([tiny, loose], key="precision")[0]["id"] == "tiny"  # the plain rule is fooled
+    assert tune([tiny, loose])[0]["id"] == "loose"  # none sure of 0.9: highest low end
+    # Wilson by hand: 8 of 10 -> centre (0.8 + 1.92/20) / 1.384 = 0.6474, half
+    # 1.96 sqrt(0.016 + 3.8415/400) / 1.384 = 0.2263
+    p, lo, hi = wilson_interval(8, 10)
+    assert p == 0.8 and lo == pytest.approx(0.4902, abs=1e-3) and hi == pytest.approx(0.9433, abs=1e-3)
+    assert all(math.isnan(x) for x in wilson_interval(0, 0))

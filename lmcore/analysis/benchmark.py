@@ -85,9 +85,10 @@ BALANCE_WARN = (0.3, 0.7)
 
 #: The one rule every method's free parameters are chosen by, on the development split
 #: (:func:`lmcore.analysis.evaluation.tune`).
-TUNING_RULE = (f"the highest recall among the operating points with precision >= "
-               f"{ev.PRECISION_TARGET:g} (ties: the larger median lead, then the first); if "
-               f"none reaches it, the highest precision (ties: the higher recall)")
+TUNING_RULE = (f"the highest recall among the operating points whose precision is at least "
+               f"{ev.PRECISION_TARGET:g} with 95 % confidence (the low end of its Wilson "
+               f"interval; ties: the larger median lead, then the first); if none is, the "
+               f"highest such low end (ties: the higher recall)")
 
 #: Bootstrap resamples of every interval.
 BOOTSTRAP = 1000
@@ -871,14 +872,8 @@ class EpisodeTable:
 
 def stall_rate_interval(stalled: int, n: int) -> list:
     """The stall rate with its Wilson 95 % interval, ``[rate, low, high]`` (``nan`` for
-    ``n = 0``)."""
-    if n == 0:
-        return [math.nan] * 3
-    z = 1.959964
-    p = stalled / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return [p, max(0.0, centre - half), min(1.0, centre + half)]
+    ``n = 0``; :func:`lmcore.analysis.evaluation.wilson_interval`)."""
+    return list(ev.wilson_interval(stalled, n))
 
 
 def _worlds(t: EpisodeTable, config: RunConfig) -> dict:
@@ -921,8 +916,11 @@ def _candidates(t: EpisodeTable, method: str, horizon: int) -> list[dict]:
             continue
         c = ev.curve(t.crossings[v.name], t.stuck, horizon=horizon)
         for k in range(len(v.thresholds)):
+            hits = int(c["hit"][k])
+            alarms = hits + int(c["early"][k]) + int(c["false_alarm"][k])
             out.append({"variant": v.name, "k": k, "params": v.params,
                         "value": v.shown[k], "precision": c["precision"][k],
+                        "precision_low": ev.wilson_interval(hits, alarms)[1],
                         "recall": c["recall"][k], "median_lead": c["median_lead"][k]})
     return out
 
@@ -943,8 +941,22 @@ def tune_all(t: EpisodeTable, horizon: int) -> dict:
     return out
 
 
+#: The lead, steps, of the stricter recall ``recall_lead_10`` (one metre at a 0.1 m step).
+LONG_LEAD = 10
+
+
 def _point(t: EpisodeTable, variant: str, k: int, horizon: int) -> dict:
-    return ev.operating_point(t.alarm(variant, k), t.stuck, horizon=horizon)
+    """The operating point of a variant at threshold ``k``
+    (:func:`lmcore.analysis.evaluation.operating_point`), and ``recall_lead_10``: the
+    fraction of the stalls announced at least :data:`LONG_LEAD` steps ahead (and at most
+    ``H``)."""
+    alarm = t.alarm(variant, k)
+    out = ev.operating_point(alarm, t.stuck, horizon=horizon)
+    codes, lead = ev.classify(alarm, t.stuck, horizon=horizon)
+    n = out["n_positive"]
+    out["recall_lead_10"] = (float(np.sum(_is(codes, "hit") & (lead >= LONG_LEAD))) / n
+                             if n else math.nan)
+    return out
 
 
 def _location(t: EpisodeTable, variant: str, k: int, horizon: int) -> dict | None:

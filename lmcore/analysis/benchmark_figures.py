@@ -65,7 +65,7 @@ def pr_figure(summary: dict) -> Figure:
     """Precision against recall on the test split, every method over its own threshold
     (the variant chosen on the development split), the tuned point filled and the default
     one open; trivial baselines dashed."""
-    fig = Figure(figsize=(WIDTH, 4.0), layout="constrained")
+    fig = Figure(figsize=(WIDTH, 4.4), layout="constrained")
     ax = fig.subplots()
     curves = summary["curves"].get("test", {})
     for m in _order(summary, curves):
@@ -94,7 +94,7 @@ def pr_figure(summary: dict) -> Figure:
     ax.set_ylabel("precision (%)")
     ax.set_title("Held-out test split: filled = tuned on the development split, "
                  "open = default, * = trivial", fontsize=9)
-    ax.legend(fontsize=7, loc="lower left", ncols=2)
+    fig.legend(fontsize=7, loc="outside lower center", ncols=4)
     return fig
 
 
@@ -146,7 +146,7 @@ def families_figure(summary: dict) -> Figure:
     ax.set_ylim(0, 100)
     ax.set_title("Recall per family (test split); dots: tuned without that family",
                  fontsize=9)
-    ax.legend(fontsize=6.5, ncols=4, loc="upper left")
+    fig.legend(fontsize=7, ncols=7, loc="outside lower center")
     return fig
 
 

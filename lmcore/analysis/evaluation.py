@@ -50,7 +50,7 @@ import numpy as np
 
 __all__ = ["HORIZON", "MIN_STALL_STEP", "PRECISION_TARGET", "CLASSES",
            "HIT", "AT_STALL", "EARLY", "MISS", "FALSE_ALARM", "QUIET", "EARLY_STALL",
-           "classify", "operating_point", "curve", "average_precision", "tune",
+           "classify", "operating_point", "curve", "average_precision", "tune", "wilson_interval",
            "location_error", "weighted_median", "bootstrap_differences",
            "bootstrap_figures"]
 
@@ -268,21 +268,50 @@ def _key(value) -> float:
     return -math.inf if math.isnan(value) else value
 
 
-def tune(table: Sequence[Mapping], target: float = PRECISION_TARGET):
+def wilson_interval(successes, n, z: float = 1.959964) -> tuple[float, float, float]:
+    """A proportion with its Wilson score interval (95 % for the default ``z``).
+
+    Parameters
+    ----------
+    successes, n : int
+        ``successes`` of ``n`` trials.
+    z : float
+        The normal quantile of the interval.
+
+    Returns
+    -------
+    (float, float, float)
+        ``(p, low, high)`` with ``p = successes / n``; all ``nan`` for ``n = 0``.
+    """
+    if n == 0:
+        return math.nan, math.nan, math.nan
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return p, max(0.0, centre - half), min(1.0, centre + half)
+
+
+def tune(table: Sequence[Mapping], target: float = PRECISION_TARGET,
+         key: str = "precision_low"):
     """Pick one operating point by the one stated rule.
 
-    Rule: among the candidates with ``precision >= target``, the highest recall; ties go
-    to the larger median lead, then to the first in ``table``. If no candidate reaches the
-    target: the highest precision; ties go to the higher recall, then to the first.
-    A ``nan`` precision, recall or median lead ranks below every number.
+    Rule: among the candidates whose precision is at least ``target`` *with 95 %
+    confidence* (the low end of its Wilson interval, ``precision_low``), the highest recall;
+    ties go to the larger median lead, then to the first in ``table``. If no candidate
+    reaches the target: the highest ``precision_low``; ties go to the higher recall, then to
+    the first. A ``nan`` ranks below every number. The confidence keeps a point of two
+    alarms, both right, from "reaching" 0.9: its precision is 1, its ``precision_low`` 0.34.
 
     Parameters
     ----------
     table : sequence of dict
-        Candidates with at least ``precision``, ``recall`` (in [0, 1] or ``nan``),
-        ``median_lead`` (steps) and an identifier of the caller's choosing.
+        Candidates with at least ``key`` (in [0, 1] or ``nan``), ``recall``,
+        ``median_lead`` (steps) and an identifier of the caller's choosing. Give
+        ``key="precision"`` to rank by the plain precision.
     target : float
         Precision required, in [0, 1].
+    key : str
+        The candidates' precision figure the rule reads.
 
     Returns
     -------
@@ -290,7 +319,8 @@ def tune(table: Sequence[Mapping], target: float = PRECISION_TARGET):
         The chosen candidate (the very object of ``table``).
     reason : str
         ``"recall at precision >= 0.9"`` or
-        ``"no point reaches precision 0.9: highest precision"`` (with ``target``).
+        ``"no point reaches precision 0.9: highest precision"`` (with ``target``; "with 95 %
+        confidence" added for ``precision_low``).
 
     Raises
     ------
@@ -300,13 +330,14 @@ def tune(table: Sequence[Mapping], target: float = PRECISION_TARGET):
     table = list(table)
     if not table:
         raise ValueError("tune needs at least one candidate")
-    good = [c for c in table if _key(c["precision"]) >= target]
+    sure = " with 95 % confidence" if key == "precision_low" else ""
+    good = [c for c in table if _key(c[key]) >= target]
     if good:
         # max() keeps the first of equal keys, so "then the first in order" comes free
         chosen = max(good, key=lambda c: (_key(c["recall"]), _key(c["median_lead"])))
-        return chosen, f"recall at precision >= {target:g}"
-    chosen = max(table, key=lambda c: (_key(c["precision"]), _key(c["recall"])))
-    return chosen, f"no point reaches precision {target:g}: highest precision"
+        return chosen, f"recall at precision >= {target:g}{sure}"
+    chosen = max(table, key=lambda c: (_key(c[key]), _key(c["recall"])))
+    return chosen, f"no point reaches precision {target:g}{sure}: highest precision"
 
 
 # --------------------------------------------------------------------------- where

@@ -13,9 +13,9 @@ these stored crossings, without re-simulating.
 method             score (alarm when score >= threshold)         threshold grid (default)
 =================  ===========================================  ===========================
 ``method1``        ``-widest_gap`` (metres): alarm when the      ``-w_pass`` for ``w_pass``
-                   widest gap is at most ``w_pass``              0.2 ... 3.0 m (0.6)
+                   widest gap is at most ``w_pass``              0.05 ... 3.0 m (0.6)
 ``method2``        ``-lambda_horizon / rho0``: alarm when the    ``-ratio`` for ``ratio``
-                   horizon is under ``ratio * lambda_stag``      0.05 ... 1.0 (0.5)
+                   horizon is under ``ratio * lambda_stag``      0.01 ... 1.0 (0.5)
 ``dbf``            ``bel_LM``                                    ``gamma`` 0.05 ... 0.99 (0.85)
 ``dbf_literal``    ``bel_LM``                                    as ``dbf``
 ``step``           ``t``                                         ``k`` 1 ... 300 (none)
@@ -44,11 +44,12 @@ __all__ = ["Variant", "Method", "GAMMAS", "W_PASS", "RATIOS", "variants", "score
 #: The DBF's thresholds ``gamma`` (0.85, the paper's, among them).
 GAMMAS = tuple(round(0.05 * k, 2) for k in range(1, 20)) + (0.99,)
 
-#: Method I's passage widths ``w_pass`` in metres (0.6, our default, among them).
-W_PASS = (0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 1.0, 1.2, 1.5, 2.0, 2.5, 3.0)
+#: Method I's passage widths ``w_pass`` in metres (0.6, our default, among them; down to
+#: 0.05 m, "no gap at all", so that a choice at the narrow end is not the grid's edge).
+W_PASS = (0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 1.0, 1.2, 1.5, 2.0, 2.5, 3.0)
 
 #: Method II's ratios ``lambda_horizon / lambda_stagnation`` (0.5, Szczepanski's, among them).
-RATIOS = (0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
+RATIOS = (0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,12 @@ Per episode, the first alarm of each method counts (a real robot would stop ther
 * **false_alarm**: an alarm in an episode that does not get stuck.
 * **miss**: stuck with no alarm up to ``stuck_step``.
 * **quiet**: not stuck and no alarm (a true negative).
+
+These are the classes of one episode as the labs and exercises show it, with the convention
+of the paper's Table 1 (a method "detects" at the stall step). The benchmark over many
+episodes is stricter (:mod:`lmcore.analysis.evaluation`, method.md section 7): a hit there
+needs a lead of at least 1 step and at most ``H`` = 30, an alarm on the stall step is "at
+the stall" (no hit), and stalls before step 10 are left out.
 """
 
 from __future__ import annotations
