@@ -6,6 +6,10 @@ stdout, or exit 2 with one line per problem on stderr; never a traceback, a warn
 Bounded for CI: ``LMCORE_FUZZ_EXAMPLES`` inputs (default 30, ~1 s each), derandomised so a
 CI run is reproducible. ``LMCORE_FUZZ_EXAMPLES=300 LMCORE_FUZZ_RANDOM=1`` explores further;
 ``LMCORE_FUZZ_LOG=file`` appends one JSON line per input (its mutations and outcome).
+
+Concurrent runs too: two tiny ``lmcore benchmark`` runs started close together on one
+``--out`` (``LMCORE_FUZZ_CONCURRENT`` pairs, default 4, ~5 s each): exactly one runs, the other
+exits 2 with one line, and no episode is lost.
 """
 
 import json
@@ -202,3 +206,50 @@ def test_mutated_scenarios_keep_the_cli_contract(tmp_path_factory, name, mutatio
         with open(log, "a") as f:
             f.write(json.dumps({"scenario": name, "mutations": repr(mutations),
                                 "outcome": outcome, "stderr": res.stderr[:300]}) + "\n")
+
+
+# -- concurrent benchmark runs on one --out (issue 20, item 10) -------------------------------
+#: A tiny benchmark: 2 development and 2 test episodes on one worker (~1.5 s of work).
+TINY = ["benchmark", "--episodes", "2", "--dev-episodes", "2", "--jobs", "1"]
+CONCURRENT_EXAMPLES = int(os.environ.get("LMCORE_FUZZ_CONCURRENT", "4"))
+
+
+@settings(max_examples=CONCURRENT_EXAMPLES, deadline=None,
+          derandomize=not os.environ.get("LMCORE_FUZZ_RANDOM"),
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(delay=st.sampled_from([0.0, 0.05, 0.3, 0.8]),
+       seeds=st.sampled_from([(2027, 2027), (2027, 5), (11, 12)]),
+       dev_seeds=st.sampled_from([(1, 1), (1, 3)]))
+def test_concurrent_benchmarks_on_one_out_one_runs(tmp_path_factory, delay, seeds, dev_seeds):
+    """Two ``lmcore benchmark`` runs started ``delay`` seconds apart on one fresh ``--out``
+    (the same or different seeds): exactly one runs (exit 0); the other exits 2 with one
+    line (the folder is in use, or already holds the first's finished run); the folder then
+    holds the winner's whole run (its seeds, 2 + 2 episodes in ``episodes.csv.gz``, no error)
+    and no lock or partial log. Before the lock both exited 0 with 0 episodes."""
+    import time
+
+    from lmcore.analysis.benchmark import LOCK_NAME, read_rows
+
+    out = tmp_path_factory.mktemp("concurrent") / "run"
+    procs = []
+    for seed, dev_seed in zip(seeds, dev_seeds):
+        args = [*TINY, "--seed", str(seed), "--dev-seed", str(dev_seed), "--out", str(out)]
+        procs.append(subprocess.Popen([sys.executable, "-m", "lmcore", *args],
+                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                      preexec_fn=_limited))
+        time.sleep(delay)
+    results = [(p.returncode, o, e) for p in procs for o, e in [p.communicate(timeout=TIMEOUT)]]
+    codes = sorted(code for code, _, _ in results)
+    assert codes == [0, 2], [(c, e[-500:]) for c, _, e in results]
+    winner = next(i for i, (code, _, _) in enumerate(results) if code == 0)
+    _, _, refused = results[1 - winner]
+    assert refused.count("\n") == 1 and refused.startswith("lmcore benchmark: error: "), refused
+    assert "Traceback" not in refused
+    assert "in use by another lmcore benchmark" in refused or "holds the episodes of a run" \
+        in refused, refused
+    run = json.loads((out / "run.json").read_text())
+    assert (run["seed"], run["dev_seed"]) == (seeds[winner], dev_seeds[winner])
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["episodes"] == {"dev": 2, "test": 2, "errors": 0}
+    assert len(read_rows(out / "episodes.csv.gz")) == 4
+    assert not (out / "episodes.csv").exists() and not (out / LOCK_NAME).exists()
