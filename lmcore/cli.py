@@ -642,20 +642,24 @@ def cmd_benchmark(args) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``python -m lmcore`` and the ``lmcore`` console script."""
-    try:
-        args = _parser().parse_args(_joined_points(sys.argv[1:] if argv is None else argv))
-    except KeyboardInterrupt:
-        return _interrupted("lmcore")
+    argv = sys.argv[1:] if argv is None else argv
     commands = {"run": cmd_run, "reproduce": cmd_reproduce,
                 "benchmark": cmd_benchmark}
-    _tolerant_stdout()
-    _quiet_matplotlib()
     try:
         os.getcwd()
-    except FileNotFoundError:  # numba's import, relative paths: all need it
-        print(f"lmcore {args.command}: error: the working folder no longer exists (it was "
-              "deleted); cd to an existing folder and run again", file=sys.stderr)
+    except FileNotFoundError:  # numba's import (the benchmark's parser imports it), relative
+        # paths: all need it, so it is checked before the parser is built
+        named = next((a for a in argv if a in commands), None)
+        print(f"lmcore{' ' + named if named else ''}: error: the working folder no longer "
+              "exists (it was deleted); cd to an existing folder and run again",
+              file=sys.stderr)
         return 2
+    try:
+        args = _parser().parse_args(_joined_points(argv))
+    except KeyboardInterrupt:
+        return _interrupted("lmcore")
+    _tolerant_stdout()
+    _quiet_matplotlib()
     try:
         with warnings.catch_warnings():
             # the stated limits keep NumPy's numbers finite; no stray warning may break the

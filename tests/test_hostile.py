@@ -164,8 +164,16 @@ def test_a_closed_pipe_ends_with_status_1_and_one_line():
 def test_ctrl_c_while_writing_figures_keeps_the_old_file(tmp_path):
     out = tmp_path / "results"
     out.mkdir()
-    old = b"\x89PNG an old figure that must survive"
-    (out / "wall.png").write_bytes(old)
+    # an old figure of reproduce's (lmcore's Software chunk: replaced without --overwrite)
+    from PIL import Image
+    from PIL.PngImagePlugin import PngInfo
+
+    from lmcore.cli import PNG_SOFTWARE
+
+    info = PngInfo()
+    info.add_text("Software", PNG_SOFTWARE)
+    Image.new("RGB", (4, 4)).save(out / "wall.png", pnginfo=info)
+    old = (out / "wall.png").read_bytes()
     proc = subprocess.Popen([sys.executable, "-m", "lmcore", "reproduce", "--out", str(out)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     lines = []
