@@ -161,6 +161,11 @@ def test_a_closed_pipe_ends_with_status_1_and_one_line():
     assert stderr.count("\n") == 1 and "Broken pipe" in stderr, stderr
 
 
+def _default_sigint() -> None:
+    """In a child before it executes: SIGINT at its default disposition, as a shell gives."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_while_writing_figures_keeps_the_old_file(tmp_path):
     out = tmp_path / "results"
     out.mkdir()
@@ -175,7 +180,8 @@ def test_ctrl_c_while_writing_figures_keeps_the_old_file(tmp_path):
     Image.new("RGB", (4, 4)).save(out / "wall.png", pnginfo=info)
     old = (out / "wall.png").read_bytes()
     proc = subprocess.Popen([sys.executable, "-m", "lmcore", "reproduce", "--out", str(out)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_default_sigint)
     lines = []
     with proc:
         for line in proc.stderr:  # progress lines; interrupt while the first figure is drawn
@@ -254,9 +260,11 @@ def test_save_scenario_refuses_to_overwrite_unless_asked(tmp_path):
 
 def test_ctrl_c_in_a_terminal_ends_bench_with_one_line():
     # a terminal's Ctrl-C signals the whole process group: the batch workers too
+    # as from a terminal, SIGINT at its default in the child: a test worker may run with it
+    # ignored (a child inherits that, and Python then installs no KeyboardInterrupt at all)
     with subprocess.Popen([sys.executable, "-m", "tools.bench", "--quick"],
                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                          start_new_session=True) as proc:
+                          start_new_session=True, preexec_fn=_default_sigint) as proc:
         first = proc.stderr.readline()  # the first progress line: the benchmark is running
         time.sleep(3.0)
         os.killpg(proc.pid, signal.SIGINT)

@@ -387,9 +387,14 @@ def test_a_swallowed_ctrl_c_still_ends_the_command(monkeypatch, capsys):
         return 0
 
     monkeypatch.setattr(cli, "cmd_run", swallowing_command)
-    assert cli.main(["run", "wall"]) == 130
-    assert capsys.readouterr().err == "lmcore run: interrupted\n"
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    # as in a terminal's interpreter (a test worker may run with SIGINT ignored)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        assert cli.main(["run", "wall"]) == 130
+        assert capsys.readouterr().err == "lmcore run: interrupted\n"
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def test_the_interrupt_guard_leaves_a_foreign_handler_alone():
