@@ -7,7 +7,11 @@ In a temporary course folder (notebooks/exercises/nbgrader_config.py as its conf
 2. ``nbgrader autograde`` of the students: ``solutions`` must score every point, ``blank``
    (the release version, unanswered) none, and each student of
    tests/exercise_submissions/wrong_answers.json (``slips``, ``shortcuts``, ``swaps``) the
-   marks that file expects, self-check by self-check.
+   marks that file expects, self-check by self-check;
+3. autograde warns of no changed cell for any of them (the released test cells lack their
+   hidden tests, which nbgrader alone would report for every one: nbgrader_config.py's
+   ``ReleasedTestCells``), but it does for ``tampered``, the release with one locked test
+   cell edited, whose marks are those of ``blank`` (nbgrader grades with its own cell).
 
 Prints the marks table; exit status 1 when a mark or a student notebook is not as expected.
 """
@@ -34,7 +38,7 @@ WRONG = ROOT / "tests" / "exercise_submissions" / "wrong_answers.json"
 ASSIGNMENT = "dbf-lab"
 
 
-def _nbgrader(course: Path, *args: str) -> None:
+def _nbgrader(course: Path, *args: str) -> str:
     # nbgrader runs the `alembic` command of its environment: put that environment first
     env = dict(os.environ, PATH=os.pathsep.join([str(Path(sys.executable).parent),
                                                  os.environ.get("PATH", "")]))
@@ -42,6 +46,7 @@ def _nbgrader(course: Path, *args: str) -> None:
                           capture_output=True, text=True)
     if done.returncode != 0:
         raise SystemExit(f"error: nbgrader {' '.join(args)} failed:\n{done.stdout}{done.stderr}")
+    return done.stdout + done.stderr
 
 
 def _cells(path: Path) -> list[tuple[str, str]]:
@@ -107,8 +112,24 @@ def round_trip(work: Path) -> tuple[list[str], dict]:
         _submit(course, student, release, spec["answers"])
         expected[student] = {nb: {g: spec["expected"].get(nb, {}).get(g, 1) for g in ids}
                              for nb, ids in tests.items()}
+    # a student who edited a locked test cell: nbgrader must still say so
+    _submit(course, "tampered", release, None)
+    first = sorted((course / "submitted" / "tampered" / ASSIGNMENT).glob("*.ipynb"))[0]
+    nb = nbformat.read(first, as_version=4)
+    tampered = next(c for c in nb.cells if c.metadata.get("nbgrader", {}).get("locked")
+                    and c.metadata["nbgrader"].get("grade"))
+    tampered.source = "assert True  # edited by the student"
+    nbformat.write(nb, first)
+    expected["tampered"] = expected["blank"]
     for student in expected:
-        _nbgrader(course, "autograde", ASSIGNMENT, "--student", student, "--create", "--force")
+        log = _nbgrader(course, "autograde", ASSIGNMENT, "--student", student, "--create",
+                        "--force")
+        changed = [line for line in log.splitlines() if "has changed!" in line]
+        want = [tampered.metadata["nbgrader"]["grade_id"]] if student == "tampered" else []
+        if [g for g in want if not any(f"cell {g} " in line for line in changed)] \
+                or len(changed) != len(want):
+            problems.append(f"autograde of {student}: {len(changed)} changed-cell warnings, "
+                            f"expected {len(want)}" + (f": {changed[0].strip()}" if changed else ""))
 
     from nbgrader.api import Gradebook
 
