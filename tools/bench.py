@@ -97,10 +97,13 @@ TARGETS = {
     "browser_drag_trend": ("<=", 1.0, "last 5/first 5, or within a frame"),
     "browser_gamma_ms": ("<=", 60.0, "ms"),
     "kernel_idle_s": ("<=", 1.0, "s"),
+    # notebook 02's episode player: Play, steps shown per second (tools.browser.drive_player)
+    "browser_player_steps_per_s": (">=", 10.0, "steps/s"),
 }
 #: The browser figures, in the order of the table.
 BROWSER_KEYS = ("browser_drag_ms_median", "browser_drag_ms_p95", "browser_drag_trend",
-                "browser_drag_growth_ms", "browser_gamma_ms", "kernel_idle_s")
+                "browser_drag_growth_ms", "browser_gamma_ms", "kernel_idle_s",
+                "browser_player_steps_per_s")
 #: One display frame at 60 Hz (ms): the resolution of a canvas time in the browser, which
 #: is read at an animation frame. Two medians closer than this cannot be told apart.
 FRAME_MS = 1000.0 / 60.0
@@ -904,6 +907,10 @@ def measure(quick: bool = False) -> Figures:
                    browser=browser, gamma_ms=gamma_ms)
 
 
+#: The notebook whose episode player ``browser_player_steps_per_s`` plays.
+PLAYER_NOTEBOOK = "02-lidar-and-local-minima.ipynb"
+
+
 def time_browser(drags: int = 20, keys: int = 4) -> tuple[dict, str | None]:
     """The explorer as a student gets it: notebook 06 in JupyterLab in headless Chromium.
 
@@ -911,7 +918,10 @@ def time_browser(drags: int = 20, keys: int = 4) -> tuple[dict, str | None]:
     the right arrow on the gamma slider (:func:`tools.browser.drive_explorer`). A drag is
     timed from the mouse's release to the last change of the canvas' pixels; a key press to
     the readout's change; ``kernel_idle_s`` from the last key press to the kernel's last
-    "idle", once it stayed idle for a second. ``browser_drag_trend`` is the median of the
+    "idle", once it stayed idle for a second. Then notebook 02 (:data:`PLAYER_NOTEBOOK`):
+    Run All and Play its episode player's last 30 steps; ``browser_player_steps_per_s`` is
+    the steps its readout showed per second (:func:`tools.browser.drive_player`; the browser
+    suite only checks that Play plays). ``browser_drag_trend`` is the median of the
     last five drags over the median of the first five (no upward trend: <= 1), and
     ``browser_drag_growth_ms`` their difference: the table counts a trend above 1 as met
     when the difference is within one display frame (:data:`FRAME_MS`).
@@ -944,6 +954,17 @@ def time_browser(drags: int = 20, keys: int = 4) -> tuple[dict, str | None]:
             figures["kernel_idle_s"] = page.seconds_to_rest(t_key)
         finally:
             page.close()
+        if (notebooks / PLAYER_NOTEBOOK).is_file():
+            page = lb.NotebookPage(chromium, server, f"notebooks/{PLAYER_NOTEBOOK}")
+            try:
+                page.run_all()
+                page.settle()  # the canvases' first draws, before the player is driven
+                # as the browser suite does before it drives a player (without it the
+                # player's first drag went unanswered for 20 s)
+                page.figure_report()
+                figures["browser_player_steps_per_s"] = lb.drive_player(page)["fps"]
+            finally:
+                page.close()
     figures["series"] = {"browser_drag_ms": [round(v, 1) for v in run.canvas_ms()],
                          "browser_readout_ms": [round(d.readout_ms, 1) for d in run.drags],
                          "browser_gamma_series_ms": [round(g.readout_ms, 1) for g in run.gamma]}
@@ -998,7 +1019,8 @@ def format_table(f: Figures) -> str:
                       "browser_drag_trend": "browser drag, trend",
                       "browser_drag_growth_ms": "  last 5 - first 5 (ms)",
                       "browser_gamma_ms": "browser gamma key (ms)",
-                      "kernel_idle_s": "kernel idle after (s)"}
+                      "kernel_idle_s": "kernel idle after (s)",
+                      "browser_player_steps_per_s": "browser player (steps/s)"}
     for key in BROWSER_KEYS:
         if key in f.browser:
             value = f.browser[key]
