@@ -660,12 +660,14 @@ def main(argv: list[str] | None = None) -> int:
         return _interrupted("lmcore")
     _tolerant_stdout()
     _quiet_matplotlib()
+    guard = None
     try:
         with warnings.catch_warnings():
             # the stated limits keep NumPy's numbers finite; no stray warning may break the
             # promise of one line on stderr
             warnings.simplefilter("ignore")
-            with StickyInterrupt() as guard:
+            guard = StickyInterrupt()
+            with guard:
                 status = commands[args.command](args)
                 guard.check()
             if sys.stdout is not None:  # None when the shell closed it (>&-)
@@ -678,12 +680,20 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         return _interrupted(f"lmcore {args.command}")
     except OSError as err:
+        if guard is not None and guard.pending:
+            return _interrupted(f"lmcore {args.command}")
         if not _is_stdout_error(err):
             raise
         _silence_stdout()
         print(f"lmcore {args.command}: error: cannot write to standard output "
               f"({err.strerror or err})", file=sys.stderr)
         return 1
+    except Exception:
+        if guard is not None and guard.pending:
+            # the interrupt landed in a callback that swallowed it, and the half-done work
+            # failed after it: the Ctrl-C is the cause, not a bug
+            return _interrupted(f"lmcore {args.command}")
+        raise
 
 
 def _quiet_matplotlib() -> None:

@@ -407,3 +407,30 @@ def test_the_interrupt_guard_leaves_a_foreign_handler_alone():
             guard.check()  # nothing pending: no raise
     finally:
         signal.signal(signal.SIGINT, previous)
+
+
+def test_a_failure_after_a_swallowed_ctrl_c_is_the_interrupt(monkeypatch, capsys):
+    # CI saw it in bench: Ctrl-C landed in a matplotlib callback that swallowed it, the
+    # half-done drag then failed with a ValueError; the interrupt is the cause, not a bug
+    from lmcore import cli
+
+    class Finalised:
+        def __del__(self):
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(1.0)
+
+    def failing_after_the_interrupt(args):
+        Finalised()
+        raise ValueError("list.remove(x): x not in list")
+
+    monkeypatch.setattr(cli, "cmd_run", failing_after_the_interrupt)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        assert cli.main(["run", "wall"]) == 130
+        assert capsys.readouterr().err == "lmcore run: interrupted\n"
+        # without an interrupt the same failure is a bug: its traceback is not hidden
+        monkeypatch.setattr(cli, "cmd_run", lambda args: [].remove(1))
+        with pytest.raises(ValueError):
+            cli.main(["run", "wall"])
+    finally:
+        signal.signal(signal.SIGINT, previous)

@@ -1093,6 +1093,13 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("bench: interrupted", file=sys.stderr)
         return 130
+    except Exception:
+        if not _INTERRUPT.pending:
+            raise
+        # the interrupt landed inside a callback that swallowed it (matplotlib's), and the
+        # half-done work failed after it: the Ctrl-C is the cause, not a bug
+        print("bench: interrupted", file=sys.stderr)
+        return 130
 
 
 def _run(json_output: bool, quick: bool) -> int:
