@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 
 from lmcore.labs.plotting import aoi_edge
+from lmcore.predictors import predictors
 from lmcore.scenarios.scenario import bundled_scenarios, data_dir, load_scenario
 from lmcore.labs.widgets import (
     EpisodePlayer,
@@ -144,8 +145,12 @@ def test_explorer_opens_the_wall_with_its_readout(explorer):
     assert explorer.dropdown.value == "wall"
     assert explorer.filename.value == "wall_edited.json"
     # the controls of docs/lab_api.md, all reporting on release only
+    # (and a threshold for every other registered predictor with a score: the look-ahead's
+    # and the hazard's, tests/test_explorer_ours.py)
+    scored = {f"{s.name}_threshold" for s in predictors()
+              if s.name != "dbf" and s.score is not None and s.threshold is not None}
     assert set(explorer.sliders) == {"gamma", "xi", "eta", "rho0", "fov_deg", "rays",
-                                     "max_turn_deg", "step"}
+                                     "max_turn_deg", "step"} | scored
     assert explorer.vehicle.value == "unicycle"  # what wall.json drives
     assert not any(s.continuous_update for s in explorer.sliders.values())
 

@@ -13,7 +13,8 @@ import lmcore
 
 from lmcore.config import VEHICLE_MODELS
 from lmcore.analysis.experiment import run_scenario
-from lmcore.analysis.scoring import RescoreError, rescored_episode
+from lmcore.analysis.scoring import RescoreError, rescorable, rescored
+from lmcore.predictors import predictors, spec as predictor_spec
 from lmcore.scenarios.scenario import (
     Scenario,
     ScenarioError,
@@ -26,11 +27,27 @@ from .blit import FigureBlitter
 from .drag import DragController
 from .edits import moved_obstacle, moved_point, param_notes, with_param
 from .lab import LabBase, Refused, guarded, make_slider, weak_callback, widen_to
-from .readout import (caption_html, key_step, outcome_text, readout_html, step_title,
-                      summary_text)
+from .readout import (caption_html, key_step, outcome_text, readout_html, step_html,
+                      step_title, summary_text)
 from .scene import SceneView
 
 __all__ = ["Explorer"]
+
+#: The range of a threshold slider by predictor (the default is [0.01, 1]): a hazard of 1
+#: is a certainty no calibrated model gives, so its slider stops at 0.99.
+THRESHOLD_RANGES = {"hazard": (0.01, 0.99)}
+
+
+def threshold_slider_key(name: str) -> str:
+    """The key in ``Explorer.sliders`` of predictor ``name``'s threshold: ``"gamma"`` for
+    the DBF (its parameter's name), ``"<name>_threshold"`` for the others
+    (``"lookahead_threshold"``, ``"hazard_threshold"``)."""
+    return "gamma" if name == "dbf" else f"{name}_threshold"
+
+
+def _scored_names() -> list[str]:
+    """The registered predictors whose stored trace answers any threshold (the DBF first)."""
+    return [s.name for s in predictors() if rescorable(s.name)]
 
 
 class Explorer(LabBase):
@@ -48,14 +65,19 @@ class Explorer(LabBase):
         Display this.
     fig : matplotlib.figure.Figure
         Left the map (obstacles, trajectory, start and goal, the vehicle, LiDAR, forces,
-        AOI / RA / UA, ``X_lm`` and Group A at the inspected step); right ``bel_LM(t)`` with
-        the ``gamma`` line, the stall and every method's alarm.
+        AOI / RA / UA, ``X_lm`` and Group A, the look-ahead's imagined path and its stall
+        point at the inspected step); right ``bel_LM(t)`` with the ``gamma`` line, every
+        other scored predictor's trace and threshold line (the hazard's ``p(t)``, the
+        look-ahead's score) in its registry colour, the stall and every method's alarm.
     sliders : dict of str to ipywidgets slider
         ``"xi"``, ``"eta"``, ``"rho0"`` (sensor range, m), ``"fov_deg"``, ``"rays"``,
         ``"max_turn_deg"`` (the unicycle's largest turn per step) re-simulate; ``"gamma"``
         (the DBF's alarm threshold) re-scores the episode's stored belief trace
-        (:meth:`set_gamma`); ``"step"`` chooses the inspected step (also ``step_slider``).
-        All have ``continuous_update=False``.
+        (:meth:`set_gamma`); ``"lookahead_threshold"`` (in [0.01, 1]) and
+        ``"hazard_threshold"`` (in [0.01, 0.99]), one for every other registered predictor
+        with a score and a threshold (:func:`threshold_slider_key`), re-score that
+        predictor's stored trace the same way (:meth:`set_threshold`); ``"step"`` chooses
+        the inspected step (also ``step_slider``). All have ``continuous_update=False``.
     vehicle : ipywidgets.ToggleButtons
         The vehicle model, ``"holonomic"`` or ``"unicycle"`` (``lmcore.method.vehicle``);
         re-simulates.
@@ -65,7 +87,11 @@ class Explorer(LabBase):
         Where the save button writes (relative to the current directory).
     save_button : ipywidgets.Button
     readout : ipywidgets.HTML
-        Outcome, stuck step, every method's first alarm, the DBF belief at alarm and ``X_lm``.
+        Outcome, stuck step, the thresholds, every method's first alarm, its score at the
+        alarm and its predicted place (``X_lm``; the look-ahead's and the hazard's imagined
+        stall point); then, at the inspected step, the look-ahead's imagined stall and the
+        hazard's ``p`` with its largest feature contributions
+        (:func:`~lmcore.labs.widgets.readout.step_lines`).
     status : ipywidgets.HTML
         Messages: refusals and errors in red, notes in amber.
     episode : Episode
@@ -75,7 +101,8 @@ class Explorer(LabBase):
     Notes
     -----
     Every action has a method as well as a control (:meth:`move_obstacle`,
-    :meth:`move_start`, :meth:`move_goal`, :meth:`set_gamma`, :meth:`show_step`,
+    :meth:`move_start`, :meth:`move_goal`, :meth:`set_gamma`, :meth:`set_threshold`,
+    :meth:`show_step`,
     :meth:`load`, :meth:`save`);
     like the controls they never raise on a bad request: they return False (or None) and
     say why in ``status``, keeping the last valid scene.
@@ -86,8 +113,9 @@ class Explorer(LabBase):
         self._syncing = False  # True while the code itself sets control values
         self.fig = self._new_figure(11.5, 5.6)
         self.ax, self.ax_belief = self.fig.subplots(1, 2, width_ratios=[1.05, 1.0])
-        self.view = SceneView(self.ax, self.ax_belief, layers=("scan", "forces", "areas"),
-                               belief_legend="figure", step_titles=False)
+        self.view = SceneView(self.ax, self.ax_belief,
+                              layers=("scan", "forces", "areas", "lookahead"),
+                              belief_legend="figure", step_titles=False, score_traces=True)
         # Titles that stay, and the step in an HTML caption above the canvas: text is what
         # costs most to draw (a 40-character title took 7.5 ms at the lab's 72 dpi, both
         # titles a sixth of a drop's answer), and the browser sets HTML text for nothing.
@@ -125,6 +153,18 @@ class Explorer(LabBase):
                                         180.0, 1.0),
             "step": make_slider(widgets.IntSlider, "inspect step t", 0, 0, 1, 1),
         }
+        # One threshold slider per other scored predictor (the registry's, at construction)
+        self._thresholds = {"gamma": "dbf"}  # slider key -> predictor name
+        for name in _scored_names():
+            key = threshold_slider_key(name)
+            if key in self.sliders:
+                continue
+            entry = predictor_spec(name)
+            lo, hi = THRESHOLD_RANGES.get(name, (0.01, 1.0))
+            self.sliders[key] = make_slider(
+                widgets.FloatSlider, f"{entry.label} {entry.threshold}",
+                getattr(entry.params(), entry.threshold), lo, hi, 0.01)
+            self._thresholds[key] = name
         self.vehicle = widgets.ToggleButtons(options=list(VEHICLE_MODELS), description="vehicle",
                                              style={"button_width": "90px"})
         self.sliders["step"].layout.width = "95%"
@@ -149,6 +189,9 @@ class Explorer(LabBase):
         for name in ("xi", "eta", "rho0", "fov_deg", "rays", "max_turn_deg"):
             self.sliders[name].observe(weak_callback(self._on_param), names="value")
         self.sliders["gamma"].observe(weak_callback(self._on_gamma), names="value")
+        for key in self._thresholds:
+            if key != "gamma":
+                self.sliders[key].observe(weak_callback(self._on_threshold), names="value")
         self.vehicle.observe(weak_callback(self._on_vehicle), names="value")
         self.step_slider.observe(weak_callback(self._on_step), names="value")
         self.dropdown.observe(weak_callback(self._on_dropdown), names="value")
@@ -162,6 +205,8 @@ class Explorer(LabBase):
             self.step_slider,
             widgets.HBox(params[:3]), widgets.HBox(params[3:]),
             widgets.HBox([self.vehicle, self.sliders["max_turn_deg"]]),
+            *([widgets.HBox([self.sliders[k] for k in self._thresholds if k != "gamma"])]
+              if len(self._thresholds) > 1 else []),
             self.readout, self.status,
         ])
         self._finish()
@@ -286,6 +331,10 @@ class Explorer(LabBase):
                       "eta": scenario.apf.eta, "rho0": scenario.lidar.range,
                       "fov_deg": scenario.lidar.fov_deg, "rays": scenario.lidar.n_rays,
                       "max_turn_deg": scenario.vehicle.max_turn_deg}
+            for key, name in self._thresholds.items():
+                if key != "gamma":
+                    values[key] = getattr(scenario.params(name),
+                                          predictor_spec(name).threshold)
             for name, value in values.items():
                 widen_to(self.sliders[name], value)  # never clip the file's value
             self.vehicle.value = scenario.vehicle.model
@@ -317,25 +366,33 @@ class Explorer(LabBase):
         if mine:
             self.dropdown.value = str(path)
 
-    def _simulate(self, scenario: Scenario, reset_step: bool = True) -> None:
+    def _simulate(self, scenario: Scenario, reset_step: bool = True, key: str = "dbf") -> None:
         """Simulate ``scenario``; only then adopt it. A failure while simulating changes
-        nothing; one while drawing puts the last valid scene back before it propagates."""
-        self._adopt_or_restore(scenario, run_scenario(scenario), reset_step)
+        nothing; one while drawing puts the last valid scene back before it propagates.
 
-    def _adopt_or_restore(self, scenario: Scenario, episode, reset_step: bool) -> None:
+        ``run_scenario`` keeps what only drawing needs (``keep_areas=True``): the DBF's
+        areas, the look-ahead's imagined paths, the hazard's contributions."""
+        self._adopt_or_restore(scenario, run_scenario(scenario, keep_areas=True), reset_step,
+                               key)
+
+    def _adopt_or_restore(self, scenario: Scenario, episode, reset_step: bool,
+                          key: str = "dbf") -> None:
         """:meth:`_adopt`; when drawing fails, the last valid scene is put back first."""
         old = (getattr(self, "scenario", None), getattr(self, "episode", None),
                self.step_slider.value)
         try:
-            self._adopt(scenario, episode, reset_step)
+            self._adopt(scenario, episode, reset_step, key=key)
         except BaseException:
             if old[0] is not None:
                 self._adopt(old[0], old[1], reset_step=False, show_t=old[2])
             raise
 
-    def _adopt(self, scenario: Scenario, episode, reset_step: bool, show_t: int | None = None):
-        """Show ``scenario`` and its ``episode``: the view, the drag targets, the controls."""
+    def _adopt(self, scenario: Scenario, episode, reset_step: bool, show_t: int | None = None,
+               key: str = "dbf"):
+        """Show ``scenario`` and its ``episode``: the view, the drag targets, the controls;
+        with ``reset_step``, the inspected step is predictor ``key``'s alarm."""
         self.scenario, self.episode = scenario, episode
+        self._readout_table = readout_html(episode)
         new_map = self.view.set_scene(scenario)
         self.view.set_episode(scenario, episode)
         self.drag.set_targets(self.view.drag_targets())
@@ -346,13 +403,12 @@ class Explorer(LabBase):
             if show_t is not None:
                 step.value = min(show_t, step.max)
             elif reset_step or step.value >= len(episode.records):
-                step.value = min(key_step(episode), step.max)
+                step.value = min(key_step(episode, key), step.max)
         finally:
             self._syncing = False
         self._show(step.value)
         if new_map and getattr(self, "_ready", False):
             self._freeze_layout()  # a map of another shape: its tick labels need room
-        self.readout.value = readout_html(episode)
         notes = param_notes(scenario)
         if notes:
             self._say("; ".join(notes), "warning")
@@ -364,6 +420,10 @@ class Explorer(LabBase):
         t = self.view.show(t)
         self.caption.value = caption_html(self.scenario.name, t, self.episode,
                                           self.view.belief_text)
+        # the episode's table, then what the look-ahead and the hazard say at this step
+        readout = self._readout_table + step_html(self.episode, t)
+        if self.readout.value != readout:
+            self.readout.value = readout
 
     def _vehicle(self):
         t = min(self.step_slider.value, len(self.episode.records) - 1)
@@ -405,7 +465,7 @@ class Explorer(LabBase):
         again: nothing else in it changed). The gamma slider calls this (and shows
         ``gamma``); only when the DBF's alarm stops the robot (the scenario's
         ``halt_on_prediction``) does the trajectory depend on ``gamma``, and the scenario
-        is simulated again.
+        is simulated again. :meth:`set_threshold` for the DBF.
 
         Parameters
         ----------
@@ -417,24 +477,67 @@ class Explorer(LabBase):
         bool
             False when refused (``status`` says why): ``gamma`` outside (0, 1].
         """
-        gamma = float(gamma)
-        if not (math.isfinite(gamma) and 0.0 < gamma <= 1.0):
-            raise Refused(f"gamma must be in (0, 1] (got {gamma:g})")
+        return self._set_threshold("dbf", gamma)
+
+    @guarded(default=False)
+    def set_threshold(self, name: str, value: float) -> bool:
+        """Judge predictor ``name``'s alarm by the threshold ``value``, without simulating
+        again.
+
+        For a registered predictor with a per-step ``score`` and a ``threshold`` in its
+        registry entry (the DBF's ``gamma`` on ``bel_LM``, the look-ahead's ``threshold``
+        on its ``score``, the hazard's ``threshold`` on ``p(t)``), only the alarm depends
+        on the threshold, so the episode's stored trace is re-scored
+        (:func:`lmcore.analysis.scoring.rescored`): the readout, the predictor's threshold
+        and alarm lines, and the inspected step (its new alarm, else the last step) follow;
+        ``to_scenario()`` holds the new value (its section of the file, e.g.
+        ``ours.lookahead.threshold``). Its slider (``sliders[threshold_slider_key(name)]``)
+        calls this and shows ``value``. When that predictor's alarm stops the robot (the
+        DBF's, with the scenario's ``halt_on_prediction``) the scenario is simulated again.
+
+        Parameters
+        ----------
+        name : str
+            ``"dbf"``, ``"lookahead"``, ``"hazard"`` or any other re-scorable predictor
+            (:func:`lmcore.analysis.scoring.rescorable`).
+        value : float
+            The threshold (dimensionless), within its schema's bounds ((0, 1] for all
+            three).
+
+        Returns
+        -------
+        bool
+            False when refused (``status`` says why): an unknown predictor, or ``value``
+            out of bounds.
+        """
+        return self._set_threshold(name, value)
+
+    def _set_threshold(self, name: str, value: float) -> bool:
+        """:meth:`set_threshold` unguarded (the two public methods guard it)."""
+        if not rescorable(name) or threshold_slider_key(name) not in self._thresholds:
+            raise Refused(f"{name!r} has no threshold slider here (have "
+                          f"{', '.join(self._thresholds.values())})")
+        entry = predictor_spec(name)
+        value = float(value)
+        _check_threshold(entry, value)
         s = self.scenario
         try:
-            episode = rescored_episode(self.episode, gamma,
-                                       halt_on="dbf" if s.halt_on_prediction else None)
-        except RescoreError:  # the DBF's alarm stops the robot: the trajectory changes
-            self._simulate(with_param(s, "gamma", gamma))
+            episode = rescored(self.episode, name, value,
+                               halt_on="dbf" if s.halt_on_prediction else None)
+        except RescoreError:  # its alarm stops the robot: the trajectory changes
+            changed = replace(s.params(name), **{entry.threshold: value})
+            self._simulate(s.with_changes(**{name: changed}), key=name)
         else:
             # the readout first: a browser shows it while the canvas is being redrawn
-            self.readout.value = readout_html(episode)
-            self._adopt_or_restore(_with_gamma(s, gamma), episode, reset_step=True)
-        slider = self.sliders["gamma"]
-        if slider.value != gamma:
+            self.readout.value = (readout_html(episode)
+                                  + step_html(episode, key_step(episode, name)))
+            self._adopt_or_restore(_with_threshold(s, name, value), episode, reset_step=True,
+                                   key=name)
+        slider = self.sliders[threshold_slider_key(name)]
+        if slider.value != value:
             self._syncing = True
             try:
-                widen_to(slider, gamma)
+                widen_to(slider, value)
             finally:
                 self._syncing = False
         return True
@@ -521,6 +624,24 @@ class Explorer(LabBase):
                 self._syncing = False
 
     @guarded()
+    def _on_threshold(self, change) -> None:
+        """A threshold slider of another scored predictor moved: re-score that predictor
+        (:meth:`set_threshold`), answered by a blit as the gamma slider is; refused, the
+        slider goes back."""
+        if self._syncing:
+            return
+        name = next(n for k, n in self._thresholds.items()
+                    if self.sliders[k] is change["owner"])
+        with self._blitting():
+            done = self.set_threshold(name, change["new"])
+        if not done:
+            self._syncing = True
+            try:
+                change["owner"].value = change["old"]
+            finally:
+                self._syncing = False
+
+    @guarded()
     def _on_vehicle(self, change) -> None:
         """The vehicle model toggled: re-simulate with that model (max_turn_deg as the scene has it)."""
         if self._syncing:
@@ -554,12 +675,30 @@ class Explorer(LabBase):
         return (self.move_start if which == "start" else self.move_goal)(x, y)
 
 
-def _with_gamma(scenario: Scenario, gamma: float) -> Scenario:
-    """``scenario`` with the DBF's ``gamma`` replaced, everything else the same objects.
+def _check_threshold(entry, value: float) -> None:
+    """:class:`Refused` unless ``value`` is within the bounds the predictor's schema gives
+    its threshold (the same check a scenario file's value gets)."""
+    rule = entry.schema.get("properties", {}).get(entry.threshold, {})
+    lo = rule.get("exclusiveMinimum", rule.get("minimum", -math.inf))
+    hi = rule.get("maximum", rule.get("exclusiveMaximum", math.inf))
+    ok = (math.isfinite(value)
+          and (value > lo if "exclusiveMinimum" in rule else value >= lo)
+          and (value < hi if "exclusiveMaximum" in rule else value <= hi))
+    if not ok:
+        what = entry.threshold if entry.name == "dbf" else f"the {entry.label} {entry.threshold}"
+        left = "(" if "exclusiveMinimum" in rule else "["
+        right = ")" if "exclusiveMaximum" in rule else "]"
+        raise Refused(f"{what} must be in {left}{lo:g}, {hi:g}{right} (got {value:g})")
+
+
+def _with_threshold(scenario: Scenario, name: str, value: float) -> Scenario:
+    """``scenario`` with predictor ``name``'s threshold replaced, everything else the same
+    objects.
 
     A ``dataclasses.replace`` of the frozen scenario: no re-validation, no re-rasterising
-    (``Scenario.with_changes`` does both, ~ms); a ``gamma`` in (0, 1] is valid in any
-    scenario.
+    (``Scenario.with_changes`` does both, ~ms); a threshold within its schema's bounds
+    (:func:`_check_threshold`) is valid in any scenario.
     """
-    dbf = replace(scenario.dbf, gamma=gamma)
-    return replace(scenario, predictor_params={**scenario.predictor_params, "dbf": dbf})
+    params = replace(scenario.params(name), **{predictor_spec(name).threshold: value})
+    return replace(scenario, predictor_params={**scenario.predictor_params, name: params})
+

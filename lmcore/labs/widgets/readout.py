@@ -3,16 +3,31 @@
 from __future__ import annotations
 
 import html
+import math
 
 from lmcore.analysis.experiment import methods
+from lmcore.predictors import predictors
+from .scene import record_at
 
 __all__ = ["key_step", "outcome_text", "format_point", "readout_html", "summary_text",
-           "step_title", "caption_html"]
+           "step_title", "caption_html", "step_lines", "step_html"]
 
 
-def key_step(episode) -> int:
-    """The step worth looking at first: the DBF alarm, else the last step."""
-    alarm = episode.predictions.get("dbf")
+def key_step(episode, name: str = "dbf") -> int:
+    """The step worth looking at first: predictor ``name``'s alarm (the DBF's by default),
+    else the last step.
+
+    Parameters
+    ----------
+    episode : Episode
+    name : str
+        A predictor of the episode (the explorer passes the one whose threshold moved).
+
+    Returns
+    -------
+    int
+    """
+    alarm = episode.predictions.get(name)
     return int(alarm.step) if alarm is not None else len(episode.records) - 1
 
 
@@ -80,6 +95,11 @@ def readout_html(episode) -> str:
     dbf = episode.predictors.get("dbf")
     if dbf is not None:  # the threshold the DBF's alarm was judged by
         head += f"; DBF threshold gamma = {dbf.params.gamma:.2f}"
+    for spec in predictors():  # and every other scored predictor's (its slider's value)
+        predictor = episode.predictors.get(spec.name)
+        if spec.name != "dbf" and spec.threshold is not None and predictor is not None:
+            value = getattr(predictor.params, spec.threshold)
+            head += f"; {html.escape(spec.label)} {spec.threshold} = {value:.2f}"
 
     # a proper table with padded cells: the header reads as four headings even when no
     # method fired and the data columns are empty
@@ -91,6 +111,57 @@ def readout_html(episode) -> str:
         + "</tr>" for row in _readout_rows(episode))
     return (f"<div>{head}</div><table style='border-collapse:separate'>"
             f"<thead><tr>{header}</tr></thead><tbody>{cells}</tbody></table>")
+
+
+def step_lines(episode, t: int) -> list[str]:
+    """What the predictors that explain themselves say at step ``t``, one line each.
+
+    The look-ahead (a record with ``steps_ahead``): where its imagined robot stalls, or
+    that it imagines none; the hazard (a record with ``contributions``, kept with
+    ``keep_areas``): ``p(t)`` and its largest feature contributions to the logit, e.g.
+    ``"Hazard (ours) at step 98: p = 0.62: lookahead +1.30, force_ratio +0.80,
+    progress_10 -0.40"``.
+
+    Parameters
+    ----------
+    episode : Episode
+    t : int
+        The inspected step.
+
+    Returns
+    -------
+    list of str
+        Plain text (empty when no predictor has anything to say at ``t``).
+    """
+    lines = []
+    for spec in predictors():
+        rec = record_at(episode.predictors.get(spec.name), t)
+        if rec is None:
+            continue
+        if hasattr(rec, "steps_ahead"):
+            if rec.x_lm is not None:
+                lines.append(f"{spec.label} at step {t}: the imagined robot stalls "
+                             f"{rec.steps_ahead} steps ahead at {format_point(rec.x_lm)} m "
+                             f"(score {rec.score:.2f})")
+            else:
+                lines.append(f"{spec.label} at step {t}: no imagined stall (the imagined "
+                             f"path ends at {format_point(rec.end)} m; score 0)")
+        contributions = getattr(rec, "contributions", None)
+        if contributions:
+            value = getattr(rec, spec.score) if spec.score else math.nan
+            terms = ", ".join(f"{name} {c:+.2f}" for name, c in contributions)
+            lines.append(f"{spec.label} at step {t}: p = {value:.2f}: {terms} "
+                         "(largest contributions to the logit)")
+    return lines
+
+
+def step_html(episode, t: int) -> str:
+    """:func:`step_lines` as HTML, the readout's last lines (empty when there are none)."""
+    lines = step_lines(episode, t)
+    if not lines:
+        return ""
+    body = "<br>".join(html.escape(line) for line in lines)
+    return f"<div class='lmcore-step-readout'>{body}</div>"
 
 
 def summary_text(episode) -> str:

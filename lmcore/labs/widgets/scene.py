@@ -27,7 +27,7 @@ from lmcore.scenarios.scenario import Scenario
 from .drag import DragTarget
 from .geometry import obstacle_distance
 
-__all__ = ["SceneView"]
+__all__ = ["SceneView", "record_at"]
 
 
 def _other_predictors():
@@ -35,14 +35,47 @@ def _other_predictors():
     lines in the belief plot in their registry colour (the DBF's is COLORS["belief"])."""
     return [s for s in predictors() if s.name != "dbf"]
 
+
+def _scored_predictors():
+    """The registered predictors other than the DBF with a per-step score and a threshold
+    on it (the look-ahead's ``score``, the hazard's ``p(t)``): their traces and threshold
+    lines share the belief axes with ``bel_LM(t)`` (all are in [0, 1])."""
+    return [s for s in _other_predictors() if s.score is not None and s.threshold is not None]
+
+
+def _colour_of(name: str, fallback: str) -> str:
+    """A registered predictor's colour, or ``fallback`` when it is not registered."""
+    return next((s.colour for s in predictors() if s.name == name), fallback)
+
+
+def record_at(predictor, t: int):
+    """The predictor's record of step ``t``, or None (records are one per step from 0,
+    ``.t == step``; a halted or shorter trace has none for the later steps)."""
+    if predictor is None:
+        return None
+    records = predictor.records
+    if t < len(records) and records[t].t == t:
+        return records[t]
+    return next((r for r in records if r.t == t), None)
+
+
 #: The vehicle at the inspected step: hollow, so the goal shows through at the last step.
 _VEHICLE_STYLE = dict(marker="o", ms=9, mfc="none", mec=COLORS["trajectory"], mew=2.0)
 
 
 class SceneView:
     """Map axes artists: the ROS map, obstacle patches, start and goal, trajectory, and the
-    per-step layers (vehicle, scan, forces, areas of Algorithm 1, ``X_lm``), all updated in
-    place. The belief axes (optional) holds ``bel_LM(t)``, ``gamma`` and a step cursor.
+    per-step layers (vehicle, scan, forces, areas of Algorithm 1, ``X_lm``, the look-ahead's
+    imagined path), all updated in place. The belief axes (optional) holds ``bel_LM(t)``,
+    ``gamma`` and a step cursor; with ``score_traces`` also every other scored predictor's
+    trace and threshold (:func:`_scored_predictors`: the hazard's ``p(t)``, the look-ahead's
+    score), in its registry colour.
+
+    The ``"lookahead"`` layer draws, at the inspected step, the path the look-ahead
+    imagined from the real pose (``LookaheadRecord.path``, kept when the episode was
+    simulated with ``keep_areas=True``) as a dashed line in its registry colour, and its
+    imagined stall point ``x_lm`` as an ``x`` (or, when it imagines no stall, its last
+    imagined position ``end`` as a small dot).
 
     ``belief_legend="axes"`` puts a legend in the belief axes whose labels carry the steps
     (``stuck at step 108``); ``"figure"`` leaves it out and :meth:`legend_handles` adds
@@ -50,8 +83,10 @@ class SceneView:
     numbers, and a fixed legend is drawn once, not at every drop)."""
 
     def __init__(self, ax, ax_belief=None, layers=("scan", "forces", "areas"),
-                 ray_every: int = 4, belief_legend: str = "axes", step_titles: bool = True):
-        self.step_titles = step_titles  # the belief axes' title names the step and bel_LM
+                 ray_every: int = 4, belief_legend: str = "axes", step_titles: bool = True,
+                 score_traces: bool = False):
+        self.step_titles = step_titles
+        self.score_traces = score_traces  # the belief axes' title names the step and bel_LM
         if belief_legend not in ("axes", "figure"):
             raise ValueError(f"belief_legend is 'axes' or 'figure', not {belief_legend!r}")
         self.ax, self.ax_belief = ax, ax_belief
@@ -150,6 +185,14 @@ class SceneView:
             ax.add_collection(self.rays)
             self.hits = ax.scatter(np.zeros(0), np.zeros(0), s=4, color=COLORS["hit"],
                                    zorder=3, label="S(t)")
+        if "lookahead" in self.layers:
+            colour = _colour_of("lookahead", COLORS["trajectory"])
+            (self.look_path,) = ax.plot([], [], "--", color=colour, lw=1.4, zorder=6.5,
+                                        label="imagined path")
+            (self.look_stall,) = ax.plot([], [], ls="none", marker="x", ms=10, mew=2.5,
+                                         color=colour, zorder=8.5, label="imagined stall")
+            (self.look_end,) = ax.plot([], [], ls="none", marker="o", ms=4, color=colour,
+                                       zorder=8.5, label="imagined end")
         self.forces = None  # a quiver needs a record: made at the first step shown
 
     def set_episode(self, scenario: Scenario, episode) -> None:
@@ -168,6 +211,12 @@ class SceneView:
             ax.get_legend().remove()
         for spec in _other_predictors():
             self.belief_artists[spec.name] = ax.axvline(0, color=spec.colour, ls="-.", lw=1.2)
+        if self.score_traces:
+            for spec in _scored_predictors():
+                (self.belief_artists[spec.name + "_score"],) = ax.plot(
+                    [], [], color=spec.colour, lw=1.3, alpha=0.9, label=spec.label)
+                self.belief_artists[spec.name + "_threshold"] = ax.axhline(
+                    0, color=spec.colour, ls=":", lw=1.2)
         self.cursor = ax.axvline(0, color="k", lw=0.8, alpha=0.6)
         self.no_hypothesis = ax.text(0.5, 0.5, "no hypothesis: Algorithm 1 never started one",
                                      transform=ax.transAxes, ha="center", va="center",
@@ -198,6 +247,8 @@ class SceneView:
             if step is not None:
                 art[key].set_xdata([step, step])
                 art[key].set_label(label.format(step))
+        if self.score_traces:
+            self._draw_score_traces()
         # Zoom on the life of the hypotheses, where the belief moves (show() widens the
         # view when the inspected step lies before it). The window starts at a whole ten
         # and ends 3 steps after one: an edit that shifts the episode by a step or two
@@ -216,6 +267,26 @@ class SceneView:
             shown = [a for key, a in art.items() if a.get_visible()]
             ax.legend(handles=shown, loc="best", fontsize=8)
 
+    def _draw_score_traces(self) -> None:
+        """Each scored predictor's trace and threshold line, updated in place (hidden when
+        the episode has no such predictor)."""
+        art, ep = self.belief_artists, self.episode
+        for spec in _scored_predictors():
+            trace, line = art.get(spec.name + "_score"), art.get(spec.name + "_threshold")
+            if trace is None:  # registered after these artists were made
+                continue
+            predictor = ep.predictors.get(spec.name)
+            shown = predictor is not None
+            trace.set_visible(shown)
+            line.set_visible(shown)
+            if not shown:
+                continue
+            records = predictor.records
+            trace.set_data([r.t for r in records], [getattr(r, spec.score) for r in records])
+            level = float(getattr(predictor.params, spec.threshold))
+            line.set_ydata([level, level])
+            line.set_label(f"{spec.label} {spec.threshold} = {level:.2f}")
+
     def show(self, t: int) -> int:
         """The layers of step ``t`` (clamped to the episode), in place."""
         ep = self.episode
@@ -230,6 +301,8 @@ class SceneView:
             self._show_forces(rec, length=min(4.0, rho0 / 2))
         if "areas" in self.layers:
             self._show_areas(t)
+        if "lookahead" in self.layers:
+            self._show_lookahead(t)
         if self.cursor is not None:
             self.cursor.set_xdata([t, t])
             lo, hi = self._belief_xlim
@@ -253,6 +326,21 @@ class SceneView:
         else:
             self.forces.set_offsets(np.repeat(rec.position[None, :], 3, axis=0))
             self.forces.set_UVC(u, v)
+
+    def _show_lookahead(self, t: int) -> None:
+        """The look-ahead's imagined path and its stall point (or end) at step ``t``."""
+        rec = record_at(self.episode.predictors.get("lookahead"), t)
+        path = None if rec is None else rec.path
+        self.look_path.set_visible(path is not None)
+        if path is not None:
+            self.look_path.set_data(path[:, 0], path[:, 1])
+        stall = rec is not None and rec.x_lm is not None
+        self.look_stall.set_visible(stall)
+        self.look_end.set_visible(rec is not None and not stall)
+        if stall:
+            self.look_stall.set_data([rec.x_lm[0]], [rec.x_lm[1]])
+        elif rec is not None:
+            self.look_end.set_data([rec.end[0]], [rec.end[1]])
 
     def _show_areas(self, t: int) -> None:
         dbf = self.episode.predictors.get("dbf")
@@ -302,6 +390,12 @@ class SceneView:
                 Line2D([], [], ls="none", marker=".", color=COLORS["group_a"],
                        label="Group A"),
             ]
+        if "lookahead" in self.layers:
+            colour = self.look_path.get_color() if hasattr(self, "look_path") else \
+                _colour_of("lookahead", COLORS["trajectory"])
+            h += [Line2D([], [], color=colour, ls="--", lw=1.4, label="imagined path"),
+                  Line2D([], [], ls="none", marker="x", mew=2, color=colour,
+                         label="imagined stall")]
         if self.ax_belief is not None and self.belief_legend == "figure":
             # the belief axes' lines, with fixed labels (the steps are in the readout)
             h += [
@@ -312,6 +406,10 @@ class SceneView:
                 *(Line2D([], [], color=spec.colour, ls="-.", lw=1.2, label=spec.label + " alarm")
                   for spec in _other_predictors()),
             ]
+            if self.score_traces:
+                h += [Line2D([], [], color=spec.colour, lw=1.3,
+                             label=f"{spec.label} score")
+                      for spec in _scored_predictors()]
         return h
 
 
