@@ -22,7 +22,7 @@ import pytest
 from scipy.ndimage import binary_dilation
 
 from lmcore.analysis.worlds import WorldRanges, generate_world
-from lmcore.config import Lidar
+from lmcore.config import Lidar, StuckParams, VehicleParams
 from lmcore.fastpath import Warmup
 from lmcore.method.simulator import StepRecord, simulate
 from lmcore.method.world import OccupancyGrid
@@ -234,8 +234,10 @@ class _NoMap:
     """A context with the sensor's and the field's parameters and the goal, and no map: any
     other attribute (``grid``, ``scanner``) fails the test."""
 
-    def __init__(self, lidar, goal=np.zeros(2), apf=None):
+    def __init__(self, lidar, goal=np.zeros(2), apf=None, stuck=StuckParams(),
+                 vehicle=VehicleParams()):
         self.lidar, self.goal, self.apf = lidar, goal, apf
+        self.stuck, self.vehicle = stuck, vehicle  # parameters, not the map
 
     def __getattr__(self, name):
         raise AssertionError(f"a predictor read context.{name}")
@@ -268,7 +270,8 @@ def test_every_predictor_runs_without_the_map(name):
     # replayed on a context without the map, every predictor gives the same records and alarm
     scenario = load_scenario(bundled_scenarios()[name])
     ep = _run(scenario, scenario.grid)
-    context = _NoMap(scenario.lidar, scenario.goal, scenario.apf)
+    context = _NoMap(scenario.lidar, scenario.goal, scenario.apf, scenario.stuck,
+                     scenario.vehicle)
     for spec in predictors():
         replayed = spec.make(scenario.params(spec.name), keep_areas=True)
         replayed.reset(context)

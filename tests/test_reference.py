@@ -35,9 +35,11 @@ def test_the_reference_episode_ends_as_the_simulator_does(bundled, case):
     assert ref.positions.shape == (ref.steps, 2)
     np.testing.assert_allclose(ref.positions[0], scenario.start)
     assert len(ref.beliefs) == ref.steps and all(0.0 <= b <= 1.0 for b in ref.beliefs)
-    # every predictor fires (or stays silent) as the fast one does, within a few steps
-    for name, alarm in episode.predictions.items():
-        step = ref.alarms[name]
+    # every predictor the reference writes out (the paper's three; ours have their own
+    # references, tests/test_lookahead.py) fires (or stays silent) as the fast one does,
+    # within a few steps
+    for name, step in ref.alarms.items():
+        alarm = episode.predictions[name]
         assert (step is None) == (alarm is None), (name, step, alarm)
         if step is not None:
             assert abs(step - alarm.step) <= 10, (name, step, alarm.step)

@@ -126,15 +126,22 @@ class WorldContext:
     """The episode's world, as the simulator holds it: the map, the goal and the parameters
     of the field and sensor.
 
-    A predictor may read the goal and the parameters; the map (``grid``, ``scanner``) is the
-    simulator's. It holds what the sensor never returned (obstacles between the rays, behind
-    the robot, past the range), so a predictor that read it would see more than the robot:
-    every registered predictor is checked for that (tests/test_leakage.py)."""
+    A predictor may read the goal and the parameters (``apf``, ``lidar``, ``stuck``,
+    ``vehicle``); the map (``grid``, ``scanner``) is the simulator's. It holds what the sensor
+    never returned (obstacles between the rays, behind the robot, past the range), so a
+    predictor that read it would see more than the robot: every registered predictor is
+    checked for that (tests/test_leakage.py). ``stuck`` and ``vehicle`` are the episode's
+    stuck detector and motion model (parameters, not map knowledge), for a predictor that
+    rolls the robot's own controller forward (:mod:`lmcore.predictors.lookahead`); their
+    defaults are those of :class:`~lmcore.config.StuckParams` and
+    :class:`~lmcore.config.VehicleParams`, and :func:`simulate` sets the episode's."""
 
     grid: "OccupancyGrid"
     goal: np.ndarray
     apf: ApfParams
     lidar: Lidar
+    stuck: StuckParams = StuckParams()
+    vehicle: VehicleParams = VehicleParams()
 
     @cached_property
     def scanner(self) -> Scanner:
@@ -275,7 +282,8 @@ def simulate(
         raise ValueError(f"halt_on={halt_on!r} names no predictor (have {sorted(predictors)})")
     start = np.asarray(start, dtype=float)
     goal = np.asarray(goal, dtype=float)
-    context = WorldContext(grid=grid, goal=goal, apf=apf, lidar=lidar)
+    context = WorldContext(grid=grid, goal=goal, apf=apf, lidar=lidar, stuck=stuck,
+                           vehicle=vehicle)
     for p in predictors.values():
         p.reset(context)
     observers = list(predictors.values())

@@ -10,7 +10,7 @@ of :func:`lmcore.analysis.experiment.run_scenario`, ``lmcore run --json``, the b
 rows, the figures' colours and the labs' tables all read :func:`predictors`.
 
 >>> [spec.name for spec in predictors()]
-['method1', 'method2', 'dbf']
+['method1', 'method2', 'dbf', 'lookahead']
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
-from lmcore.predictors import dbf, method1, method2
+from lmcore.predictors import dbf, lookahead, method1, method2
 
 __all__ = ["PredictorSpec", "BUILTIN", "register", "unregister", "predictors", "spec"]
 
@@ -81,6 +81,11 @@ BUILTIN = (
                   dbf.DbfParams, dbf.SCHEMA,
                   lambda params, keep_areas: dbf.DbfPredictor(params, keep_areas=keep_areas),
                   score="bel_lm", threshold="gamma"),
+    PredictorSpec("lookahead", "Look-ahead (ours)", "#637939", ("ours", "lookahead"),
+                  lookahead.LookaheadParams, lookahead.SCHEMA,
+                  lambda params, keep_areas: lookahead.LookaheadPredictor(
+                      params, keep_areas=keep_areas),
+                  score="score", threshold="threshold"),
 )
 
 _REGISTRY: dict[str, PredictorSpec] = {s.name: s for s in BUILTIN}
