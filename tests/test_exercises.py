@@ -54,9 +54,9 @@ def _answer_cells(nb):
     return [(i, c) for i, c in enumerate(nb.cells) if gen.is_solution_cell(c)]
 
 
-def test_the_four_exercises_exist():
+def test_the_five_exercises_exist():
     names = [p.name for p in SOLUTION_FILES]
-    for prefix in ("ex01-", "ex02-", "ex03-", "ex04-"):
+    for prefix in ("ex01-", "ex02-", "ex03-", "ex04-", "ex05-"):
         assert any(n.startswith(prefix) for n in names), f"no {prefix}*.ipynb in {SOLUTIONS}"
     assert [p.name for p in STUDENT_FILES] == names
 
