@@ -38,12 +38,15 @@ from lmcore.labs.widgets.readout import step_lines
 from lmcore.predictors import spec
 from lmcore.scenarios.scenario import Scenario, bundled_scenarios, load_scenario
 
-#: A hazard model small enough to check by hand: three features, identity calibration.
+#: A hazard model small enough to check by hand: three features, and a calibration that
+#: leaves the logistic model's probability as it is, ``p = sigmoid(s)`` (Platt's ``A = 1``,
+#: ``B = 0``; ``x`` and ``y`` say the same to a reader of an isotonic map).
 SYNTHETIC_MODEL = {
     "format": hazard_module.MODEL_FORMAT,
     "features": ["lookahead", "force_ratio", "progress_10"],
     "mean": [0.2, 0.3, 0.5], "scale": [0.5, 0.4, 0.5], "coef": [1.5, 1.0, -0.8],
-    "intercept": -1.0, "calibration": {"x": [0.0, 1.0], "y": [0.0, 1.0]}, "horizon": 30,
+    "intercept": -1.0, "horizon": 30,
+    "calibration": {"method": "platt", "a": 1.0, "b": 0.0, "x": [0.0, 1.0], "y": [0.0, 1.0]},
     "training": {"split": "synthetic, for tests"},
 }
 
@@ -379,3 +382,22 @@ def test_a_drag_updates_the_new_layers_in_place_and_blits(u_trap, monkeypatch):
     # in-process time of a drop (press to blit), Agg: reported, bounded loosely
     print(f"u_trap drag in process: median {np.median(times) * 1e3:.0f} ms")
     assert np.median(times) < 2.0
+
+
+def test_the_snapshot_shows_the_new_layers_too(u_trap, monkeypatch):
+    _, ex = u_trap
+    made = []
+
+    class Recording(explorer_module.SceneView):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            made.append(self)
+
+    monkeypatch.setattr(explorer_module, "SceneView", Recording)
+    ex.show_step(108)
+    assert ex.snapshot(dpi=30)[:4] == b"\x89PNG"
+    (view,) = made
+    records = ex.episode.predictors["hazard"].records
+    assert list(view.belief_artists["hazard_score"].get_ydata()) == [r.hazard for r in records]
+    np.testing.assert_array_equal(view.look_path.get_xydata(),
+                                  ex.episode.predictors["lookahead"].records[108].path)

@@ -246,7 +246,8 @@ class Explorer(LabBase):
 
         fig, (ax, ax_belief) = new_figure(11.5, 5.6, ncols=2)
         view = SceneView(ax, ax_belief, layers=self.view.layers,
-                          belief_legend=self.view.belief_legend)
+                         belief_legend=self.view.belief_legend,
+                         score_traces=self.view.score_traces)
         view.set_scene(self.scenario)
         view.set_episode(self.scenario, self.episode)
         t = view.show(self.step_slider.value)
