@@ -25,7 +25,7 @@ from lmcore.scenarios.scenario import (
 )
 from .blit import FigureBlitter
 from .drag import DragController
-from .edits import moved_obstacle, moved_point, param_notes, with_param
+from .edits import moved_obstacle, moved_point, param_notes
 from .lab import LabBase, Refused, guarded, make_slider, weak_callback, widen_to
 from .readout import (caption_html, key_step, outcome_text, readout_html, step_html,
                       step_title, summary_text)
