@@ -199,19 +199,21 @@ current step (computed from the scans and poses so far, never the map), and comb
 with a logistic regression a student can read:
 
 $$z_j = \frac{f_j - \mu_j}{\sigma_j}, \qquad s(t) = b + \sum_j w_j z_j(t), \qquad
-p(t) = \mathrm{iso}\Big(\frac{1}{1 + e^{-s(t)}}\Big),$$
+p(t) = \frac{1}{1 + e^{-(A\, s(t) + B)}},$$
 
-fitted on the benchmark's development split only (`lmcore train-hazard`); `iso` is an
-isotonic map fitted on the half of the development episodes the regression did not see, so
-that $p(t)$ is a probability of a stall within $H = 30$ steps. Its features, the largest
-coefficients (per standard deviation of the feature) first:"""),
+fitted on the benchmark's development split only (`lmcore train-hazard`). $A > 0$ and $B$
+(Platt scaling) are fitted on the development episodes the regression did not see, so that
+$p(t)$ is a probability of a stall within $H = 30$ steps; a map that only increases keeps
+the order of the steps, so the alarm $p \ge$ threshold is a threshold on $s$. Its features,
+the largest coefficients (per standard deviation of the feature) first:"""),
         code("""model = load_model()
 print(ours.format_features(model))
 info = model.info
 top = ours.features_table(model)[:3]
 print("largest three: " + ", ".join(f"{n} ({c:+.2f})" for n, _, c in top))
 print(f"trained on {info.get('episodes')} development episodes (seed {info.get('dev_seed')}): "
-      f"{info.get('rows')} steps, {info.get('positives')} of them within {model.horizon} steps of a stall")"""),
+      f"{info.get('rows')} steps, {info.get('positives')} of them within {model.horizon} steps "
+      f"of a stall; Platt's A = {model.platt_a:.3f}, B = {model.platt_b:+.3f}")"""),
         md("""A coefficient is the change of the logit for one standard deviation of its feature,
 the others held fixed; features that say nearly the same thing (the look-ahead's three) share
 their weight between them, so read the signs of a group together, not one by one.

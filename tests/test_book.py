@@ -159,8 +159,9 @@ def test_every_page_was_read(browser_book):
     out, measured = browser_book
     assert len(measured) >= 29  # the student book: every page but the instructor page
     assert {"index.html", "docs/architecture.html", "notebooks/05-methods-and-table1.html",
-            "notebooks/07-how-often-does-it-work.html",
-            "notebooks/exercises/student/ex04-choose-gamma.html"} <= set(measured)
+            "notebooks/07-how-often-does-it-work.html", "notebooks/08-a-predictor-of-ours.html",
+            "notebooks/exercises/student/ex04-choose-gamma.html",
+            "notebooks/exercises/student/ex05-improve-the-hazard.html"} <= set(measured)
 
 
 def test_nothing_is_wider_than_the_column(browser_book):
