@@ -177,13 +177,19 @@ for label, sc in (("8 m sensor", u_trap),
     print(f"{label}: stuck at step {ep.stuck_step}; first imagined stall at step {first} "
           f"({look.records[first].steps_ahead} steps ahead); alarm at step {alarm}"
           + ("" if alarm is None else f", {ep.stuck_step - alarm} steps before the stall"))"""),
-        code("""ep, look = runs["8 m sensor"], runs["8 m sensor"].predictors["lookahead"]
-first = next(r.t for r in look.records if r.steps_ahead is not None)
-steps = [first - 20, first, look.alarm.step, ep.stuck_step - 5]
-display(lookahead_figure(scenes["8 m sensor"], ep, steps))"""),
-        md("""Long before the U, the imagined robot drives to the goal (score 0). Once the back
-wall has been seen, the imagined path runs into the U and stops: first far ahead (a low
-score), then nearer and nearer as the real robot follows. With a 5 m sensor the back wall is
+        code("""def four_steps(label):
+    ep, look = runs[label], runs[label].predictors["lookahead"]
+    first = next(r.t for r in look.records if r.steps_ahead is not None)
+    return [first - 20, first, look.alarm.step, ep.stuck_step - 5]
+
+display(lookahead_figure(scenes["8 m sensor"], runs["8 m sensor"], four_steps("8 m sensor")))"""),
+        md("""The same with a 5 m sensor, at its own four steps (20 steps before the first imagined
+stall, the first, the alarm, 5 steps before the stall):"""),
+        code("""display(lookahead_figure(scenes["5 m sensor"], runs["5 m sensor"], four_steps("5 m sensor")))"""),
+        md("""Before the back wall is seen, the imagined robot drives on towards the goal straight
+through it (nothing seen there: score 0). Once the back wall has been seen, the imagined
+path runs into the U and stops: first far ahead (a low score), then nearer and nearer as the
+real robot follows. With a 5 m sensor the back wall is
 seen later, so the first imagined stall and the alarm come later too. The score against the
 stall step:"""),
         code("""display(score_figure(runs, LookaheadParams().threshold))"""),
@@ -262,8 +268,8 @@ missed = [(d, c) for d, c in zip(devs, classes["dbf"]) if ours.ours_failure(d, b
           == "miss: never alarms"]
 caught = sum(c == "hit" for _, c in missed)
 print(f"of the {len(missed)} stalls ours never announces, the DBF (our life) announces {caught}")"""),
-        md("""What the misses have in common is visible in part 2: the look-ahead can only imagine
-a stall against walls it has seen. A trap whose back wall comes into view only in the last
+        md("""One reason for the misses is visible in part 2: the look-ahead, the hazard's
+strongest cue, can only imagine a stall against walls it has seen. A trap whose back wall comes into view only in the last
 few steps, or a stall in clutter where the real repulsion of a many-ray scan differs from the
 imagined one, gives it nothing to go on until it is too late.
 

@@ -178,7 +178,9 @@ def test_summary_readers_and_figures():
     assert "clutter episodes" not in text  # a group the summary lacks is left out
     assert "tuned without wall, tested on wall: wins against 1 of 2" in text
     assert "lead +3 [+0, +6]" in text  # a lead rounds to a whole step, never "-0"
-    assert ours.tuned_threshold(s, "hazard") == ("hazard", 0.5)
+    from lmcore.analysis.methods import variants
+
+    assert ours.tuned_threshold(s, "hazard") == ("hazard", variants()["hazard"].thresholds[13])
     fig = ours.reliability_figure(s)
     assert "ECE 0.010" in " ".join(t.get_text() for t in fig.axes[0].get_legend().get_texts())
     fig = ours.ours_figure(s)

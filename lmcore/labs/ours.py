@@ -52,8 +52,8 @@ __all__ = ["DEV_EPISODES", "DBF_CLASSES", "OURS_CLASSES", "dev_config", "DevEpis
            "features_table", "format_features", "reliability_figure", "format_test_table",
            "format_families", "format_ours", "ours_figure", "collect_dev", "evaluate_features"]
 
-#: Development episodes notebook 08 simulates (50 per family: about 40 s on one core).
-DEV_EPISODES = 300
+#: Development episodes notebook 08 simulates (60 per family: about 20 s on one core).
+DEV_EPISODES = 360
 
 #: The classes of :func:`dbf_failure`, in the order of the notebook's table.
 DBF_CLASSES = ("hit", "alarm at the stall", "alarm too early", "(i) never parallel",
