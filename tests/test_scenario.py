@@ -247,7 +247,7 @@ def test_python_sequences_and_numpy_values_are_accepted():
 
 REJECTED = {
     # unknown keys: at the root, nested, in an obstacle; a close match is suggested
-    "unknown root key": (changed(colour="red"), ["(root): unknown key 'colour'"]),
+    "unknown root key": (changed(color="red"), ["(root): unknown key 'color'"]),
     "unknown root key, close": (changed(nmae="x"), ["(root): unknown key 'nmae' (did you mean 'name'?)"]),
     "unknown predictor key": (
         with_section("predictor", gama=0.9),
@@ -816,7 +816,7 @@ def _numbers(value, path=()):
         yield path, value
 
 
-INTEGER_KEYS = {"version", "rays", "window", "max_steps"}
+INTEGER_KEYS = {"version", "rays", "window", "max_steps", "horizon_steps"}
 
 
 def test_dict_round_trip_is_full_explicit_and_exact():
@@ -824,7 +824,7 @@ def test_dict_round_trip_is_full_explicit_and_exact():
     d = scenario_to_dict(s)
     assert list(d) == [
         "version", "name", "description", "map", "start", "goal", "apf", "sensor",
-        "predictor", "baselines", "stuck", "vehicle", "halt_on_prediction", "max_steps",
+        "predictor", "baselines", "ours", "stuck", "vehicle", "halt_on_prediction", "max_steps",
     ]
     assert d["map"] == {
         "width": 40.0,

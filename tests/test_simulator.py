@@ -8,6 +8,7 @@ import pytest
 from lmcore.config import ApfParams, Lidar, StuckParams, VehicleParams
 from lmcore.method.simulator import OUTCOMES, simulate
 from lmcore.method.world import Rectangle, empty_grid, rasterize
+from lmcore.predictors import predictors
 
 
 class Recorder:
@@ -109,7 +110,8 @@ def test_episode_json_matches_the_contract(bundled):
     assert out["distance_to_goal"] == pytest.approx(
         float(np.hypot(*(np.asarray(out["final_position"]) - (20.0, 38.0)))), abs=1e-12)
     assert out["outcome"] in OUTCOMES and out["stuck_step"] == ep.stuck_step
-    assert set(out["predictions"]) == {"dbf", "method1", "method2"}
+    assert set(out["predictions"]) == {s.name for s in predictors()}  # every registered one
+    assert {"dbf", "method1", "method2"} <= set(out["predictions"])
     for name, pred in out["predictions"].items():
         assert set(pred) == {"step", "belief", "x_lm", "steps_remaining"}
 
