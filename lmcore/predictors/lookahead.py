@@ -402,7 +402,7 @@ def _move(holonomic, x, y, psi, f_x, f_y, delta, max_turn):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _force_kernel(px, py, n, x, y, psi, goal_x, goal_y, xi, eta, rho0_sq, inv_rho0, weight,
+def _force_kernel(px, py, n, x, y, psi, goal_x, goal_y, xi, weight_eta, rho0_sq, inv_rho0,
                   full_circle, cos_half_fov):
     """Imagined ``F_tot`` at ``(x, y)``, heading ``psi``, from the ``n`` points ``(px, py)``
     (see the module docstring); returns ``(F_x, F_y)``."""
@@ -420,8 +420,11 @@ def _force_kernel(px, py, n, x, y, psi, goal_x, goal_y, xi, eta, rho0_sq, inv_rh
         # in view: the angle between p - x = -(dx, dy) and the heading is at most fov / 2
         if not full_circle and -(c * dx + s * dy) < cos_half_fov * d:
             continue
-        # w(d) * eta (1/d - 1/rho0) / d^2 / d, times (dx, dy) below
-        g = (weight / d) * (eta * (1.0 / d - inv_rho0) / d2) / d
+        # w(d) eta (1/d - 1/rho0) / d^2 / d = (c/dtheta) eta (1/d - 1/rho0) / d^4, times
+        # (dx, dy) below: one division per point (weight_eta = c eta / dtheta)
+        inv_d = 1.0 / d
+        inv_d2 = inv_d * inv_d
+        g = weight_eta * (inv_d - inv_rho0) * (inv_d2 * inv_d2)
         fx += g * dx
         fy += g * dy
     return xi * (goal_x - x) + fx, xi * (goal_y - y) + fy
@@ -475,8 +478,9 @@ def _imagine_kernel(points, x, y, psi, past, t, goal_x, goal_y, xi, eta, rho0, d
 
     path[0, 0] = x
     path[0, 1] = y
-    fx, fy = _force_kernel(seg_x, seg_y, n_seg, x, y, psi, goal_x, goal_y, xi, eta, rho0_sq,
-                           inv_rho0, weight, full_circle, cos_half_fov)
+    weight_eta = weight * eta
+    fx, fy = _force_kernel(seg_x, seg_y, n_seg, x, y, psi, goal_x, goal_y, xi, weight_eta,
+                           rho0_sq, inv_rho0, full_circle, cos_half_fov)
     if fx == 0.0 and fy == 0.0:  # it cannot move: stuck where it stands
         path[1, 0] = x
         path[1, 1] = y
@@ -492,8 +496,8 @@ def _imagine_kernel(points, x, y, psi, past, t, goal_x, goal_y, xi, eta, rho0, d
         if k % SEGMENT == 0:
             n_seg = _crop(near_x, near_y, n_near, x, y, seg_reach_sq, seg_x, seg_y)
         prev_x, prev_y = fx, fy
-        fx, fy = _force_kernel(seg_x, seg_y, n_seg, x, y, psi, goal_x, goal_y, xi, eta,
-                               rho0_sq, inv_rho0, weight, full_circle, cos_half_fov)
+        fx, fy = _force_kernel(seg_x, seg_y, n_seg, x, y, psi, goal_x, goal_y, xi,
+                               weight_eta, rho0_sq, inv_rho0, full_circle, cos_half_fov)
         norm = math.sqrt(fx * fx + fy * fy)
         if norm == 0.0:
             return k, k + 1
@@ -578,7 +582,10 @@ def _force_reference(points, x, y, psi, r: Rollout) -> tuple[float, float]:
     if not r.full_circle:
         seen = -(math.cos(psi) * dx + math.sin(psi) * dy) >= r.cos_half_fov * d
         dx, dy, d2, d = dx[seen], dy[seen], d2[seen], d[seen]
-    g = (r.weight / d) * (r.eta * (1.0 / d - 1.0 / r.rho0) / d2) / d  # w(d) eta(...)/d^2 /d
+    inv_d = 1.0 / d
+    inv_d2 = inv_d * inv_d
+    # w(d) eta (1/d - 1/rho0) / d^2 / d = (c/dtheta) eta (1/d - 1/rho0) / d^4
+    g = (r.weight * r.eta) * (inv_d - 1.0 / r.rho0) * (inv_d2 * inv_d2)
     rep = np.column_stack((g * dx, g * dy)).sum(axis=0)
     return r.xi * (r.goal_x - x) + float(rep[0]), r.xi * (r.goal_y - y) + float(rep[1])
 
