@@ -14,10 +14,11 @@
 #                           set up, then build the book (static HTML) into build/book/; the
 #                           instructor's book, with the solutions, into build/book-instructor/
 #   bash run.sh results [ARGS]
-#                           set up, then regenerate the bundled benchmark (data/results/):
-#                           10,000 development episodes (seed 1) and 10,000 held-out test
-#                           episodes (seed 2027), then notebook 07 from them; ARGS go to
-#                           lmcore benchmark
+#                           set up, then fit the learned hazard on the development split
+#                           (lmcore train-hazard -> data/models/hazard.json), then regenerate
+#                           the bundled benchmark (data/results/): 10,000 development
+#                           episodes (seed 1) and 10,000 held-out test episodes (seed 2027),
+#                           then notebooks 07 and 08 from them; ARGS go to lmcore benchmark
 #   bash run.sh refresh     re-execute the committed notebooks and normalise them
 #   bash run.sh setup       only set up
 set -euo pipefail
@@ -179,10 +180,13 @@ case "$cmd" in
     book) setup; shift; "$VENV/bin/python" scripts/build_book.py "$@" ;;
     refresh) setup; shift; "$VENV/bin/python" scripts/refresh_notebooks.py "$@" ;;
     results) setup; shift
+        "$VENV/bin/lmcore" train-hazard --episodes 10000 --dev-seed 1 --jobs 2
         "$VENV/bin/lmcore" benchmark --episodes 10000 --dev-episodes 10000 --seed 2027 \
             --dev-seed 1 --jobs 2 --out data/results --overwrite "$@"
         "$VENV/bin/python" scripts/make_notebook07.py
-        "$VENV/bin/python" scripts/refresh_notebooks.py notebooks/07-how-often-does-it-work.ipynb ;;
+        "$VENV/bin/python" scripts/make_notebook08.py
+        "$VENV/bin/python" scripts/refresh_notebooks.py notebooks/07-how-often-does-it-work.ipynb \
+            notebooks/08-a-predictor-of-ours.ipynb ;;
     *) echo "usage: bash run.sh {reproduce|test|lab|demo|bench|book|refresh|results|setup}" >&2
         exit 2 ;;
 esac

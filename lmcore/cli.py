@@ -78,6 +78,7 @@ def _parser() -> argparse.ArgumentParser:
                           "that lmcore did not write")
 
     _add_benchmark_parser(sub)
+    _add_train_hazard_parser(sub)
     return parser
 
 
@@ -158,6 +159,9 @@ def cmd_run(args) -> int:
     if args.save_scenario is not None:
         _save_scenario(scenario, args.save_scenario)
     episode = run_scenario(scenario, gamma=args.gamma)
+    for name, p in episode.predictors.items():  # e.g. the hazard without its model file
+        if getattr(p, "unavailable", None):
+            print(f"lmcore run: note: {name}: {p.unavailable}", file=sys.stderr)
     warning = moving_away_warning(scenario, episode)
     if warning is not None:
         print(f"lmcore run: warning: {warning}", file=sys.stderr)
@@ -536,22 +540,24 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
+def _whole_number(least: int):
+    """An argparse type: a whole number of at least ``least`` (a one-line error otherwise)."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a whole number (got {text!r})")
+        if value < least:
+            raise argparse.ArgumentTypeError(f"must be at least {least} (got {value})")
+        return value
+    return parse
+
+
 def _add_benchmark_parser(sub) -> None:
     """``lmcore benchmark``: the predictors scored on random worlds (:mod:`lmcore.analysis.benchmark`)."""
     from lmcore.analysis.worlds import FAMILIES
 
-    def whole(least: int):
-        def parse(text: str) -> int:
-            try:
-                value = int(text)
-            except ValueError:
-                raise argparse.ArgumentTypeError(f"must be a whole number (got {text!r})")
-            if value < least:
-                raise argparse.ArgumentTypeError(f"must be at least {least} (got {value})")
-            return value
-        return parse
-
-    positive = whole(1)
+    positive = _whole_number(1)
 
     b = sub.add_parser("benchmark", help="score the predictors on seeded random worlds")
     from lmcore.analysis.benchmark import DEV_SEED, MAX_EPISODES, TEST_SEED
@@ -563,9 +569,9 @@ def _add_benchmark_parser(sub) -> None:
     b.add_argument("--dev-episodes", type=positive, default=None, metavar="N",
                    help="development episodes, on which every method is tuned (default: as "
                         "many as --episodes)")
-    b.add_argument("--seed", type=whole(0), default=TEST_SEED,
+    b.add_argument("--seed", type=_whole_number(0), default=TEST_SEED,
                    help=f"the test split's seed ({TEST_SEED}, the pre-registered one)")
-    b.add_argument("--dev-seed", type=whole(0), default=DEV_SEED,
+    b.add_argument("--dev-seed", type=_whole_number(0), default=DEV_SEED,
                    help=f"the development split's seed ({DEV_SEED})")
     b.add_argument("--horizon", type=positive, default=HORIZON, metavar="H",
                    help=f"an alarm counts as a hit 1 to H steps before the stall ({HORIZON})")
@@ -625,6 +631,15 @@ def cmd_benchmark(args) -> int:
         print(f"worker CPU time {result.cpu_s:.1f} s = {1e3 * per:.1f} ms per episode, i.e. "
               f"{result.workers / per:.1f} episodes/s on {result.workers} idle cores "
               f"(the wall clock above includes the workers' start and any other load)")
+    if result.ran:
+        from lmcore.analysis.benchmark import predictor_costs
+
+        cost = predictor_costs(config)
+        us = cost["us_per_step"]
+        print(f"per-step cost in this process ({cost['steps']} steps of the first development "
+              "episodes): " + ", ".join(f"{k} {v:.0f} us" for k, v in us.items())
+              + " (the hazard's own time; it reads the DBF, Methods I and II and the "
+                "look-ahead, timed as their rows)")
     if args.compare_dask:
         from dataclasses import replace
 
@@ -640,11 +655,56 @@ def cmd_benchmark(args) -> int:
     return 0
 
 
+def _add_train_hazard_parser(sub) -> None:
+    """``lmcore train-hazard``: fit the learned hazard on the development split."""
+    from lmcore.analysis.benchmark import DEV_SEED
+    from lmcore.analysis.evaluation import HORIZON
+    from lmcore.analysis.hazard_training import DEFAULT_EPISODES
+
+    t = sub.add_parser("train-hazard", help="fit the learned hazard on the benchmark's "
+                                            "development split (never the test split)")
+    t.add_argument("--episodes", type=_whole_number(2), default=DEFAULT_EPISODES,
+                   help=f"development episodes to learn from ({DEFAULT_EPISODES})")
+    t.add_argument("--dev-seed", type=_whole_number(0), default=DEV_SEED,
+                   help=f"the development split's seed ({DEV_SEED}; the test seed is refused)")
+    t.add_argument("--horizon", type=_whole_number(1), default=HORIZON, metavar="H",
+                   help=f"the hazard is of a stall within H steps ({HORIZON})")
+    t.add_argument("--jobs", type=_whole_number(1), default=os.cpu_count() or 1,
+                   help="worker processes (default: the core count)")
+    t.add_argument("--out", metavar="FILE", default=None,
+                   help="the model file (default: the bundled data/models/hazard.json)")
+
+
+def cmd_train_hazard(args) -> int:
+    """``lmcore train-hazard``: collect, fit, calibrate, write; print where."""
+    from lmcore.analysis.hazard_training import train
+    from lmcore.predictors.hazard import bundled_model_path
+
+    out = Path(args.out) if args.out else bundled_model_path()
+    try:
+        import sklearn  # noqa: F401
+    except ImportError:
+        raise UsageError("fitting needs scikit-learn (pip install scikit-learn; "
+                         "`bash run.sh setup` installs it)") from None
+    try:
+        model = train(out, episodes=args.episodes, dev_seed=args.dev_seed,
+                      horizon=args.horizon, jobs=args.jobs)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+    except OSError as err:
+        raise UsageError(f"{out}: {err.strerror or err}") from None
+    top = sorted(zip(model["features"], model["coef"]), key=lambda fc: -abs(fc[1]))[:5]
+    print(f"lmcore train-hazard: wrote {out} ({len(model['features'])} features, "
+          f"{model['training']['rows']} steps); largest coefficients: "
+          + ", ".join(f"{f} {c:+.2f}" for f, c in top))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``python -m lmcore`` and the ``lmcore`` console script."""
     argv = sys.argv[1:] if argv is None else argv
     commands = {"run": cmd_run, "reproduce": cmd_reproduce,
-                "benchmark": cmd_benchmark}
+                "benchmark": cmd_benchmark, "train-hazard": cmd_train_hazard}
     try:
         os.getcwd()
     except FileNotFoundError:  # numba's import (the benchmark's parser imports it), relative

@@ -549,6 +549,19 @@ def test_the_held_out_table_is_printed(tmp_path, capsys):
     tuning = json.loads((out / "tuning.json").read_text())
     assert tuning["dev_seed"] == 12 and tuning["methods"] == summary["tuning"]
     assert tuning["rule"] == bm.TUNING_RULE
+    # ours against every other method, with the wins per group, and the calibration
+    ours = summary["ours"]
+    assert ours["best"] in bm.OURS and ours["precision_bar"] >= 0.9
+    others = [m for m in scored_methods() if m not in bm.OURS]
+    assert set(ours["groups"]["all"]) == set(others)
+    assert set(ours["groups"]) == set(FAMILIES) | {"all"}
+    vs = [line for line in lines if line.startswith("  vs ")]
+    assert len(vs) == len(others) and all("wins in" in v for v in vs)
+    assert set(summary["calibration_steps"]) == {"dbf", "dbf_literal", "hazard"}
+    assert any(line.startswith("calibration over every test step") for line in lines)
+    cost = next(line for line in lines if line.startswith("per-step cost in this process"))
+    assert " lookahead " in cost and " hazard " in cost
+    assert (out / "reliability.png").is_file()
 
 
 def test_summary_identical_for_one_and_two_processes_and_a_dask_cluster(tmp_path):

@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
+from lmcore.analysis import evaluation as ev
+
 from lmcore.analysis.evaluation import (
     CLASSES, HIT, average_precision, bootstrap_differences, bootstrap_figures, classify, curve,
     location_error, operating_point, tune, weighted_median, wilson_interval)
@@ -309,3 +311,25 @@ def test_tune_by_default_asks_for_the_precision_with_95_percent_confidence():
     p, lo, hi = wilson_interval(8, 10)
     assert p == 0.8 and lo == pytest.approx(0.4902, abs=1e-3) and hi == pytest.approx(0.9433, abs=1e-3)
     assert all(math.isnan(x) for x in wilson_interval(0, 0))
+
+
+def test_step_reliability_counts_and_ece_by_hand():
+    # an episode stalling at step 5 with H = 2: steps 3 and 4 are 1-2 steps ahead (label 1),
+    # step 5 (the stall) is left out; p = 0.05 at 0-2, 0.95 at 3-4, 0.5 at 5
+    p = [0.05, 0.05, 0.05, 0.95, 0.95, 0.5]
+    c = ev.reliability_counts(p, range(6), 5, horizon=2, bins=10, min_stall_step=1)
+    assert c[0].tolist() == [3, 0, pytest.approx(0.15)]
+    assert c[9].tolist() == [2, 2, pytest.approx(1.9)]
+    assert c[5].tolist() == [0, 0, 0]              # the stall step is not counted
+    # an episode that never stalls, p = nan (says nothing: 0) and 1.0 (the last bin)
+    c2 = ev.reliability_counts([math.nan, 1.0], [0, 1], -1, horizon=2, bins=10)
+    assert c2[0].tolist() == [1, 0, 0] and c2[9].tolist() == [1, 0, 1.0]
+    r = ev.reliability(c + c2)
+    # bin 0: 4 steps, mean p 0.0375, none followed by a stall; bin 9: 3 steps, mean 0.9667,
+    # 2 of 3 followed: ECE = 4/7 * 0.0375 + 3/7 * |0.96667 - 0.66667| = 0.15
+    assert r["n"] == 7
+    assert r["ece"] == pytest.approx(4 / 7 * 0.0375 + 3 / 7 * 0.3)
+    assert r["bins"][9]["stall_fraction"] == pytest.approx(2 / 3)
+    assert math.isnan(r["bins"][4]["mean_probability"])
+    # an early stall (before min_stall_step) counts no step at all
+    assert ev.reliability_counts(p, range(6), 5, horizon=2).sum() == 0

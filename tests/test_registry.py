@@ -67,7 +67,8 @@ def toy():
 
 
 def test_the_built_in_predictors_are_registered_in_display_order():
-    assert [s.name for s in predictors()] == ["method1", "method2", "dbf", "lookahead"]
+    assert [s.name for s in predictors()] == ["method1", "method2", "dbf", "lookahead",
+                                                 "hazard"]
     assert spec("dbf").threshold == "gamma" and spec("dbf").score == "bel_lm"
     with pytest.raises(KeyError, match="registered: method1, method2, dbf, lookahead"):
         spec("nope")
@@ -92,7 +93,7 @@ def test_a_toy_predictor_reads_its_section_and_observes_the_episode(toy, bundled
         scenario_from_dict(data, base_dir=scenario.path.parent)
 
     episode = run_scenario(changed)
-    assert list(episode.predictors) == ["method1", "method2", "dbf", "lookahead", "toy"]
+    assert list(episode.predictors) == ["method1", "method2", "dbf", "lookahead", "hazard", "toy"]
     assert episode.predictions["toy"].step == 7
     assert episode.to_json("wall")["predictions"]["toy"]["step"] == 7
 

@@ -117,12 +117,17 @@ def columns() -> tuple[str, ...]:
     crossings (``name``: the first step the score's running maximum reaches each threshold,
     ``;``-separated, empty for never) and, for a variant that locates the trap, ``name_xlm``
     (``step:x:y`` of ``X_lm`` at each distinct crossing step, ``|``-separated) and
-    ``name_peak`` (``belief:step`` of the peak score)."""
+    ``name_peak`` (``belief:step`` of the peak score), and for a variant whose score is a
+    probability ``name_rel``: its reliability counts over all steps
+    (:func:`lmcore.analysis.evaluation.reliability_counts`, ``n:stalls:sum`` per bin,
+    ``;``-separated)."""
     out = list(base_columns())
     for v in variants().values():
         out.append(v.name)
         if v.locates:
             out += [f"{v.name}_xlm", f"{v.name}_peak"]
+        if v.probability:
+            out.append(f"{v.name}_rel")
     return tuple(out)
 
 
@@ -248,6 +253,8 @@ def _predictors(scenario) -> dict:
         if v.change is not None:
             params = v.change(params)
         made[v.name] = s.make(params, keep_areas=False)
+        if hasattr(made[v.name], "adopt"):  # the hazard reads the variants made before it
+            made[v.name].adopt({k: p for k, p in made.items() if k != v.name})
     return made
 
 
@@ -272,6 +279,73 @@ def simulate_task(task: Task, config: RunConfig):
                   lidar=scenario.lidar, predictors=_predictors(scenario),
                   max_steps=scenario.max_steps, stuck=scenario.stuck, vehicle=scenario.vehicle)
     return scenario, ep, extra
+
+
+class _Timed:
+    """A predictor whose ``observe`` calls are timed (``seconds``); everything else is the
+    predictor's own."""
+
+    def __init__(self, predictor):
+        self.predictor, self.seconds = predictor, 0.0
+
+    def __getattr__(self, name):
+        return getattr(self.predictor, name)
+
+    def reset(self, context) -> None:
+        self.predictor.reset(context)
+
+    def observe(self, record):
+        t0 = time.perf_counter()
+        try:
+            return self.predictor.observe(record)
+        finally:
+            self.seconds += time.perf_counter() - t0
+
+
+def predictor_costs(config: RunConfig, episodes: int = 12) -> dict:
+    """Each variant's time per step, in this process, on the first development episodes.
+
+    A measurement for the benchmark's footer (it moves with the machine's load), not a
+    figure of ``summary.json``. The compiled kernels are timed, as a run's workers use
+    them after their first episodes (the first episode is run once untimed, to compile).
+    The hazard's time is its own: its sources (the DBF, Methods I and II, the look-ahead)
+    are timed as their variants.
+
+    Returns
+    -------
+    dict
+        ``steps`` (the steps timed) and ``us_per_step``: variant name -> microseconds.
+    """
+    from lmcore.fastpath import HAVE_NUMBA, Warmup
+
+    totals: dict = {}
+    steps = 0
+    warm, Warmup.enabled = Warmup.enabled, not HAVE_NUMBA
+    try:
+        _timed_episode(config, 0)  # compiles
+        for e in range(min(episodes, config.dev_episodes)):
+            n, seconds = _timed_episode(config, e)
+            steps += n
+            for k, v in seconds.items():
+                totals[k] = totals.get(k, 0.0) + v
+    finally:
+        Warmup.enabled = warm
+    return {"steps": steps,
+            "us_per_step": {k: 1e6 * v / max(steps, 1) for k, v in totals.items()}}
+
+
+def _timed_episode(config: RunConfig, e: int) -> tuple[int, dict]:
+    """Episode ``e`` of ``config`` with every variant timed: its steps, and the seconds
+    each variant's ``observe`` took."""
+    from lmcore.method.simulator import simulate
+
+    task = config.task(e)
+    scenario = world_scenario(generate_world(task.family, task.seed, config.ranges))
+    timed = {k: _Timed(p) for k, p in _predictors(scenario).items()}
+    ep = simulate(scenario.grid, scenario.start, scenario.goal, apf=scenario.apf,
+                  lidar=scenario.lidar, predictors=timed, max_steps=scenario.max_steps,
+                  stuck=scenario.stuck, vehicle=scenario.vehicle)
+    return len(ep.records), {k: p.seconds for k, p in timed.items()}
 
 
 def _steps_text(steps) -> str:
@@ -356,6 +430,13 @@ def run_task(task: Task, config: RunConfig) -> dict:
             if np.isfinite(score).any():
                 k = int(np.nanargmax(score))
                 row[f"{v.name}_peak"] = f"{_round(score[k], 6)}:{int(steps[k])}"
+        if v.probability:  # against its own horizon (the hazard's h), else H
+            own = getattr(ep.predictors.get(v.name), "probability_horizon", None)
+            rel = ev.reliability_counts(score, steps, -1 if ep.stuck_step is None
+                                        else int(ep.stuck_step),
+                                        horizon=own or config.horizon)
+            row[f"{v.name}_rel"] = ";".join(f"{int(a)}:{int(b)}:{_round(c, 4)}"
+                                            for a, b, c in rel)
     return row
 
 
@@ -684,7 +765,28 @@ def _row_problem(row: list, config: RunConfig, seen: set) -> str | None:
                 bits = peak.split(":")
                 if (len(bits) != 2 or _finite(bits[0]) is None or _whole(bits[1]) is None):
                     return f"{v.name}_peak: expected belief:step"
+        if v.probability and _reliability_problem(r[f"{v.name}_rel"], steps):
+            return (f"{v.name}_rel: expected {ev.RELIABILITY_BINS} n:stalls:sum separated by "
+                    f"';', with stalls <= n, n summing to at most {steps + 1} steps and "
+                    "0 <= sum <= n")
     return None
+
+
+def _reliability_problem(text: str, steps: int) -> bool:
+    """Whether a ``name_rel`` field is not what :func:`run_task` writes."""
+    parts = text.split(";")
+    if len(parts) != ev.RELIABILITY_BINS:
+        return True
+    total = 0
+    for p in parts:
+        bits = p.split(":")
+        if len(bits) != 3:
+            return True
+        n, y, v = _whole(bits[0]), _whole(bits[1]), _finite(bits[2])
+        if n is None or y is None or v is None or y > n or not -1e-3 <= v <= n + 1e-3:
+            return True
+        total += n
+    return total > steps + 1
 
 
 def _gunzip_at_most(data: bytes, limit: int, path: Path) -> bytes:
@@ -806,6 +908,8 @@ class EpisodeTable:
         Per locating variant and episode, ``{step: (x, y)}`` of ``X_lm`` at its crossings.
     peak : dict of str to numpy.ndarray of float, shape (n, 2)
         Per locating variant, the peak score and its step (``nan`` without one).
+    reliability : dict of str to numpy.ndarray of float, shape (n, bins, 3)
+        Per probability variant, each episode's reliability counts over all its steps.
     """
 
     episode: np.ndarray
@@ -819,6 +923,7 @@ class EpisodeTable:
     crossings: dict
     xlm: dict
     peak: dict
+    reliability: dict
 
     @classmethod
     def from_rows(cls, rows: list[dict]) -> "EpisodeTable":
@@ -833,8 +938,14 @@ class EpisodeTable:
                          dtype=int)
         stall = np.array([[float(r["stall_x"]), float(r["stall_y"])] if r["stall_x"]
                           else [math.nan, math.nan] for r in rows], dtype=float).reshape(n, 2)
-        crossings, xlm, peak = {}, {}, {}
+        crossings, xlm, peak, rel = {}, {}, {}, {}
         for v in variants().values():
+            if v.probability:
+                empty = [[0.0] * 3] * ev.RELIABILITY_BINS  # a row made without it
+                rel[v.name] = np.array(
+                    [[[float(x) for x in b.split(":")] for b in r[f"{v.name}_rel"].split(";")]
+                     if r.get(f"{v.name}_rel") else empty
+                     for r in rows], dtype=float).reshape(n, ev.RELIABILITY_BINS, 3)
             g = len(v.thresholds)
             crossings[v.name] = np.array(
                 [[int(s) if s else -1 for s in r[v.name].split(";")] for r in rows],
@@ -849,7 +960,7 @@ class EpisodeTable:
                     dtype=float).reshape(n, 2)
         return cls(col("episode", int), col("split"), col("family"), col("outcome"),
                    col("sensor_range", float), col("eta", float), stuck, stall, crossings,
-                   xlm, peak)
+                   xlm, peak, rel)
 
     def __len__(self) -> int:
         return int(self.episode.size)
@@ -863,7 +974,8 @@ class EpisodeTable:
             self.sensor_range[mask], self.eta[mask], self.stuck[mask], self.stall[mask],
             {k: v[mask] for k, v in self.crossings.items()},
             {k: [v[i] for i in idx] for k, v in self.xlm.items()},
-            {k: v[mask] for k, v in self.peak.items()})
+            {k: v[mask] for k, v in self.peak.items()},
+            {k: v[mask] for k, v in self.reliability.items()})
 
     def alarm(self, variant: str, k: int) -> np.ndarray:
         """The first alarm of a variant at its threshold ``k``, -1 where none, shape (n,)."""
@@ -1072,6 +1184,89 @@ def _verdict(test_table: dict, differences: dict) -> dict:
     return out
 
 
+#: Our predictors (issue: a predictor of ours), and the paper's methods whose best sets the
+#: precision our best must hold.
+OURS = ("lookahead", "hazard")
+PAPER_METHODS = ("method1", "method2", "dbf", "dbf_literal")
+
+
+def _ours(dev: EpisodeTable, test: EpisodeTable, tuned: dict, horizon: int, rng,
+          families) -> dict:
+    """Our best predictor against every other method, on the test split.
+
+    Our best is the one of :data:`OURS` whose tuned point reaches the precision target on
+    the development split (with 95 % confidence) with the higher development recall (if
+    none does, the higher recall): chosen on the development split, never the test. The precision bar is the test
+    precision of the best of :data:`PAPER_METHODS` (the highest test recall) at its tuned
+    point, and not less than :data:`~lmcore.analysis.evaluation.PRECISION_TARGET`. Against
+    each other method ``m`` and in each group (``all`` and every family), and in
+    leave-one-family-out (tuned without the family, tested on it), it gives the paired
+    bootstrap intervals of the recall and median-lead differences. Ours ``wins`` against
+    ``m`` in a group when its precision there is at least the bar and either both intervals
+    lie above 0 (``wins_both_intervals``) or ``m``'s development pick never reached the
+    precision target (``theirs_reaches_target`` false: ``m`` has no operating point at the
+    bar, its recall there is 0; its tuned point, shown for comparison, is its most precise).
+    """
+    ours = [m for m in OURS if m in tuned]
+    if not ours or not len(test):
+        return {}
+    paper = [m for m in PAPER_METHODS if m in tuned]
+    test_pt = {m: _point(test, tuned[m]["variant"], tuned[m]["k"], horizon) for m in tuned}
+    leader = max(paper, key=lambda m: test_pt[m]["recall"] or 0.0) if paper else None
+    bar = max(ev.PRECISION_TARGET, test_pt[leader]["precision"] or 0.0) if leader else \
+        ev.PRECISION_TARGET
+    best = max(ours, key=lambda m: ((tuned[m].get("precision_low") or 0.0)
+                                    >= ev.PRECISION_TARGET, tuned[m].get("recall") or 0.0))
+    others = [m for m in tuned if m not in OURS]
+
+    def compare(t: EpisodeTable, picks: dict, groups) -> dict:
+        reaches = {m: p.get("reason", "").startswith("recall at precision")
+                   for m, p in picks.items()}
+        alarms = {m: t.alarm(p["variant"], p["k"]) for m, p in picks.items()
+                  if m == best or m in others}
+        diffs = ev.bootstrap_differences(alarms, t.stuck, groups, [(best, m) for m in others],
+                                         rng, resamples=BOOTSTRAP, horizon=horizon)
+        out = {}
+        labels = sorted(set(np.asarray(groups).tolist())) + ["all"]
+        for g in labels:
+            sel = np.ones(len(t), bool) if g == "all" else np.asarray(groups) == g
+            point = {m: ev.operating_point(a[sel], t.stuck[sel], horizon=horizon)
+                     for m, a in alarms.items()}
+            row = {}
+            for m in others:
+                d = diffs[(best, m)][g]
+                pb, pm = point[best]["precision"], point[m]["precision"]
+                lo_r, lo_l = d["recall"][1], d["median_lead"][1]
+                held = pb is not None and math.isfinite(pb) and pb >= bar
+                both = all(v is not None and math.isfinite(v) and v > 0 for v in (lo_r, lo_l))
+                # a method whose development pick never reached the precision target has no
+                # operating point at the bar: its recall there is 0
+                theirs = reaches.get(m, False)
+                row[m] = {"recall": list(d["recall"]), "median_lead": list(d["median_lead"]),
+                          "precision_ours": pb, "precision_theirs": pm,
+                          "theirs_reaches_target": theirs,
+                          "wins_both_intervals": bool(held and both),
+                          "wins": bool(held and (both or not theirs))}
+            out[g] = row
+        return out
+
+    groups = compare(test, tuned, test.family)
+    lofo = {}
+    for fam in families:
+        if not len(dev):
+            break
+        picks = tune_all(dev.select(dev.family != fam), horizon)
+        s = test.select(test.family == fam)
+        if len(s):
+            lofo[fam] = compare(s, picks, s.family)["all"]
+    return {"best": best, "chosen_by": "development precision target, then recall",
+            "precision_bar": bar, "paper_leader": leader,
+            "precision": test_pt[best]["precision"],
+            "meets_bar": bool(test_pt[best]["precision"] is not None
+                              and test_pt[best]["precision"] >= bar),
+            "groups": groups, "leave_one_family_out": lofo}
+
+
 def summarize_rows(rows: list[dict], config: RunConfig) -> dict:
     """``summary.json``: every figure of a run from its rows (strings, as read back).
 
@@ -1165,6 +1360,9 @@ def summarize_rows(rows: list[dict], config: RunConfig) -> dict:
                                         <= H) & (test.stuck >= np.nan_to_num(peak[:, 1]))
         cal[name] = calibration(np.clip(peak[ok, 0], 0.0, 1.0), followed[ok])
     summary["calibration"] = cal
+    summary["calibration_steps"] = {
+        name: ev.reliability(counts.sum(axis=0)) for name, counts in test.reliability.items()}
+    summary["ours"] = _ours(dev, test, tuned, H, rng, config.families) if tuned else {}
     return _clean(summary)
 
 
@@ -1242,7 +1440,45 @@ def format_table(summary: dict) -> str:
                        + (f" (it beats {names(v['beats'])})" if v["beats"] else ""))
         else:
             out.append(f"{label} beats every trivial baseline ({names(v['beats'])})")
+    out += _ours_lines(summary)
+    cal = summary.get("calibration_steps", {})
+    if cal:
+        out.append("calibration over every test step (expected calibration error): " + "; ".join(
+            f"{meth[m]['label']} {v['ece']:.3f}" for m, v in _in_order(cal, scored_methods())
+            if v.get("ece") is not None))
     return "\n".join(out)
+
+
+def _ours_lines(summary: dict) -> list[str]:
+    """The table's lines on our best predictor against every other method (``ours``)."""
+    o = summary.get("ours") or {}
+    if not o:
+        return []
+    meth = summary["methods"]
+    best = meth[o["best"]]["label"]
+    sign = lambda v: "n/a" if v is None else f"{v:+.1f}"
+    out = [f"ours: {best} (chosen on the development split), precision "
+           f"{_pct(o['precision'])} % against the bar {_pct(o['precision_bar'])} % (the best "
+           f"paper method's, at least {100 * ev.PRECISION_TARGET:.0f} %); against each method, "
+           "the recall (points) and median-lead (steps) differences with 95 % intervals, and "
+           "the groups where ours wins (precision at the bar and both intervals above 0, or "
+           "the other has no point at the bar):"]
+    for m, d in _in_order(o["groups"].get("all", {}), scored_methods()):
+        r, ld = d["recall"], d["median_lead"]
+        wins = [g for g in ["all"] + list(summary["config"]["families"])
+                if o["groups"].get(g, {}).get(m, {}).get("wins")]
+        lofo = [f for f, row in o.get("leave_one_family_out", {}).items()
+                if row.get(m, {}).get("wins")]
+        never = "" if d.get("theirs_reaches_target", True) else (
+            " (its development pick never reached the precision target: no point at the bar)")
+        out.append(
+            f"  vs {meth[m]['label']}{never}: recall "
+            f"{sign(None if r[0] is None else 100 * r[0])} "
+            f"[{sign(None if r[1] is None else 100 * r[1])}, "
+            f"{sign(None if r[2] is None else 100 * r[2])}], lead {sign(ld[0])} "
+            f"[{sign(ld[1])}, {sign(ld[2])}]; wins in {', '.join(wins) or 'no group'}"
+            f"; leave-one-family-out: {len(lofo)} of {len(o.get('leave_one_family_out', {}))}")
+    return out
 
 
 # =============================================================================================

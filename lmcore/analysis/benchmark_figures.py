@@ -13,7 +13,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 __all__ = ["WIDTH", "worlds_figure", "pr_figure", "headline_figure", "families_figure",
-           "all_figures"]
+           "reliability_figure", "all_figures"]
 
 #: Figure width in inches (830 px at 100 dpi).
 WIDTH = 8.3
@@ -150,6 +150,37 @@ def families_figure(summary: dict) -> Figure:
     return fig
 
 
+def reliability_figure(summary: dict) -> Figure:
+    """The reliability diagram over all steps of the test split (``calibration_steps``): for
+    every method whose score is a probability, the mean probability of each bin against the
+    fraction of its steps followed by a stall, with the bin's share of the steps below."""
+    cal = summary.get("calibration_steps", {})
+    fig = Figure(figsize=(WIDTH, 3.6), layout="constrained")
+    ax, ax_n = fig.subplots(1, 2, width_ratios=(1.4, 1))
+    ax.plot([0, 1], [0, 1], color="0.6", lw=0.8, ls="--", label="calibrated")
+    for m in _order(summary, cal):
+        rows = cal[m]["bins"]
+        x = [_nan(r["mean_probability"]) for r in rows]
+        y = [_nan(r["stall_fraction"]) for r in rows]
+        colour = summary["methods"].get(m, {}).get("colour", "0.3")
+        ax.plot(x, y, "o-", color=colour, ms=4,
+                label=f"{_short(summary, m)} (ECE {_nan(cal[m]['ece']):.3f})")
+        n = np.array([r["n"] for r in rows], dtype=float)
+        ax_n.plot([(r["lo"] + r["hi"]) / 2 for r in rows], n / max(n.sum(), 1.0), "o-",
+                  color=colour, ms=3)
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1)
+    ax.set_xlabel("probability of a stall to come (bin mean)")
+    ax.set_ylabel("fraction of the steps followed by a stall")
+    ax.set_title("Calibration over every step of the test split", fontsize=10)
+    ax.legend(fontsize=7, loc="upper left")
+    ax_n.set_yscale("log")
+    ax_n.set_xlabel("probability bin")
+    ax_n.set_ylabel("share of the steps")
+    ax_n.set_title("Where the steps are", fontsize=10)
+    return fig
+
+
 def all_figures(summary: dict) -> dict:
     """Every figure of a run, by file name."""
     figs = {"worlds.png": worlds_figure(summary)}
@@ -157,4 +188,6 @@ def all_figures(summary: dict) -> dict:
         figs.update({"pr_curves.png": pr_figure(summary),
                      "headline.png": headline_figure(summary),
                      "families.png": families_figure(summary)})
+    if summary.get("calibration_steps"):
+        figs["reliability.png"] = reliability_figure(summary)
     return figs

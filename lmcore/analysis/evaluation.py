@@ -52,7 +52,8 @@ __all__ = ["HORIZON", "MIN_STALL_STEP", "PRECISION_TARGET", "CLASSES",
            "HIT", "AT_STALL", "EARLY", "MISS", "FALSE_ALARM", "QUIET", "EARLY_STALL",
            "classify", "operating_point", "curve", "average_precision", "tune", "wilson_interval",
            "location_error", "weighted_median", "bootstrap_differences",
-           "bootstrap_figures"]
+           "bootstrap_figures", "RELIABILITY_BINS", "step_labels", "reliability_counts",
+           "reliability"]
 
 #: Default horizon ``H`` in steps: an alarm more than ``H`` steps before the stall is early.
 HORIZON = 30
@@ -558,3 +559,100 @@ def _resampled_figures(alarms, stuck, groups, rng, resamples, horizon, min_stall
         data["n_positive"] = sums_0[label][0]
         out[label] = (data, figures(sums_b[label]))
     return out
+
+
+# =============================================================================================
+# Calibration over all steps
+# =============================================================================================
+
+#: Equal-width bins of a reliability diagram over [0, 1].
+RELIABILITY_BINS = 10
+
+
+def step_labels(steps, stuck: int, horizon: int = HORIZON,
+                min_stall_step: int = MIN_STALL_STEP):
+    """Which steps of one episode are followed by a stall within ``horizon`` steps.
+
+    Parameters
+    ----------
+    steps : array_like of int, shape (T,)
+        The episode's steps.
+    stuck : int
+        Its stall step, ``-1`` if it did not stall.
+    horizon, min_stall_step : int
+        As in :func:`classify`.
+
+    Returns
+    -------
+    label : numpy.ndarray of bool, shape (T,)
+        ``1 <= stuck - t <= horizon``.
+    counted : numpy.ndarray of bool, shape (T,)
+        The steps that count: all but the stall step itself (an alarm there is a miss), and
+        none of an episode that stalls before ``min_stall_step`` (left out of the scoring).
+    """
+    t = np.asarray(steps, dtype=np.int64)
+    if 0 <= stuck < min_stall_step:
+        return np.zeros(t.shape, bool), np.zeros(t.shape, bool)
+    lead = stuck - t
+    label = (stuck >= 0) & (lead >= 1) & (lead <= horizon)
+    return label, t != stuck
+
+
+def reliability_counts(scores, steps, stuck: int, horizon: int = HORIZON,
+                       bins: int = RELIABILITY_BINS,
+                       min_stall_step: int = MIN_STALL_STEP) -> np.ndarray:
+    """One episode's share of a reliability diagram over all its steps.
+
+    Parameters
+    ----------
+    scores : array_like of float, shape (T,)
+        A probability of a stall within ``horizon`` steps at each step; ``nan`` counts as 0
+        (the method says nothing of a trap there: the DBF without a hypothesis).
+    steps : array_like of int, shape (T,)
+    stuck : int
+        The stall step, ``-1`` for none.
+    horizon, bins, min_stall_step : int
+
+    Returns
+    -------
+    numpy.ndarray of float, shape (bins, 3)
+        Per bin ``k`` (``k/bins <= p < (k+1)/bins``, the last holding 1): the counted steps,
+        those followed by a stall within ``horizon``, and the sum of their ``p``.
+    """
+    p = np.clip(np.nan_to_num(np.asarray(scores, dtype=float), nan=0.0), 0.0, 1.0)
+    label, counted = step_labels(steps, stuck, horizon, min_stall_step)
+    k = np.minimum((p * bins).astype(int), bins - 1)[counted]
+    out = np.zeros((bins, 3))
+    out[:, 0] = np.bincount(k, minlength=bins)
+    out[:, 1] = np.bincount(k, weights=label[counted].astype(float), minlength=bins)
+    out[:, 2] = np.bincount(k, weights=p[counted], minlength=bins)
+    return out
+
+
+def reliability(counts) -> dict:
+    """The reliability diagram and expected calibration error of summed counts.
+
+    Parameters
+    ----------
+    counts : array_like, shape (bins, 3)
+        :func:`reliability_counts` summed over episodes.
+
+    Returns
+    -------
+    dict
+        ``bins``: per bin ``lo``, ``hi``, ``n``, ``mean_probability``, ``stall_fraction``
+        (``nan`` when empty); ``ece = sum_k n_k / n |mean_k - fraction_k|``; ``n``.
+    """
+    c = np.asarray(counts, dtype=float)
+    bins = c.shape[0]
+    n = float(c[:, 0].sum())
+    rows, ece = [], 0.0
+    for j in range(bins):
+        nj = c[j, 0]
+        mean = c[j, 2] / nj if nj else math.nan
+        frac = c[j, 1] / nj if nj else math.nan
+        if nj:
+            ece += nj / n * abs(mean - frac)
+        rows.append({"lo": j / bins, "hi": (j + 1) / bins, "n": int(nj),
+                     "mean_probability": mean, "stall_fraction": frac})
+    return {"bins": rows, "ece": ece if n else math.nan, "n": int(n)}

@@ -39,6 +39,8 @@ def default_predictors(scenario, gamma: float | None = None, keep_areas: bool = 
         if gamma is not None and spec.name == "dbf":
             params = replace(params, gamma=gamma)
         made[spec.name] = spec.make(params, keep_areas=keep_areas)
+        if hasattr(made[spec.name], "adopt"):  # the hazard reads the ones made before it
+            made[spec.name].adopt({k: v for k, v in made.items() if k != spec.name})
     return made
 
 

@@ -21,6 +21,9 @@ method             score (alarm when score >= threshold)         threshold grid 
 ``step``           ``t``                                         ``k`` 1 ... 300 (none)
 ``clearance``      fraction of rays returning a hit              0.05 ... 1.0 (none)
 ``force_ratio``    ``1 - |F_tot| / |F_att|``                     0.05 ... 1.0 (none)
+``lookahead``      ``1 - (k - 1) / K`` for an imagined stall     ``k`` 1 ... 100 steps (30)
+                   ``k`` steps ahead, 0 for none (ours)
+``hazard``         ``P(stall within h steps)`` (ours)            0.01 ... 0.995 (0.5)
 =================  ===========================================  ===========================
 
 The default row of a method is its variant and threshold at the project's default
@@ -38,8 +41,8 @@ import numpy as np
 
 from lmcore.predictors import predictors, spec
 
-__all__ = ["Variant", "Method", "GAMMAS", "W_PASS", "RATIOS", "variants", "scored_methods",
-           "methods", "method_colours", "registered"]
+__all__ = ["Variant", "Method", "GAMMAS", "W_PASS", "RATIOS", "LOOK_STEPS", "PROBABILITIES",
+           "variants", "scored_methods", "methods", "method_colours", "registered"]
 
 #: The DBF's thresholds ``gamma`` (0.85, the paper's, among them).
 GAMMAS = tuple(round(0.05 * k, 2) for k in range(1, 20)) + (0.99,)
@@ -50,6 +53,15 @@ W_PASS = (0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 1.0, 1.2, 1.5, 2.0
 
 #: Method II's ratios ``lambda_horizon / lambda_stagnation`` (0.5, Szczepanski's, among them).
 RATIOS = (0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
+
+#: The look-ahead's alarm horizons ``k`` in imagined steps (30, our default, among them):
+#: alarm when the imagined path stalls within ``k`` of its ``K`` steps.
+LOOK_STEPS = (1, 2, 3, 5, 8, 10, 15, 20, 25, 30, 40, 50, 60, 70, 80, 90, 100)
+
+#: The hazard's probability thresholds (0.5, our default, among them).
+PROBABILITIES = (0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55,
+                 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.88, 0.9, 0.92, 0.94, 0.95, 0.96, 0.97,
+                 0.98, 0.99, 0.995)
 
 
 @dataclass(frozen=True)
@@ -78,6 +90,9 @@ class Variant:
         The threshold as its parameter reads (``w_pass`` for ``-w_pass``), same length.
     locates : bool
         Whether it predicts where the robot stalls (the DBF's ``X_lm``).
+    probability : bool
+        Whether its score is a probability of a stall to come, in [0, 1] (its per-step
+        reliability is then kept: ``name_rel`` in ``episodes.csv``).
     """
 
     name: str
@@ -89,6 +104,7 @@ class Variant:
     thresholds: tuple
     shown: tuple
     locates: bool = False
+    probability: bool = False
 
 
 @dataclass(frozen=True)
@@ -172,7 +188,20 @@ def _builtin() -> tuple[tuple[Method, ...], tuple[Variant, ...]]:
                      ("dbf_literal", GAMMAS.index(0.85))))
     for literal, name in ((False, "dbf"), (True, "dbf_literal")):
         vs.append(Variant(name, name, {}, "dbf", _dbf_life(literal),
-                          _records_score("bel_lm"), GAMMAS, GAMMAS, locates=True))
+                          _records_score("bel_lm"), GAMMAS, GAMMAS, locates=True,
+                          probability=True))
+    look = spec("lookahead")
+    k_max = look.params().horizon_steps
+    ms.append(Method("lookahead", look.label, look.colour, "k",
+                     ("lookahead", len(LOOK_STEPS) - 1 - LOOK_STEPS.index(30))))
+    vs.append(Variant("lookahead", "lookahead", {}, "lookahead", None,
+                      _records_score("score"),
+                      tuple(1.0 - (k - 1) / k_max for k in reversed(LOOK_STEPS)),
+                      tuple(reversed(LOOK_STEPS)), locates=True))
+    hz = spec("hazard")
+    ms.append(Method("hazard", hz.label, hz.colour, "p", ("hazard", PROBABILITIES.index(0.5))))
+    vs.append(Variant("hazard", "hazard", {}, "hazard", None, _records_score("hazard"),
+                      PROBABILITIES, PROBABILITIES, locates=True, probability=True))
     colours = {"step": "#7f7f7f", "clearance": "#bcbd22", "force_ratio": "#17becf"}
     short = {"step": ("alarm at step k (trivial)", "k"),
              "clearance": ("ray-hit fraction (trivial)", "fraction"),

@@ -10,7 +10,7 @@ of :func:`lmcore.analysis.experiment.run_scenario`, ``lmcore run --json``, the b
 rows, the figures' colours and the labs' tables all read :func:`predictors`.
 
 >>> [spec.name for spec in predictors()]
-['method1', 'method2', 'dbf', 'lookahead']
+['method1', 'method2', 'dbf', 'lookahead', 'hazard']
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
-from lmcore.predictors import dbf, lookahead, method1, method2
+from lmcore.predictors import dbf, hazard, lookahead, method1, method2
 
 __all__ = ["PredictorSpec", "BUILTIN", "register", "unregister", "predictors", "spec"]
 
@@ -86,6 +86,11 @@ BUILTIN = (
                   lambda params, keep_areas: lookahead.LookaheadPredictor(
                       params, keep_areas=keep_areas),
                   score="score", threshold="threshold"),
+    PredictorSpec("hazard", "Hazard (ours, learned)", "#393b79", ("ours", "hazard"),
+                  hazard.HazardParams, hazard.SCHEMA,
+                  lambda params, keep_areas: hazard.HazardPredictor(
+                      params, keep_areas=keep_areas),
+                  score="hazard", threshold="threshold"),
 )
 
 _REGISTRY: dict[str, PredictorSpec] = {s.name: s for s in BUILTIN}
