@@ -209,9 +209,10 @@ p(t) = \frac{1}{1 + e^{-(A\, s(t) + B)}},$$
 
 fitted on the benchmark's development split only (`lmcore train-hazard`). $A > 0$ and $B$
 (Platt scaling) are fitted on the development episodes the regression did not see, so that
-$p(t)$ is a probability of a stall within $H = 30$ steps; a map that only increases keeps
-the order of the steps, so the alarm $p \ge$ threshold is a threshold on $s$. Its features,
-the largest coefficients (per standard deviation of the feature) first:"""),
+$p(t)$ is a probability of a stall within $h$ steps; $h$ itself is chosen on those episodes
+by the benchmark's own rule (printed below). A map that only increases keeps the order of the
+steps, so the alarm $p \ge$ threshold is a threshold on $s$. Its features, the largest
+coefficients (per standard deviation of the feature) first:"""),
         code("""model = load_model()
 print(ours.format_features(model))
 info = model.info
@@ -219,13 +220,14 @@ top = ours.features_table(model)[:3]
 print("largest three: " + ", ".join(f"{n} ({c:+.2f})" for n, _, c in top))
 print(f"trained on {info.get('episodes')} development episodes (seed {info.get('dev_seed')}): "
       f"{info.get('rows')} steps, {info.get('positives')} of them within {model.horizon} steps "
-      f"of a stall; Platt's A = {model.platt_a:.3f}, B = {model.platt_b:+.3f}")"""),
+      f"of a stall; h = {model.horizon} steps; Platt's A = {model.platt_a:.3f}, B = {model.platt_b:+.3f}")"""),
         md("""A coefficient is the change of the logit for one standard deviation of its feature,
 the others held fixed; features that say nearly the same thing (the look-ahead's three) share
 their weight between them, so read the signs of a group together, not one by one.
 
 **Is it a probability?** Over every step of the test episodes, binned by the predicted
-probability: the fraction of steps followed by a stall within $H$ steps. A calibrated method
+probability: the fraction of steps followed by a stall within the method's own horizon (the
+hazard's $h$; $H$ for the DBF). A calibrated method
 lies on the diagonal; the expected calibration error (ECE) is the steps' average distance from
 it. The DBF's belief is not meant as such a probability, but it is the paper's "confidence",
 so it is shown too."""),
@@ -258,7 +260,9 @@ development episodes: a stall it never announces, one it announces only on the s
         code("""best = summary["ours"]["best"]
 variant, threshold = ours.tuned_threshold(summary, best)
 mine = [ours.ours_failure(d, best, threshold) for d in devs]
-print(f"{labels[best]} at its tuned threshold {threshold:g} ({variant}):")
+pick = summary["tuning"][best]
+print(f"{labels[best]} at its tuned point, {summary['methods'][best]['parameter']} = "
+      f"{pick['value']:g} (a threshold of {threshold:.4g} on its per-step score):")
 by_family = {fam: ours.count_classes([c for c, d in zip(mine, devs) if d.task.family == fam],
                                      ours.OURS_CLASSES)
              for fam in summary["config"]["families"]}
