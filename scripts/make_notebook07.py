@@ -47,7 +47,9 @@ hard to fool:
   of the rays return a hit, and alarm once `|F_tot| / |F_att|` falls below a value.
 
 Everything here is read from the files one command wrote into `data/results/`
-(`bash run.sh results`, about five minutes on two cores; see `docs/benchmark.md`)."""),
+(`bash run.sh results`: the learned hazard fitted on the development split, then the
+benchmark, about 25 minutes on two cores; see `docs/benchmark.md`). The two predictors of
+ours in the table, the look-ahead and the learned hazard, are the subject of notebook 08."""),
     code("""%matplotlib inline
 import json
 

@@ -613,16 +613,7 @@ class Explorer(LabBase):
         """The gamma slider moved: re-score (:meth:`set_gamma`), answered by a blit (the
         canvas is on screen: only the belief axes and the step's layers change); refused,
         the slider goes back."""
-        if self._syncing:
-            return
-        with self._blitting():
-            done = self.set_gamma(change["new"])
-        if not done:
-            self._syncing = True
-            try:
-                change["owner"].value = change["old"]
-            finally:
-                self._syncing = False
+        self._rescore_from(change, self.set_gamma)
 
     @guarded()
     def _on_threshold(self, change) -> None:
@@ -633,8 +624,14 @@ class Explorer(LabBase):
             return
         name = next(n for k, n in self._thresholds.items()
                     if self.sliders[k] is change["owner"])
+        self._rescore_from(change, lambda value: self.set_threshold(name, value))
+
+    def _rescore_from(self, change, rescore) -> None:
+        """Re-score by ``rescore(new value)`` inside a blit; put the slider back if refused."""
+        if self._syncing:
+            return
         with self._blitting():
-            done = self.set_threshold(name, change["new"])
+            done = rescore(change["new"])
         if not done:
             self._syncing = True
             try:
