@@ -247,9 +247,12 @@ print(ours.format_families(summary, order))"""),
         md("""**Ours against each.** Our best predictor is chosen on the development split (the
 one that reaches the precision target there, then the higher recall). Against each other
 method: the paired bootstrap differences of recall (points) and of median lead (steps), with
-their 95 % intervals; it **wins** when both intervals lie above 0 and its own precision is at
-least the bar (the best paper method's test precision, and not below 0.9). Overall, in the
-wall and clutter families, and tuned without each family and tested on it:"""),
+their 95 % intervals. It **wins** when its own precision is at least the bar (the best paper
+method's test precision, and not below 0.9) and either both intervals lie above 0, or the
+other method's development pick never reached the precision target: that method has no
+operating point at the bar, its recall there is 0 (its row shows its most precise point, for
+comparison). Overall, in the wall and clutter families, and tuned without each family and
+tested on it:"""),
         code("""print(ours.format_ours(summary, groups=("all", "wall", "clutter"), lofo=True))"""),
         code("""display(ours.ours_figure(summary, groups=("all", "wall", "clutter")))"""),
         md("""## 5 · Where ours still fails

@@ -150,7 +150,8 @@ def _summary():
                        "intervals": {"precision": [0.8, 1.0], "recall": [r - 0.1, r + 0.1],
                                      "median_lead": [5.0, 9.0]}}
     diff = lambda wins: {"recall": [0.1, -0.02, 0.2], "median_lead": [3.0, -0.4, 6.0],
-                         "precision_ours": 0.95, "precision_theirs": None, "wins": wins}
+                         "precision_ours": 0.95, "precision_theirs": None, "wins": wins,
+                         "wins_both_intervals": False, "theirs_reaches_target": not wins}
     bins = [{"lo": k / 10, "hi": (k + 1) / 10, "n": 0 if k == 5 else 10 + k,
              "mean_probability": math.nan if k == 5 else k / 10 + 0.05,
              "stall_fraction": math.nan if k == 5 else k / 10} for k in range(10)]
@@ -174,7 +175,8 @@ def test_summary_readers_and_figures():
     fam = ours.format_families(s).splitlines()
     assert fam[1].split()[0] == "wall" and "n/a" in fam[2]
     text = ours.format_ours(s, groups=("all", "wall", "clutter"))
-    assert "wins against 1 of 2" in text and "WINS" in text
+    assert "wins against 1 of 2" in text
+    assert "WINS (theirs never reached the precision target)" in text
     assert "clutter episodes" not in text  # a group the summary lacks is left out
     assert "tuned without wall, tested on wall: wins against 1 of 2" in text
     assert "lead +3 [+0, +6]" in text  # a lead rounds to a whole step, never "-0"

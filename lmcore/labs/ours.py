@@ -580,13 +580,22 @@ def _diff_line(summary: dict, other: str, d: dict) -> str:
             f"[{fmt_r(r[1])}, {fmt_r(r[2])}] points, lead {fmt_l(lead[0])} "
             f"[{fmt_l(lead[1])}, {fmt_l(lead[2])}] steps, precision "
             f"{_pct(d['precision_ours'])} vs {_pct(d['precision_theirs'])} %"
-            + ("  WINS" if d["wins"] else ""))
+            + (_why_wins(d) if d["wins"] else ""))
+
+
+def _why_wins(d: dict) -> str:
+    """`` WINS`` and why: both intervals above 0, or the other method's development pick
+    never reached the precision target (it has no operating point at the bar)."""
+    if d.get("wins_both_intervals", True):
+        return "  WINS"
+    return "  WINS (theirs never reached the precision target)"
 
 
 def format_ours(summary: dict, groups=("all", "wall", "clutter"), lofo: bool = True) -> str:
     """Our best predictor against every other method (``summary["ours"]``): the paired
-    differences of recall and median lead with their 95 % intervals, and whether it wins, in
-    each of ``groups`` and (``lofo``) in leave-one-family-out."""
+    differences of recall and median lead with their 95 % intervals, and whether it wins
+    (``WINS``; with the reason when it is not both intervals above 0), in each of ``groups``
+    and (``lofo``) in leave-one-family-out."""
     ours = summary["ours"]
     best = ours["best"]
     lines = [f"our best (chosen on the development split): {summary['methods'][best]['label']}; "
