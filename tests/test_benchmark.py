@@ -585,7 +585,8 @@ def test_summary_identical_for_one_and_two_processes_and_a_dask_cluster(tmp_path
     summary = json.loads((tmp_path / "j1" / "summary.json").read_text())
     assert summary["episodes"] == {"dev": 6, "test": 6, "errors": 0}
     pngs = sorted(p.name for p in (tmp_path / "j1").glob("*.png"))
-    assert pngs == ["families.png", "headline.png", "pr_curves.png", "worlds.png"]
+    assert pngs == ["families.png", "headline.png", "pr_curves.png", "reliability.png",
+                    "worlds.png"]
     for name in pngs:
         with Image.open(tmp_path / "j1" / name) as im:
             assert im.width <= 848, name

@@ -16,7 +16,7 @@ from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 
-from lmcore.predictors import dbf, method1, method2
+from lmcore.predictors import dbf, method1, method2, spec
 from lmcore.method import forces, simulator
 from lmcore.predictors.method2 import scan_range_along
 from lmcore.predictors.method1 import _method1_predicts_fast, method1_predicts
@@ -472,6 +472,9 @@ def _run(scenario, occlusion=False):
     preds = default_predictors(scenario)
     if occlusion:
         preds["dbf"] = dbf.DbfPredictor(replace(scenario.dbf, occlusion=True))
+        # the hazard read the DBF it was made with: a fresh one, adopting what is there now
+        preds["hazard"] = spec("hazard").make(keep_areas=True)
+        preds["hazard"].adopt({k: v for k, v in preds.items() if k != "hazard"})
     return simulate(scenario.grid, scenario.start, scenario.goal, apf=scenario.apf,
                     lidar=scenario.lidar, predictors=preds, max_steps=scenario.max_steps,
                     stuck=scenario.stuck)

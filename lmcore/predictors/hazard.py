@@ -426,10 +426,12 @@ class HazardPredictor:
 
     def _last(self, name: str, t: int):
         p = self.own.get(name) or self.sources[name]
-        rec = p.records[-1]
-        if rec.t != t:
-            raise RuntimeError(f"the hazard's source {name!r} has not observed step {t}")
-        return rec
+        if not p.records or p.records[-1].t != t:
+            raise RuntimeError(
+                f"the hazard's source {name!r} has not observed step {t}: it must observe "
+                "before the hazard in the same episode (make the hazard, or call its adopt(), "
+                "after the predictors it reads, as default_predictors does)")
+        return p.records[-1]
 
     def observe(self, record: StepRecord) -> Alarm | None:
         """Observe one step; returns the alarm if it fires at this step."""
