@@ -93,7 +93,7 @@ from lmcore.predictors.method2 import ray_half_spacing
 
 __all__ = ["SCHEMA", "LookaheadParams", "SEGMENT", "SeenMemory", "Rollout", "Imagined",
            "imagine", "imagine_reference", "wrap_angle", "LookaheadRecord",
-           "LookaheadPredictor", "per_step_cost_us"]
+           "LookaheadPredictor"]
 
 _PI = math.pi
 _TAU = 2.0 * math.pi
@@ -769,66 +769,3 @@ class LookaheadPredictor:
 # ============================================================================================
 # Cost
 # ============================================================================================
-
-
-def per_step_cost_us(tasks: int = 40, params: LookaheadParams = LookaheadParams(),
-                     repeats: int = 3) -> dict:
-    """The look-ahead's cost per ``observe()`` on benchmark tasks, in microseconds.
-
-    Simulates the first ``tasks`` tasks of the benchmark's default run
-    (:class:`lmcore.analysis.benchmark.RunConfig`: 181 rays over 180 degrees, ranges 3 to
-    10 m, ``Delta`` 0.1 m, unicycle), records every step, then replays the records through a
-    fresh predictor on its compiled kernels and times each ``observe()`` with
-    ``time.perf_counter``, keeping the least of ``repeats`` replays of each step (so the first
-    call's compilation or cache load falls out).
-
-    Parameters
-    ----------
-    tasks : int
-        How many benchmark tasks.
-    params : LookaheadParams
-        The predictor's parameters.
-    repeats : int
-        Replays per task (the least time of each step is kept).
-
-    Returns
-    -------
-    dict
-        ``mean_us``, ``p50_us``, ``p95_us``, ``max_us`` (microseconds per step), ``steps``
-        and ``tasks`` (how many were timed).
-    """
-    import time
-
-    from lmcore.analysis.benchmark import RunConfig
-    from lmcore.analysis.worlds import generate_world, world_scenario
-    from lmcore.method.simulator import simulate
-
-    config = RunConfig(episodes=max(1, tasks))
-    costs = []
-    before = Warmup.enabled
-    try:
-        for task in config.tasks()[:tasks]:
-            scenario = world_scenario(generate_world(task.family, task.seed, config.ranges))
-            ep = simulate(scenario.grid, scenario.start, scenario.goal, apf=scenario.apf,
-                          lidar=scenario.lidar, max_steps=scenario.max_steps,
-                          stuck=scenario.stuck, vehicle=scenario.vehicle)
-            context = WorldContext(grid=None, goal=np.asarray(scenario.goal, dtype=float),
-                                   apf=scenario.apf, lidar=scenario.lidar, stuck=scenario.stuck,
-                                   vehicle=scenario.vehicle)
-            Warmup.enabled = False  # the compiled kernels from the first call
-            best = np.full(len(ep.records), np.inf)
-            for _ in range(repeats):
-                predictor = LookaheadPredictor(params, keep_areas=False)
-                predictor.reset(context)
-                for i, record in enumerate(ep.records):
-                    start = time.perf_counter()
-                    predictor.observe(record)
-                    best[i] = min(best[i], time.perf_counter() - start)
-            Warmup.enabled = before
-            costs.append(best * 1e6)
-    finally:
-        Warmup.enabled = before
-    every = np.concatenate(costs) if costs else np.zeros(0)
-    return {"mean_us": float(every.mean()), "p50_us": float(np.percentile(every, 50)),
-            "p95_us": float(np.percentile(every, 95)), "max_us": float(every.max()),
-            "steps": int(every.size), "tasks": len(costs)}
