@@ -1148,7 +1148,7 @@ def _evaluate(test: EpisodeTable, picks: dict, horizon: int, rng, with_intervals
     return out
 
 
-def _defaults(horizon: int) -> dict:
+def _defaults() -> dict:
     """Each method's operating point at the project's default parameters (none for the
     trivial baselines)."""
     out = {}
@@ -1291,7 +1291,7 @@ def summarize_rows(rows: list[dict], config: RunConfig) -> dict:
                                  for m, s in scored_methods().items()},
                      "order": list(scored_methods())}  # summary.json sorts its keys
     tuned = tune_all(dev, H) if len(dev) else {}
-    defaults = _defaults(H)
+    defaults = _defaults()
     summary["tuning"] = tuned
     test_tuned = _evaluate(test, tuned, H, rng) if tuned else {}
     test_default = _evaluate(test, defaults, H, rng)
@@ -1406,7 +1406,7 @@ def format_table(summary: dict) -> str:
     lines = [head]
     for which in ("tuned", "default"):
         for m, s in _in_order(summary["test"][which], scored_methods()):
-            pick = (summary["tuning"] if which == "tuned" else _defaults(0)).get(m, {})
+            pick = (summary["tuning"] if which == "tuned" else _defaults()).get(m, {})
             iv = s.get("intervals", {})
             auc = summary["curves"].get("test", {}).get(m, {}).get("pr_auc")
             c = s
