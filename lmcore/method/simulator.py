@@ -16,11 +16,22 @@ One time step ``t`` of :func:`simulate`:
    ``collision`` when the segment ``X(t) -> X(t+1)`` crosses an occupied cell (the whole
    swept segment is tested, not only its end, so no step jumps over a thin wall). After
    ``max_steps`` moves it ends with ``max_steps``.
+
+With a **response** (:mod:`lmcore.responses`: what the vehicle does about a trap) the loop
+closes: at each step, after sensing, the response may move the attraction to a sub-goal
+(``X_g`` of eq. 1 replaced by ``Steer.target``), add virtual obstacle points to ``S(t)`` for
+``F_rep``, command the move's direction itself (a random move) or hold the vehicle still
+(waiting for a human). The trigger predictor's first alarm is passed to it
+(``Response.alarm``, acted on from the next step), and so is every stall of the stuck
+detector (``Response.stalled``): when the response takes it, the vehicle stops for that step,
+the stall is kept in ``Episode.stalls`` and the episode goes on; when it declines (its budget
+is spent), the episode ends ``stuck`` as without a response. The goal test is always against
+the true goal. Without a response the loop is the one above, to the bit.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 import math
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
@@ -42,6 +53,8 @@ __all__ = [
     "Alarm",
     "WorldContext",
     "Predictor",
+    "Steer",
+    "Response",
     "Episode",
     "simulate",
 ]
@@ -169,6 +182,63 @@ class Predictor(Protocol):
     def observe(self, record: StepRecord) -> Alarm | None: ...
 
 
+@dataclass(frozen=True)
+class Steer:
+    """What a response asks of one step (:class:`Response`); every field's default leaves the
+    step to eq. 1 and the vehicle model.
+
+    Attributes
+    ----------
+    target : tuple of float or None
+        ``(x, y)`` in metres that replaces ``X_g`` in ``F_att = xi (X_g - X)`` for this step
+        (a sub-goal of a plan, a human's waypoint); None: the goal.
+    extra_points : numpy.ndarray or None, shape (m, 2)
+        Virtual obstacle points in metres, added to ``S(t)`` for ``F_rep`` only (predictors
+        see the sensor's points, not these).
+    direction : float or None
+        The move's direction in radians, in place of ``F_tot``'s (a random move): the vehicle
+        model steps along it (the unicycle turns towards it first). The stuck detector does
+        not look at such a step.
+    hold : bool
+        Stay in place this step (time passes; the stuck detector does not look).
+    fresh : bool
+        The stuck detector starts afresh at this step (its window and its last force are
+        forgotten): after an escape, or when the target jumps to a new sub-goal.
+    """
+
+    target: tuple | None = None
+    extra_points: np.ndarray | None = None
+    direction: float | None = None
+    hold: bool = False
+    fresh: bool = False
+
+
+@runtime_checkable
+class Response(Protocol):
+    """What the vehicle does about a trap: one of :mod:`lmcore.responses`.
+
+    Reset once per episode with the :class:`WorldContext`; like a predictor it must use only
+    what the sensor returned and the goal, never ``context.grid`` (a simulated helper that
+    stands for a person who knows the building is the one stated exception:
+    :mod:`lmcore.responses.ask_human`). Each step :func:`simulate` calls ``steer`` after
+    sensing, then ``alarm`` once when the trigger predictor first fires, and ``stalled``
+    when the stuck detector fires. ``events`` keeps what it did, as
+    ``(t, kind, detail)`` tuples for drawing and ``--json``.
+    """
+
+    name: str
+    events: list
+
+    def reset(self, context: WorldContext) -> None: ...
+
+    def steer(self, t: int, position: np.ndarray, heading: float, angles: np.ndarray,
+              ranges: np.ndarray, points: np.ndarray) -> Steer | None: ...
+
+    def alarm(self, record: StepRecord, alarm: Alarm) -> None: ...
+
+    def stalled(self, record: StepRecord, reason: str) -> bool: ...
+
+
 @dataclass
 class Episode:
     """The result of one simulated episode.
@@ -191,6 +261,13 @@ class Episode:
         Where the robot ended, in metres.
     distance_to_goal : float
         ``|final_position - X_g|`` in metres.
+    stalls : list of int
+        Every step at which the stuck detector fired (with a response the episode can go on
+        after one; ``stuck_step`` is the first).
+    response : Response or None
+        The response that acted, with its ``events``.
+    trigger : str or None
+        The predictor whose first alarm was passed to the response.
     """
 
     outcome: str
@@ -201,6 +278,14 @@ class Episode:
     predictors: dict[str, Predictor]
     final_position: np.ndarray
     distance_to_goal: float = float("nan")
+    stalls: list = field(default_factory=list)
+    response: "Response | None" = None
+    trigger: str | None = None
+
+    def path_length(self) -> float:
+        """The length of the trajectory (:meth:`positions`) in metres."""
+        p = self.positions()
+        return float(np.hypot(*np.diff(p, axis=0).T).sum()) if len(p) > 1 else 0.0
 
     @property
     def predictions(self) -> dict[str, Alarm | None]:
@@ -232,7 +317,36 @@ class Episode:
                 for name, alarm in self.predictions.items()
             },
             "distance_to_goal": float(self.distance_to_goal),  # an extension of contracts.md
+            **({} if self.response is None else {"response": self._response_json()}),
         }
+
+    def _response_json(self) -> dict:
+        r = self.response
+        out = {"name": r.name, "trigger": self.trigger,
+               "stalls": [int(t) for t in self.stalls],
+               "path_length": self.path_length(),
+               "events": [{"step": int(t), "kind": kind, **_plain(detail)}
+                          for t, kind, detail in r.events]}
+        summary = getattr(r, "summary", None)
+        if callable(summary):
+            out.update(_plain(summary()))
+        return out
+
+
+def _plain(d) -> dict:
+    """A JSON-ready copy of a dict of numbers, arrays and strings."""
+    out = {}
+    for k, v in (d or {}).items():
+        if isinstance(v, np.ndarray):
+            v = v.tolist()
+        elif isinstance(v, (np.floating, np.integer)):
+            v = v.item()
+        elif isinstance(v, dict):
+            v = _plain(v)
+        elif isinstance(v, (list, tuple)):
+            v = [x.tolist() if isinstance(x, np.ndarray) else x for x in v]
+        out[k] = v
+    return out
 
 
 def simulate(
@@ -246,6 +360,8 @@ def simulate(
     stuck: StuckParams = StuckParams(),
     halt_on: str | None = None,
     vehicle: VehicleParams = VehicleParams(),
+    response: "Response | None" = None,
+    trigger: str | None = None,
 ) -> Episode:
     """Run one APF episode with the predictors observing.
 
@@ -272,6 +388,12 @@ def simulate(
     vehicle : VehicleParams
         The motion model (``holonomic`` or ``unicycle``), its largest turn per step and
         the goal tolerance.
+    response : Response, optional
+        What the vehicle does about a trap (:mod:`lmcore.responses`); reset here. Without
+        one a stall ends the episode (``stuck``).
+    trigger : str, optional
+        The predictor whose first alarm is passed to ``response`` (None: the response acts
+        at stalls only). Needs a response; not with ``halt_on``.
 
     Returns
     -------
@@ -288,6 +410,19 @@ def simulate(
         p.reset(context)
     observers = list(predictors.values())
     halting = predictors[halt_on] if halt_on is not None else None
+    if trigger is not None and response is None:
+        raise ValueError(f"trigger={trigger!r} needs a response")
+    if trigger is not None and trigger not in predictors:
+        raise ValueError(f"trigger={trigger!r} names no predictor (have {sorted(predictors)})")
+    if response is not None and halt_on is not None:
+        raise ValueError("halt_on stops the vehicle at the alarm; a response acts on it: "
+                         "choose one")
+    if response is not None:
+        response.reset(context)
+    triggering = predictors[trigger] if trigger is not None else None
+    passed_on = False  # the trigger's alarm was given to the response
+    stalls: list[int] = []
+    fresh_from = 0  # the stuck detector looks at steps from here on
 
     # The loop keeps the position and the forces as Python floats: the same IEEE arithmetic
     # as the NumPy expressions in the comments, without a small array per operation.
@@ -305,6 +440,7 @@ def simulate(
     records: list[StepRecord] = []
     trail: list[tuple[float, float]] = []  # X(t) of every step, for the stall test
     outcome, stuck_step, stuck_reason = "max_steps", None, None
+    first_reason = None
     prev_tot: tuple[float, float] | None = None
     t = 0
     while True:
@@ -315,7 +451,21 @@ def simulate(
             scanner.check_origin(x, y)
         # sense: angles = lidar.angles(heading), ranges = scan(...), points = S(t)
         angles, ranges, points = scanner.sense(x, y, heading)
-        att_x, att_y, rep_x, rep_y = _forces(x, y, goal_x, goal_y, points, xi, eta, rho0)
+        steer = None
+        if response is not None:
+            steer = response.steer(t, np.array((x, y)), heading, angles, ranges, points)
+        if steer is None:
+            att_x, att_y, rep_x, rep_y = _forces(x, y, goal_x, goal_y, points, xi, eta, rho0)
+        else:
+            if steer.fresh:
+                prev_tot, fresh_from = None, t
+            target_x, target_y = ((goal_x, goal_y) if steer.target is None
+                                  else (float(steer.target[0]), float(steer.target[1])))
+            rep_points = points
+            if steer.extra_points is not None and len(steer.extra_points):
+                rep_points = np.vstack([as_points(points), as_points(steer.extra_points)])
+            att_x, att_y, rep_x, rep_y = _forces(x, y, target_x, target_y, rep_points, xi,
+                                                 eta, rho0)
         tot_x, tot_y = att_x + rep_x, att_y + rep_y  # F_tot = F_att + F_rep (eq. 1)
         record = StepRecord(t, np.array((x, y)), heading, angles, ranges, points,
                             np.array((att_x, att_y)), np.array((rep_x, rep_y)),
@@ -327,23 +477,44 @@ def simulate(
         if halting is not None and halting.alarm is not None:
             outcome = "halted"
             break
+        if triggering is not None and not passed_on and triggering.alarm is not None:
+            passed_on = True
+            response.alarm(record, triggering.alarm)
+        commanded = steer is not None and (steer.hold or steer.direction is not None)
 
         # ground truth (method.md section 4)
-        norm = math.hypot(tot_x, tot_y)
-        if norm == 0.0:
-            stuck_reason = "zero_force"  # Definition 1 holds exactly
-        elif prev_tot is not None and _cos_angle(tot_x, tot_y, *prev_tot) < cos_reverse:
-            stuck_reason = "reversal"
-        elif t >= stuck.window:
-            back_x, back_y = trail[t - stuck.window]
-            if math.hypot(x - back_x, y - back_y) < min_progress:
-                stuck_reason = "stall"
+        if not commanded:
+            norm = math.hypot(tot_x, tot_y)
+            if norm == 0.0:
+                stuck_reason = "zero_force"  # Definition 1 holds exactly
+            elif prev_tot is not None and _cos_angle(tot_x, tot_y, *prev_tot) < cos_reverse:
+                stuck_reason = "reversal"
+            elif t - fresh_from >= stuck.window:
+                back_x, back_y = trail[t - stuck.window]
+                if math.hypot(x - back_x, y - back_y) < min_progress:
+                    stuck_reason = "stall"
         if stuck_reason is not None:
-            outcome, stuck_step = "stuck", t
-            break
+            stalls.append(t)
+            if stuck_step is None:
+                stuck_step, first_reason = t, stuck_reason
+            if response is None or not response.stalled(record, stuck_reason):
+                outcome = "stuck"
+                break
+            # the response takes over from the next step; the vehicle stops for this one
+            stuck_reason, prev_tot, fresh_from = None, None, t + 1
+            if t >= max_steps:
+                break
+            t += 1
+            continue
         if t >= max_steps:
             outcome = "max_steps"
             break
+        if steer is not None and steer.hold:
+            prev_tot = None
+            t += 1
+            continue
+        if steer is not None and steer.direction is not None:
+            tot_x, tot_y = math.cos(steer.direction), math.sin(steer.direction)
 
         # eq. 2 (holonomic: X(t+1) = X(t) + Delta * F_tot / |F_tot|) or the unicycle's step
         next_x, next_y, next_heading = vehicle_step(vehicle.model, x, y, heading, tot_x,
@@ -354,18 +525,21 @@ def simulate(
             break
         heading = next_heading
         x, y = next_x, next_y
-        prev_tot = (tot_x, tot_y)
+        prev_tot = None if commanded else (tot_x, tot_y)
         t += 1
 
     return Episode(
         outcome=outcome,
         steps=t,
         stuck_step=stuck_step,
-        stuck_reason=stuck_reason,
+        stuck_reason=first_reason,
         records=records,
         predictors=predictors,
         final_position=np.array((x, y)),
         distance_to_goal=math.hypot(goal_x - x, goal_y - y),
+        stalls=stalls,
+        response=response,
+        trigger=trigger,
     )
 
 
