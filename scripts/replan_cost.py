@@ -7,8 +7,8 @@ first run of a process also loads the compiled kernels and warms up: the times o
 runs are kept), and prints
 
 - the time of every planning call (the seen map's costs, the search box, scikit-image's
-  ``MCP_Geometric`` and the path) in milliseconds: median and largest, against the target
-  of 20 ms;
+  ``MCP_Geometric`` and the path; the least over the repeats of the same plan) in
+  milliseconds: median and largest, against the target of 20 ms;
 - the cost of one step's seen-map update (:meth:`lmcore.responses.replan.SeenMap.update`:
   the observed walk of every ray and the hits), replaying the episode's scans on the
   compiled kernel and on the NumPy version, in microseconds (the least of ``REPEATS``
@@ -46,22 +46,26 @@ def episode(scenario, trigger: str | None, params: ReplanParams = ReplanParams()
 def replan_ms(scenario, trigger: str | None, repeats: int = 5) -> dict:
     """Planning times (ms) of ``repeats`` episodes after a warm-up one.
 
+    The episodes are the same to the bit (the simulator and the response are
+    deterministic), so their plans are the same plans: each plan's time is the least over
+    the repeats (a busy machine's pauses fall out).
+
     Returns
     -------
     dict
         ``outcome``, ``steps``, ``plans`` (planning calls per episode), ``median_ms``,
-        ``max_ms`` and ``all_ms`` (every call of the timed episodes).
+        ``max_ms`` and ``all_ms`` (each plan's least time).
     """
     episode(scenario, trigger)  # warm-up: kernels loaded, NumPy versions passed
-    times, ep, response = [], None, None
+    best, ep = None, None
     for _ in range(max(1, repeats)):
         ep, response = episode(scenario, trigger)
-        times += response.plan_ms
-    times = np.asarray(times)
-    return {"outcome": ep.outcome, "steps": ep.steps, "plans": len(response.plan_ms),
-            "median_ms": float(np.median(times)) if times.size else float("nan"),
-            "max_ms": float(times.max()) if times.size else float("nan"),
-            "all_ms": times}
+        ms = np.asarray(response.plan_ms)
+        best = ms if best is None or len(best) != len(ms) else np.minimum(best, ms)
+    return {"outcome": ep.outcome, "steps": ep.steps, "plans": len(best),
+            "median_ms": float(np.median(best)) if best.size else float("nan"),
+            "max_ms": float(best.max()) if best.size else float("nan"),
+            "all_ms": best}
 
 
 def update_us(scenario, records, repeats: int = 5, fast: bool = True) -> dict:

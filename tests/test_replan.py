@@ -385,3 +385,16 @@ def test_the_planner_grid_covers_the_map():
     seen = SeenMap((0.0, 14.0, 0.0, 14.0), 0.1, 4.0)
     assert seen.grid == plan_grid((0.0, 14.0, 0.0, 14.0), 0.1)
     assert seen.hit.shape == seen.observed.shape == seen.watch.shape == (140, 140)
+
+
+def test_the_maps_edge_is_a_wall_to_the_planner():
+    response = ReplanResponse()
+    response.reset(_context(width=4.0, height=3.0))
+    costs = response.costs()
+    assert costs.shape == (30, 40)
+    ring = np.ones_like(costs, dtype=bool)
+    ring[1:-1, 1:-1] = False
+    assert np.isinf(costs[ring]).all()
+    assert (costs[1:4, 5:35] == 10.0).all() and (costs[4:-4, 4:-4] == 2.0).all()
+    window = response.window((2.0, 1.5))
+    assert np.array_equal(response.costs(window), costs[window])

@@ -9,11 +9,15 @@ for. This response does it with what the robot itself has seen, never the true m
    ``hit``, the cells that ever held a LiDAR return, and ``observed``, the cells some ray
    swept through, up to its return or, for a ray with no return, up to the sensor range
    ``rho0`` (that space is known to be free). Each ray is **walked column by column** along
-   its major axis (row by row for a steep ray), marking in each column the cells where the
-   ray enters and leaves it: every cell the ray passes through, from the sensor to the end
-   of its reach (:func:`observe_scan`, a numba kernel, and :func:`observe_scan_reference`,
-   the same arithmetic in NumPy, equal to the bit): half as many steps as sampling the ray
-   every half cell, and no cell skipped (up to rounding where a ray meets a corner).
+   its major axis (row by row for a steep ray), marking in each column the cell where the
+   ray crosses the column's middle (its first and last column: where it starts or ends, if
+   not past the middle): an 8-connected digital line like Bresenham's, one cell per column,
+   from the sensor's column to the column of the ray's end (:func:`observe_scan`, a numba
+   kernel, and :func:`observe_scan_reference`, the same arithmetic in NumPy, equal to the
+   bit). A cell that a ray only clips off a corner is not marked by that ray (the
+   neighbouring rays usually mark it; if none does it costs ``unknown_cost`` instead of 1).
+   Less than half the work of sampling every half cell: about 30 us a step for 181 rays
+   of 3 m, 60 us for 8 m (``scripts/replan_cost.py``).
 2. **The costs** (:func:`seen_costs`) when a plan is made: ``inf`` on the hit cells and on
    their 8 neighbours (one cell of dilation closes the diagonal gaps between the hits of a
    wall, so no path slips between two returns), ``band_cost`` (10) within ``inflation``
@@ -164,14 +168,14 @@ def observe_scan(observed, hit, watch, after, ox, oy, cell, px, py, cos_a, sin_a
     same in NumPy, equal to the bit).
 
     Each ray is walked along its major axis one planner column (or row) at a time: in each
-    column it crosses, the cells at the ray's entry into and exit from the column are marked
-    (the ray's slope is at most 1 along its major axis, so these are all the cells it passes
-    through: a supercover, up to rounding at exact corners).
+    column it crosses, the cell where it crosses the column's middle is marked (in its first
+    and last column the middle is clamped to the ray's start and end), an 8-connected
+    digital line from the sensor's column to the column of the ray's end.
 
     Parameters
     ----------
     observed, hit : numpy.ndarray of bool, shape (rows, cols)
-        The layers, changed in place.
+        The layers (C-contiguous), changed in place.
     watch : numpy.ndarray of int64, shape (rows, cols)
         An index per cell (the path vertex in it), -1 for none.
     after : int
@@ -214,16 +218,13 @@ def observe_scan(observed, hit, watch, after, ox, oy, cell, px, py, cos_a, sin_a
         hi = max(a0, a1)
         first = max(int(math.floor(lo)), 0)
         last = min(int(math.floor(hi)), n_a - 1)
-        # the ray enters column a at max(a, lo) and leaves it at min(a + 1, hi): the exit
-        # from one column is the entry into the next, so one boundary per column
-        b_in = int(math.floor(b0 + (max(float(first), lo) - a0) * slope))
         for a in range(first, last + 1):
-            b_out = int(math.floor(b0 + (min(float(a + 1), hi) - a0) * slope))
-            if 0 <= b_out < n_b:
-                flat[a * step_a + b_out * step_b] = True
-            if b_in != b_out and 0 <= b_in < n_b:
-                flat[a * step_a + b_in * step_b] = True
-            b_in = b_out
+            # the ray's cell in column a: where it crosses the column's middle (or its own
+            # start or end, inside the column)
+            at = min(max(float(a) + 0.5, lo), hi)
+            b = int(math.floor(b0 + (at - a0) * slope))
+            if 0 <= b < n_b:
+                flat[a * step_a + b * step_b] = True
     blocked = False
     for k in range(points.shape[0]):
         c = int(math.floor((points[k, 0] - ox) / cell))
@@ -261,13 +262,13 @@ def observe_scan_reference(observed, hit, watch, after, ox, oy, cell, px, py, co
     ray = np.repeat(np.arange(len(counts)), counts)
     a = np.repeat(first, counts) + (np.arange(counts.sum())
                                     - np.repeat(np.cumsum(counts) - counts, counts))
-    for at in (np.maximum(a.astype(float), lo[ray]), np.minimum((a + 1).astype(float), hi[ray])):
-        b = np.floor(b0[ray] + (at - a0[ray]) * slope[ray]).astype(np.int64)
-        keep = (b >= 0) & (b < n_b[ray])
-        xm = x_major[ray] & keep
-        ym = ~x_major[ray] & keep
-        observed[b[xm], a[xm]] = True
-        observed[a[ym], b[ym]] = True
+    at = np.minimum(np.maximum(a.astype(float) + 0.5, lo[ray]), hi[ray])
+    b = np.floor(b0[ray] + (at - a0[ray]) * slope[ray]).astype(np.int64)
+    keep = (b >= 0) & (b < n_b[ray])
+    xm = x_major[ray] & keep
+    ym = ~x_major[ray] & keep
+    observed[b[xm], a[xm]] = True
+    observed[a[ym], b[ym]] = True
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
     c = np.floor((pts[:, 0] - ox) / cell).astype(np.int64)
     r = np.floor((pts[:, 1] - oy) / cell).astype(np.int64)
@@ -496,9 +497,23 @@ class ReplanResponse(ResponseBase):
 
     def costs(self, window=None) -> np.ndarray:
         """The planner's costs on the seen map now (:func:`seen_costs` with the parameters
-        and :meth:`inflation`)."""
+        and :meth:`inflation`), the map's edge counted as a wall: its outermost cells
+        ``inf`` and the band along it (leaving the map ends the episode; the map's
+        rectangle is known, not read from what the sensor saw)."""
         p = self.params
-        return seen_costs(self.seen, self.inflation(), p.band_cost, p.unknown_cost, window)
+        inflation = self.inflation()
+        costs = seen_costs(self.seen, inflation, p.band_cost, p.unknown_cost, window)
+        rows, cols = (slice(None), slice(None)) if window is None else window
+        n_rows, n_cols = self.seen.grid.shape
+        r = np.arange(n_rows)[rows]
+        c = np.arange(n_cols)[cols]
+        cell = self.seen.grid.cell
+        # distance in cells from the edge, centre to the outermost cells' centres
+        to_edge = np.minimum.outer(np.minimum(r, n_rows - 1 - r), np.minimum(c, n_cols - 1 - c))
+        band = (to_edge * cell <= inflation + 1e-9) & np.isfinite(costs)
+        costs[band] = np.maximum(costs[band], p.band_cost)
+        costs[to_edge == 0] = np.inf
+        return costs
 
     def window(self, position) -> tuple[slice, slice]:
         """The cells a plan from ``position`` searches: the box of the seen cells, the robot
