@@ -61,8 +61,12 @@ goal; at a stall the response then declines (``act`` returns False), so **the ep
 stuck**.
 
 ``events`` gets ``(t, "plan", {"path": [[x, y], ...], "ms": ..., "why": ...})`` for every
-plan (``why``: ``"alarm"``, ``"stall"`` or ``"blocked"``), for drawing; :meth:`ReplanResponse.summary`
-gives the number of planning calls and their times.
+plan (``why``: ``"alarm"``, ``"stall"`` or ``"blocked"``), for drawing;
+:meth:`ReplanResponse.summary` gives the number of planning calls and their times.
+
+The numbers: on the bundled office map (20 x 15 m, a 3 m LiDAR) a plan takes about 5 ms and
+the seen map's update about 25 us a step; on the 40 x 40 m ``u_trap`` with an 8 m LiDAR the
+seen area is large and a plan takes 25-60 ms (``scripts/replan_cost.py``).
 """
 
 from __future__ import annotations
