@@ -36,6 +36,7 @@ checks a move must pass). A few habits, each learnt the hard way:
 This package is imported by notebooks and tests only; nothing in the core imports it.
 """
 
+from .askhuman import AskHumanLab
 from .blit import FigureBlitter
 from .drag import DragController, DragTarget
 from .explorer import Explorer
