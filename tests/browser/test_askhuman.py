@@ -16,6 +16,8 @@ are those of ``test_lab.py``, which runs every notebook.
 from __future__ import annotations
 
 import json
+import os
+from pathlib import Path
 
 import pytest
 
@@ -54,9 +56,12 @@ def _state(page, points=()) -> dict:
     return json.loads(page.execute(f"_lm_ask_state({[list(p) for p in points]!r})"))
 
 
-def lb_artefact_dir():
-    from tests.browser.conftest import ARTEFACTS
-    return ARTEFACTS
+def lb_artefact_dir() -> Path:
+    """Where the browser suite keeps what it saw (conftest.py's ARTEFACTS)."""
+    root = Path(__file__).resolve().parents[2]
+    folder = Path(os.environ.get("LMCORE_BROWSER_ARTEFACTS", root / "results" / "browser"))
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
 
 
 def _click(page, box, frac) -> None:
