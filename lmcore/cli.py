@@ -68,6 +68,14 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--extent", metavar="XMIN,XMAX,YMIN,YMAX", type=_extent, default=None,
                      help="the map region the figure shows, in metres (default: the "
                           "trajectory, start, goal and the predictor's areas)")
+    from lmcore.responses import BUILTIN as _RESPONSES
+
+    run.add_argument("--response", choices=_RESPONSES, default=None, metavar="RESPONSE",
+                     help="what the vehicle does about a trap: " + ", ".join(_RESPONSES)
+                          + " (default: the scenario's response section, else none)")
+    run.add_argument("--trigger", metavar="PREDICTOR", default=None,
+                     help="the predictor whose alarm triggers the response, or 'stall' "
+                          "(default: the response's own, e.g. hazard for replan)")
 
     rep = sub.add_parser("reproduce", help="the paper's Table 1 from the bundled scenarios")
     rep.add_argument("--out", metavar="DIR", default="results",
@@ -79,6 +87,7 @@ def _parser() -> argparse.ArgumentParser:
 
     _add_benchmark_parser(sub)
     _add_train_hazard_parser(sub)
+    _add_responses_parser(sub)
     return parser
 
 
@@ -158,7 +167,8 @@ def cmd_run(args) -> int:
     _check_outputs(args, scenario)
     if args.save_scenario is not None:
         _save_scenario(scenario, args.save_scenario)
-    episode = run_scenario(scenario, gamma=args.gamma)
+    response = _response_choice(scenario, args)
+    episode = run_scenario(scenario, gamma=args.gamma, response=response)
     for name, p in episode.predictors.items():  # e.g. the hazard without its model file
         if getattr(p, "unavailable", None):
             print(f"lmcore run: note: {name}: {p.unavailable}", file=sys.stderr)
@@ -183,6 +193,8 @@ def cmd_run(args) -> int:
              if episode.stuck_step is not None else ""))
     print(f"final position ({episode.final_position[0]:.2f}, {episode.final_position[1]:.2f}) m, "
           f"{episode.distance_to_goal:.2f} m from the goal")
+    if episode.response is not None:
+        print(_response_line(episode))
     for name, alarm in episode.predictions.items():
         if alarm is None:
             print(f"  {name:8s} no alarm")
@@ -191,6 +203,51 @@ def cmd_run(args) -> int:
     if args.plot is not None:
         print(f"figure written to {shown_name(args.plot)}")
     return 0
+
+
+def _response_choice(scenario, args):
+    """The response of ``lmcore run``: ``--response`` / ``--trigger``, else the scenario's."""
+    from lmcore.predictors import predictors
+    from lmcore.responses import STALL, ResponseChoice
+
+    if args.trigger is not None and args.response is None and scenario.response is None:
+        raise UsageError("--trigger needs a response (--response NAME, or a response "
+                         "section in the scenario)")
+    names = [s.name for s in predictors()]
+    if args.trigger is not None and args.trigger != STALL and args.trigger not in names:
+        raise UsageError(f"--trigger: no predictor {args.trigger!r} (have {', '.join(names)}, "
+                         f"or {STALL})")
+    if args.response is None:
+        choice = scenario.response
+        if choice is not None and args.trigger is not None:
+            choice = ResponseChoice.of(choice.name, args.trigger, choice.params)
+        return choice
+    if scenario.halt_on_prediction:
+        raise UsageError("the scenario sets halt_on_prediction (the vehicle stops at the "
+                         "alarm); a response acts on the alarm instead: drop one")
+    params = (scenario.response.params if scenario.response is not None
+              and scenario.response.name == args.response else None)
+    return ResponseChoice.of(args.response, "default" if args.trigger is None else args.trigger,
+                             params)
+
+
+def _response_line(episode) -> str:
+    """One line on what the response did."""
+    r = episode.response
+    kinds: dict = {}
+    for _t, kind, _d in r.events:
+        kinds[kind] = kinds.get(kind, 0) + 1
+    trigger = episode.trigger or "the stall"
+    done = ", ".join(f"{k} x{n}" for k, n in kinds.items()) or "nothing"
+    extra = ""
+    summary = getattr(r, "summary", None)
+    if callable(summary):
+        ms = summary().get("replan_ms")
+        if ms:
+            extra = f"; replanning {max(ms):.1f} ms at most ({len(ms)} plans)"
+    stalls = f", stalls at {episode.stalls}" if episode.stalls else ""
+    return (f"response {r.name} (triggered by {trigger}): {done}{stalls}; path "
+            f"{episode.path_length():.2f} m{extra}")
 
 
 def _point_option(text: str) -> list[float]:
@@ -700,11 +757,72 @@ def cmd_train_hazard(args) -> int:
     return 0
 
 
+def _add_responses_parser(sub) -> None:
+    """``lmcore responses``: every predictor x response pair (:mod:`lmcore.analysis.responses`)."""
+    from lmcore.analysis.benchmark import TEST_SEED
+    from lmcore.analysis.worlds import FAMILIES
+
+    r = sub.add_parser("responses", help="what an early warning buys: every predictor x "
+                                         "response pair on the benchmark's test worlds")
+    r.add_argument("--episodes", type=_whole_number(1), default=600,
+                   help="test episodes, the first of the split (600)")
+    r.add_argument("--seed", type=_whole_number(0), default=TEST_SEED,
+                   help=f"the split's seed ({TEST_SEED}, the benchmark's test split)")
+    r.add_argument("--families", nargs="+", choices=FAMILIES, default=list(FAMILIES),
+                   metavar="FAMILY", help=f"world families ({', '.join(FAMILIES)})")
+    r.add_argument("--jobs", type=_whole_number(1), default=os.cpu_count() or 1,
+                   help="worker processes (default: the core count)")
+    r.add_argument("--tuning", metavar="SUMMARY.json", default=None,
+                   help="the benchmark summary whose tuned operating points trigger the "
+                        "responses (default: the bundled data/results/summary.json)")
+    r.add_argument("--no-sweep", action="store_true",
+                   help="skip the lead sweep (the figure's curves)")
+    r.add_argument("--out", metavar="DIR", default="results/responses",
+                   help="folder of responses.csv, summary.json and goal_vs_lead.png")
+
+
+def cmd_responses(args) -> int:
+    """``lmcore responses``: run, write, print the table."""
+    import time as _time
+
+    from lmcore.analysis import responses as rs
+
+    if args.tuning is not None:
+        try:
+            bench = json.loads(Path(args.tuning).read_text(encoding="utf-8"))
+            tuning, best = bench["tuning"], bench.get("ours", {}).get("best", "hazard")
+        except (OSError, ValueError, KeyError, TypeError, AttributeError) as err:
+            raise UsageError(f"--tuning {shown_name(args.tuning)}: not a benchmark summary "
+                             f"({type(err).__name__}: {err})") from None
+    else:
+        bench = rs.bundled_summary()
+        tuning, best = bench["tuning"], bench["ours"]["best"]
+    missing = [m for m in rs.TRIGGERS if m not in tuning]
+    if missing:
+        raise UsageError(f"--tuning: no operating point for {', '.join(missing)}")
+    t0 = _time.perf_counter()
+    rows = rs.run(args.episodes, seed=args.seed, families=args.families, jobs=args.jobs,
+                  tuning=tuning, sweep=not args.no_sweep)
+    seconds = _time.perf_counter() - t0
+    meta = {"episodes": args.episodes, "seed": args.seed, "families": list(args.families),
+            "jobs": args.jobs, "seconds": round(seconds, 1), "best": best}
+    try:
+        summary = rs.write_outputs(rows, Path(args.out), best=best, meta=meta)
+    except OSError as err:
+        raise UsageError(f"{args.out}: {err.strerror or err}") from None
+    print(rs.format_table(summary))
+    print(f"files in {args.out}/: responses.csv, summary.json, goal_vs_lead.png "
+          f"({len(rows)} runs of {args.episodes} episodes in {seconds:.1f} s on {args.jobs} "
+          f"process{'es' if args.jobs > 1 else ''})")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``python -m lmcore`` and the ``lmcore`` console script."""
     argv = sys.argv[1:] if argv is None else argv
     commands = {"run": cmd_run, "reproduce": cmd_reproduce,
-                "benchmark": cmd_benchmark, "train-hazard": cmd_train_hazard}
+                "benchmark": cmd_benchmark, "train-hazard": cmd_train_hazard,
+                "responses": cmd_responses}
     try:
         os.getcwd()
     except FileNotFoundError:  # numba's import (the benchmark's parser imports it), relative

@@ -124,8 +124,12 @@ def test_schema_is_a_valid_draft_2020_12_schema_shipped_in_the_package():
         for key in path[:-1]:
             node = node[key]["properties"]
         assert node[path[-1]] == fragment
+    # the response section comes from the responses' registry
+    from lmcore.responses import section_schema
+
+    assert schema["properties"]["response"] == section_schema()
     assert {k: v for k, v in schema["properties"].items()
-            if k not in {p[0] for p in placed}} == robot["properties"]
+            if k not in {p[0] for p in placed} | {"response"}} == robot["properties"]
     assert {k: v for k, v in schema.items() if k != "properties"} == {
         k: v for k, v in robot.items() if k != "properties"}
     assert list(schema["properties"])[:9] == ["version", "name", "description", "map", "start",

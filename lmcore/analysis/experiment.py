@@ -45,7 +45,7 @@ def default_predictors(scenario, gamma: float | None = None, keep_areas: bool = 
 
 
 def run_scenario(scenario, gamma: float | None = None, keep_areas: bool = True,
-                 halt_on: str | None = None) -> Episode:
+                 halt_on: str | None = None, response="scenario") -> Episode:
     """Simulate one scenario with every registered predictor observing.
 
     Parameters
@@ -59,16 +59,23 @@ def run_scenario(scenario, gamma: float | None = None, keep_areas: bool = True,
     halt_on : str, optional
         Predictor whose alarm stops the robot; defaults to ``"dbf"`` when the scenario
         sets ``halt_on_prediction`` and to none otherwise.
+    response : ResponseChoice or None
+        What the vehicle does about a trap (:class:`lmcore.responses.ResponseChoice`);
+        by default the scenario's ``response`` section; None: no response.
 
     Returns
     -------
     Episode
     """
-    if halt_on is None and scenario.halt_on_prediction:
+    if isinstance(response, str) and response == "scenario":
+        response = getattr(scenario, "response", None)
+    if halt_on is None and scenario.halt_on_prediction and response is None:
         halt_on = "dbf"
     return simulate(
         scenario.grid, scenario.start, scenario.goal, apf=scenario.apf, lidar=scenario.lidar,
         predictors=default_predictors(scenario, gamma, keep_areas),
         max_steps=scenario.max_steps, stuck=scenario.stuck, halt_on=halt_on,
         vehicle=scenario.vehicle,
+        response=None if response is None else response.make(),
+        trigger=None if response is None else response.trigger,
     )

@@ -536,6 +536,8 @@ def episode_figure(scenario, episode, title: str | None = None, zoom: float | No
                     zorder=8, label=f"stuck (step {episode.stuck_step})")
     draw_start_goal(ax_map, scenario.start, scenario.goal)
     draw_forces(ax_map, record, length=min(2.0, scenario.lidar.range / 2))
+    if getattr(episode, "response", None) is not None:
+        draw_response(ax_map, episode)
     ax_map.set_xlim(extent[0], extent[1])  # the arrows and areas must not widen the view
     ax_map.set_ylim(extent[2], extent[3])
     ax_map.set_title(f"step {show_t}" + (" (the alarm)" if alarm is not None else "")
@@ -555,6 +557,54 @@ def episode_figure(scenario, episode, title: str | None = None, zoom: float | No
         fig.suptitle(title, parse_math=False)  # a scenario name is text, never mathtext
     return fig
 
+
+def draw_response(ax, episode):
+    """What a response did (:mod:`lmcore.responses`), over an episode's map: every plan it
+    made (the last one solid, the earlier ones thin), its waypoints (stars), its virtual
+    obstacles (red dots), and every stall it answered (crosses).
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+    episode : Episode
+        With ``episode.response`` set (its ``events``: ``(t, kind, detail)``).
+
+    Returns
+    -------
+    list of matplotlib.artist.Artist
+    """
+    from lmcore.responses import spec
+
+    r = episode.response
+    try:
+        colour = spec(r.name).colour
+    except ValueError:  # a response from outside the registry
+        colour = "#2ca02c"
+    artists = []
+    plans = [d["path"] for _t, kind, d in r.events if kind == "plan" and d.get("path")]
+    for i, path in enumerate(plans):
+        p = np.asarray(path, dtype=float).reshape(-1, 2)
+        last = i == len(plans) - 1
+        (line,) = ax.plot(p[:, 0], p[:, 1], "-" if last else "--", color=colour,
+                          lw=2.0 if last else 0.8, alpha=0.9 if last else 0.5, zorder=5,
+                          label=f"plan ({len(plans)})" if last else None)
+        artists.append(line)
+    for kind, marker, label, c in (("waypoint", "*", "waypoint", colour),
+                                   ("virtual_obstacle", "o", "virtual obstacle", "#d62728")):
+        pts = [d["point"] for _t, k, d in r.events if k == kind and d.get("point") is not None]
+        if pts:
+            p = np.asarray(pts, dtype=float).reshape(-1, 2)
+            (m,) = ax.plot(p[:, 0], p[:, 1], marker, color=c, mec="k",
+                           ms=12 if marker == "*" else 7, ls="none", zorder=8, label=label)
+            artists.append(m)
+    stalls = [episode.records[t].position for t in episode.stalls if t < len(episode.records)]
+    if len(stalls) > 1 or (stalls and episode.outcome != "stuck"):
+        p = np.asarray(stalls, dtype=float).reshape(-1, 2)
+        (m,) = ax.plot(p[:, 0], p[:, 1], "x", color=COLORS["stall"], ms=8, mew=1.5,
+                       ls="none", zorder=8, label=f"stalls answered ({len(stalls)})")
+        artists.append(m)
+    ax.plot([], [], " ", label=f"response: {r.name}, {episode.outcome}")
+    return artists
 
 
 # --------------------------------------------------------------------------- notebook figures

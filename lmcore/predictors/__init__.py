@@ -136,4 +136,4 @@ def spec(name: str) -> PredictorSpec:
 
 #: Top-level keys of a scenario file that are not predictor sections.
 _RESERVED = ("version", "name", "description", "map", "start", "goal", "apf", "sensor", "stuck",
-             "vehicle", "halt_on_prediction", "max_steps")
+             "vehicle", "halt_on_prediction", "max_steps", "response")

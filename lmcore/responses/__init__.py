@@ -33,7 +33,8 @@ from dataclasses import dataclass, field
 import importlib
 from typing import Any, Callable, Mapping
 
-__all__ = ["ResponseSpec", "BUILTIN", "responses", "spec", "make"]
+__all__ = ["ResponseSpec", "ResponseChoice", "BUILTIN", "responses", "spec", "make",
+           "section_schema", "STALL"]
 
 
 @dataclass(frozen=True)
@@ -69,6 +70,80 @@ class ResponseSpec:
     def make(self, params=None):
         """A fresh response with ``params`` (default: its defaults)."""
         return self.factory(self.params() if params is None else params)
+
+
+#: The trigger that means "no predictor: act at the stall" (``--trigger stall``, JSON null).
+STALL = "stall"
+
+
+@dataclass(frozen=True)
+class ResponseChoice:
+    """A scenario's ``response`` section: which response, triggered by whom, with what.
+
+    Attributes
+    ----------
+    name : str
+        The response (:data:`BUILTIN`).
+    trigger : str or None
+        The registered predictor whose first alarm it acts on (None: at stalls only).
+    params : dataclass
+        Its parameters (:attr:`ResponseSpec.params`).
+    """
+
+    name: str
+    trigger: str | None
+    params: Any
+
+    def make(self):
+        """A fresh response for one episode."""
+        return spec(self.name).make(self.params)
+
+    @classmethod
+    def of(cls, name: str, trigger: str | None = "default", params=None) -> "ResponseChoice":
+        """The response ``name`` with its default trigger (``trigger="default"``), no
+        trigger (None or ``"stall"``) or the predictor ``trigger``; default parameters."""
+        s = spec(name)
+        if trigger == "default":
+            trigger = s.trigger
+        if trigger == STALL:
+            trigger = None
+        return cls(name, trigger, s.params() if params is None else params)
+
+    @classmethod
+    def from_json(cls, data: Mapping) -> "ResponseChoice":
+        """From a validated ``response`` object: ``{"name": ..., "trigger": ...,
+        "<name>": {...parameters...}}`` (a missing trigger: the response's default)."""
+        s = spec(data["name"])
+        trigger = data.get("trigger", s.trigger)
+        given = dict(data.get(s.name, {}))
+        return cls(s.name, None if trigger in (None, STALL) else str(trigger),
+                   s.params(**given))
+
+    def to_json(self) -> dict:
+        """The ``response`` object of a scenario file (every parameter written)."""
+        from dataclasses import asdict
+
+        return {"name": self.name, "trigger": self.trigger, self.name: asdict(self.params)}
+
+
+def section_schema() -> dict:
+    """The JSON Schema of a scenario file's ``response`` section, from every response's
+    ``schema``."""
+    import json
+
+    specs = responses()
+    props = {"name": {"description": "The response: " + ", ".join(s.name for s in specs) + ".",
+                      "enum": [s.name for s in specs]},
+             "trigger": {"description": "The predictor whose first alarm it acts on; null or "
+                                        "\"stall\": at stalls only; absent: the response's "
+                                        "default.",
+                         "type": ["string", "null"], "minLength": 1, "maxLength": 100}}
+    for s in specs:
+        props[s.name] = json.loads(json.dumps(s.schema))
+    return {"description": "What the vehicle does about a trap (extension; "
+                           "docs/responses.md).",
+            "type": "object", "additionalProperties": False, "required": ["name"],
+            "properties": props}
 
 
 #: The responses lmcore ships, in display order (one module each).

@@ -170,6 +170,10 @@ class Scenario:
         Stop the episode at the first alarm (default False: predictors only observe).
     max_steps : int
         Episode length limit in steps (default 1000).
+    response : ResponseChoice or None
+        The ``response`` section (:class:`lmcore.responses.ResponseChoice`): what the
+        vehicle does about a trap, and which predictor triggers it; None (default): nothing,
+        a stall ends the episode.
     path : pathlib.Path or None
         The file the scenario was loaded from (None when built from a dictionary).
     ros_map_path : pathlib.Path or None
@@ -201,6 +205,7 @@ class Scenario:
     vehicle: VehicleParams = VehicleParams()
     halt_on_prediction: bool = False
     max_steps: int = DEFAULT_MAX_STEPS
+    response: Any = None
     path: Path | None = None
     ros_map_path: Path | None = None
     unknown: str = "free"
@@ -378,6 +383,9 @@ def scenario_schema() -> dict:
             target = target.setdefault(key, {"type": "object", "additionalProperties": False,
                                               "properties": {}})["properties"]
         target[spec.section[-1]] = json.loads(json.dumps(spec.schema))
+    from lmcore.responses import section_schema
+
+    props["response"] = section_schema()
     keys = list(props)
     at = keys.index("sensor") + 1
     schema["properties"] = {**{k: props[k] for k in keys[:at]}, **placed,
@@ -556,6 +564,8 @@ def scenario_to_dict(scenario: Scenario) -> dict:
         target[sec.path[-1]] = params_to_json(params, sec)
     out["halt_on_prediction"] = bool(s.halt_on_prediction)
     out["max_steps"] = int(s.max_steps)
+    if s.response is not None:
+        out["response"] = s.response.to_json()
     return out
 
 
@@ -677,6 +687,9 @@ def _build(
         )
 
     problems.extend(fidelity_problems(data, distance))
+    response = None
+    if "response" in data:
+        response = _response_choice(data, problems)
 
     unknown = map_d.get("unknown", "free")
     if base_grid is not None and (grid is None or len(sound) < len(obstacles)):
@@ -721,10 +734,31 @@ def _build(
         **params,
         halt_on_prediction=bool(data.get("halt_on_prediction", False)),
         max_steps=int(data.get("max_steps", DEFAULT_MAX_STEPS)),
+        response=response,
         path=path,
         ros_map_path=ros_map_path,
         unknown=unknown,
     )
+
+
+def _response_choice(data: Mapping, problems: list):
+    """The ``response`` section as a :class:`~lmcore.responses.ResponseChoice` (its trigger
+    must name a registered predictor), or None with a problem."""
+    from lmcore.responses import ResponseChoice
+
+    section_d = data["response"]
+    trigger = section_d.get("trigger")
+    names = [s.name for s in predictors()]
+    if trigger is not None and trigger != "stall" and trigger not in names:
+        problems.append((("response", "trigger"),
+                         f"names no predictor: {got_text(trigger)} (have {', '.join(names)}, "
+                         "or null / \"stall\" for none)"))
+        return None
+    if data.get("halt_on_prediction"):
+        problems.append((("response",), "halt_on_prediction stops the vehicle at the alarm, "
+                                        "a response acts on it: choose one"))
+        return None
+    return ResponseChoice.from_json(section_d)
 
 
 def _driven_map(base_grid: OccupancyGrid, unknown: str) -> OccupancyGrid:
