@@ -86,7 +86,9 @@ def test_a_click_on_the_map_gives_a_waypoint_and_the_outcome(page, artefact):
     assert index >= 0, "no ipympl canvas beside a status line"
     box = page.canvas_box(index)
     status = page.page.locator("[data-lm-ask] .lmcore-status").first
-    assert "click a waypoint" in status.inner_text()
+    # the status widget's view may render after the canvas: wait for its text
+    lb.wait_for(lambda: "click a waypoint" in status.inner_text(), 15,
+                f"the prompt in the lab's status line (the kernel says {before['message']!r})")
     page.start_watch(index, "[data-lm-ask] .lmcore-status")
     # the instruments time from the mouse's release; ipympl sends the press, so keep it too
     page.page.evaluate("() => { if (!__lm.downs) { __lm.downs = [];"
