@@ -778,7 +778,7 @@ def _add_responses_parser(sub) -> None:
     r.add_argument("--no-sweep", action="store_true",
                    help="skip the lead sweep (the figure's curves)")
     r.add_argument("--out", metavar="DIR", default="results/responses",
-                   help="folder of responses.csv, summary.json and goal_vs_lead.png")
+                   help="folder of responses.csv.gz, summary.json and goal_vs_lead.png")
 
 
 def cmd_responses(args) -> int:
@@ -811,7 +811,7 @@ def cmd_responses(args) -> int:
     except OSError as err:
         raise UsageError(f"{args.out}: {err.strerror or err}") from None
     print(rs.format_table(summary))
-    print(f"files in {args.out}/: responses.csv, summary.json, goal_vs_lead.png "
+    print(f"files in {args.out}/: responses.csv.gz, summary.json, goal_vs_lead.png "
           f"({len(rows)} runs of {args.episodes} episodes in {seconds:.1f} s on {args.jobs} "
           f"process{'es' if args.jobs > 1 else ''})")
     return 0

@@ -60,7 +60,7 @@ from IPython.display import Image, display
 from lmcore.analysis.experiment import run_scenario
 from lmcore.labs.plotting import png
 from lmcore.labs.widgets import AskHumanLab
-from lmcore.labs.widgets.askhuman import responses_figure
+from lmcore.labs.plotting import responses_figure
 from lmcore.responses import ResponseChoice, responses, spec
 from lmcore.scenarios.scenario import bundled_scenarios, load_scenario
 

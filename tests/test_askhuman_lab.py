@@ -22,7 +22,8 @@ import numpy as np
 import pytest
 
 from lmcore.labs.widgets import AskHumanLab
-from lmcore.labs.widgets.askhuman import responses_figure, seen_points, waiting_step
+from lmcore.labs.plotting import responses_figure
+from lmcore.labs.widgets.askhuman import seen_points, waiting_step
 from lmcore.method.simulator import simulate
 from lmcore.responses.ask_human import AskHuman, AskHumanParams, ScriptedHelper
 from lmcore.scenarios.scenario import bundled_scenarios, load_scenario

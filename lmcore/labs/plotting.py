@@ -531,13 +531,16 @@ def episode_figure(scenario, episode, title: str | None = None, zoom: float | No
         (after,) = ax_map.plot(path[show_t:, 0], path[show_t:, 1], ":", lw=1.5,
                                color=COLORS["trajectory"], alpha=0.7, zorder=4)
     ax_map.plot(*record.position, "o", color=COLORS["trajectory"], mec="k", ms=7, zorder=7)
-    if episode.stuck_step is not None:
-        ax_map.plot(*episode.final_position, "x", color=COLORS["stall"], ms=9, mew=2,
+    if episode.stuck_step is not None:  # where it first stalled (a response may go on)
+        stall_at = (episode.records[episode.stuck_step].position
+                    if episode.stuck_step < len(episode.records) else episode.final_position)
+        ax_map.plot(*stall_at, "x", color=COLORS["stall"], ms=9, mew=2,
                     zorder=8, label=f"stuck (step {episode.stuck_step})")
     draw_start_goal(ax_map, scenario.start, scenario.goal)
     draw_forces(ax_map, record, length=min(2.0, scenario.lidar.range / 2))
     if getattr(episode, "response", None) is not None:
-        draw_response(ax_map, episode)
+        draw_response_events(ax_map, episode)
+        ax_map.plot([], [], " ", label=f"response {episode.response.name}: {episode.outcome}")
     ax_map.set_xlim(extent[0], extent[1])  # the arrows and areas must not widen the view
     ax_map.set_ylim(extent[2], extent[3])
     ax_map.set_title(f"step {show_t}" + (" (the alarm)" if alarm is not None else "")
@@ -558,53 +561,122 @@ def episode_figure(scenario, episode, title: str | None = None, zoom: float | No
     return fig
 
 
-def draw_response(ax, episode):
-    """What a response did (:mod:`lmcore.responses`), over an episode's map: every plan it
-    made (the last one solid, the earlier ones thin), its waypoints (stars), its virtual
-    obstacles (red dots), and every stall it answered (crosses).
+#: The colour of a waypoint (the ask-a-human lab's clicks and the helper's answers).
+WAYPOINT_COLOUR = "#e6007e"
+
+#: How :func:`draw_response_events` marks each kind of response event.
+_RESPONSE_MARKS = {
+    "virtual_obstacle": dict(marker="x", ms=8, mew=2, color=COLORS["stall"]),
+    "waypoint": dict(marker="*", ms=15, mec="k", mew=0.8, color=WAYPOINT_COLOUR),
+    "walk": dict(marker="^", ms=6, color="#555555"),
+    "alarm": dict(marker="D", ms=7, mec="k", color=COLORS["x_lm"]),
+    "stall": dict(marker="o", ms=4, color=COLORS["stall"]),
+}
+_RESPONSE_LABELS = {"virtual_obstacle": "virtual obstacle", "waypoint": "waypoint",
+                    "walk": "random walk starts", "alarm": "alarm", "stall": "stall"}
+
+
+def draw_response_events(ax, episode, labels: bool = True) -> list:
+    """What a response did (:mod:`lmcore.responses`) over an episode's map: every plan it
+    made (dashed; the last one solid), virtual obstacle points (x), waypoints (stars), the
+    starts of random walks (triangles), the alarm it was told (diamond) and the stalls it
+    answered (red dots).
 
     Parameters
     ----------
     ax : matplotlib.axes.Axes
     episode : Episode
         With ``episode.response`` set (its ``events``: ``(t, kind, detail)``).
+    labels : bool
+        Give the artists legend labels.
 
     Returns
     -------
     list of matplotlib.artist.Artist
     """
-    from lmcore.responses import spec
-
     r = episode.response
-    try:
-        colour = spec(r.name).colour
-    except ValueError:  # a response from outside the registry
-        colour = "#2ca02c"
+    if r is None:
+        return []
+    records = episode.records
     artists = []
-    plans = [d["path"] for _t, kind, d in r.events if kind == "plan" and d.get("path")]
+    plans = [d["path"] for _t, kind, d in r.events if kind == "plan" and (d or {}).get("path")]
     for i, path in enumerate(plans):
         p = np.asarray(path, dtype=float).reshape(-1, 2)
         last = i == len(plans) - 1
-        (line,) = ax.plot(p[:, 0], p[:, 1], "-" if last else "--", color=colour,
-                          lw=2.0 if last else 0.8, alpha=0.9 if last else 0.5, zorder=5,
-                          label=f"plan ({len(plans)})" if last else None)
+        (line,) = ax.plot(p[:, 0], p[:, 1], "-" if last else "--", color="#555555",
+                          lw=1.4 if last else 0.9, alpha=0.9 if last else 0.6, zorder=4.5,
+                          label=f"plans ({len(plans)})" if last and labels else None)
         artists.append(line)
-    for kind, marker, label, c in (("waypoint", "*", "waypoint", colour),
-                                   ("virtual_obstacle", "o", "virtual obstacle", "#d62728")):
-        pts = [d["point"] for _t, k, d in r.events if k == kind and d.get("point") is not None]
-        if pts:
-            p = np.asarray(pts, dtype=float).reshape(-1, 2)
-            (m,) = ax.plot(p[:, 0], p[:, 1], marker, color=c, mec="k",
-                           ms=12 if marker == "*" else 7, ls="none", zorder=8, label=label)
+    marks: dict = {}
+    for t, kind, detail in r.events:
+        detail = detail or {}
+        if kind in ("virtual_obstacle", "waypoint") and detail.get("point") is not None:
+            marks.setdefault(kind, []).append(detail["point"])
+        elif kind in ("walk", "alarm", "stall") and records:
+            marks.setdefault(kind, []).append(records[min(int(t), len(records) - 1)].position)
+    for kind, style in _RESPONSE_MARKS.items():
+        if kind in marks:
+            p = np.asarray(marks[kind], dtype=float).reshape(-1, 2)
+            (m,) = ax.plot(p[:, 0], p[:, 1], ls="none", zorder=8,
+                           label=_RESPONSE_LABELS[kind] if labels else None, **style)
             artists.append(m)
-    stalls = [episode.records[t].position for t in episode.stalls if t < len(episode.records)]
-    if len(stalls) > 1 or (stalls and episode.outcome != "stuck"):
-        p = np.asarray(stalls, dtype=float).reshape(-1, 2)
-        (m,) = ax.plot(p[:, 0], p[:, 1], "x", color=COLORS["stall"], ms=8, mew=1.5,
-                       ls="none", zorder=8, label=f"stalls answered ({len(stalls)})")
-        artists.append(m)
-    ax.plot([], [], " ", label=f"response: {r.name}, {episode.outcome}")
     return artists
+
+
+def draw_response_run(ax, scenario, episode, title: str | None = None, bounds=None) -> None:
+    """One run with a response on ``ax``: the map, the trajectory in the response's colour
+    and what the response did (:func:`draw_response_events`).
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+    scenario : Scenario
+    episode : Episode
+    title : str, optional
+        Default: the response's name.
+    bounds : tuple of float, optional
+        ``(xmin, xmax, ymin, ymax)`` in metres of the map drawn.
+    """
+    from lmcore.responses import spec as response_spec
+
+    draw_grid(ax, scenario.base_grid, bounds=bounds)
+    draw_obstacles(ax, scenario.obstacles)
+    draw_start_goal(ax, scenario.start, scenario.goal)
+    response = episode.response
+    colour = COLORS["trajectory"] if response is None else response_spec(response.name).colour
+    draw_trajectory(ax, episode.positions(), color=colour, lw=1.6)
+    draw_response_events(ax, episode, labels=False)
+    ax.set_title(title or (response.name if response is not None else scenario.name),
+                 fontsize=9, parse_math=False)
+
+
+def responses_figure(scenario, runs: dict, margin: float = 2.0):
+    """``runs`` (``{title: Episode}``, one per response) side by side on ``scenario``'s map,
+    zoomed on where they went (:func:`draw_response_run`), with one legend of the marks.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from matplotlib.lines import Line2D
+
+    fig, axes = new_figure(11.0, 4.2, ncols=len(runs))
+    pts = np.vstack([ep.positions() for ep in runs.values()]
+                    + [np.asarray([scenario.start, scenario.goal], dtype=float)])
+    (xmin, ymin), (xmax, ymax) = pts.min(axis=0) - margin, pts.max(axis=0) + margin
+    x0, x1, y0, y1 = scenario.grid.extent
+    bounds = (max(xmin, x0), min(xmax, x1), max(ymin, y0), min(ymax, y1))
+    for ax, (title, ep) in zip(axes, runs.items()):
+        draw_response_run(ax, scenario, ep, title=title, bounds=bounds)
+        ax.tick_params(labelsize=8)
+        ax.set_xlabel("x (m)", fontsize=8)
+        ax.set_ylabel("y (m)", fontsize=8)
+    handles = [Line2D([], [], color="#555555", ls="--", lw=0.9, label="re-planned path")]
+    handles += [Line2D([], [], ls="none", label=_RESPONSE_LABELS[k], **style)
+                for k, style in _RESPONSE_MARKS.items()]
+    fig.legend(handles=handles, loc="outside lower center", ncols=6, fontsize=8,
+               frameon=False)
+    return fig
 
 
 # --------------------------------------------------------------------------- notebook figures

@@ -220,6 +220,13 @@ def visible_along(grid, costs: np.ndarray, path, ahead: float) -> np.ndarray:
     return p[1].copy()
 
 
+#: The last map's costs, ``{id(grid): (grid, (cell, radius, margin), (PlanGrid, costs))}``:
+#: the many runs of one world in ``lmcore responses`` build them once. The entry holds the
+#: grid itself, so its id cannot be reused by another map while it is cached. A map is
+#: read-only while an episode runs on it (a new scenario makes a new grid).
+_COSTS: dict = {}
+
+
 class SimulatedHelper:
     """A person who knows the building: a waypoint on the true map's shortest path.
 
@@ -259,8 +266,15 @@ class SimulatedHelper:
         ``margin``."""
         if self._costs is None or self._context is not context:
             self._context = context
-            grid, costs = paths.true_map_costs(context.grid, self.cell, self.radius)
-            self._costs = grid, prefer_clearance(costs, grid.cell, self.margin)
+            key = (self.cell, self.radius, self.margin)
+            cached = _COSTS.get(id(context.grid))
+            if cached is not None and cached[0] is context.grid and cached[1] == key:
+                self._costs = cached[2]  # the same map object again (the benchmark's runs)
+            else:
+                grid, costs = paths.true_map_costs(context.grid, self.cell, self.radius)
+                self._costs = grid, prefer_clearance(costs, grid.cell, self.margin)
+                _COSTS.clear()  # one map at a time: a reference to it, never a stale id
+                _COSTS[id(context.grid)] = (context.grid, key, self._costs)
         return self._costs
 
     def __call__(self, context, position, asked: int):

@@ -22,21 +22,19 @@ import numpy as np
 from lmcore.analysis.experiment import default_predictors
 from lmcore.method.simulator import simulate
 from lmcore.predictors import predictors, spec as predictor_spec
-from lmcore.labs.plotting import COLORS
+from lmcore.labs.plotting import COLORS, WAYPOINT_COLOUR
 from lmcore.scenarios.scenario import Scenario, bundled_scenarios, load_scenario
 from .blit import FigureBlitter
 from .lab import LabBase, Refused, guarded, weak_callback
 from .readout import format_point, outcome_text
 from .scene import SceneView, record_at
 
-__all__ = ["AskHumanLab", "AskHumanView", "waiting_step", "seen_points", "draw_response_run",
-           "responses_figure"]
+__all__ = ["AskHumanLab", "AskHumanView", "waiting_step", "seen_points"]
 
 #: Steps simulated past the last wait before looking again (:meth:`AskHumanLab._episode`).
 HORIZON = 400
 
 #: The colour of the waypoints and of the halted robot's ring.
-WAYPOINT_COLOUR = "#e6007e"
 
 
 def waiting_step(episode) -> int | None:
@@ -455,78 +453,3 @@ def _scenario(scenario) -> Scenario:
 
 
 # --------------------------------------------------------------------------- a static figure
-def draw_response_run(ax, scenario: Scenario, episode, title: str | None = None,
-                      bounds=None) -> None:
-    """One run with a response on ``ax``: the map, the trajectory and what the response did
-    (its events): re-planned paths (dashed), virtual obstacle points (x), waypoints (star),
-    the starts of random walks (triangles), the alarm (diamond) and the stalls (red dots).
-    """
-    from lmcore.labs.plotting import draw_grid, draw_obstacles, draw_start_goal, draw_trajectory
-    from lmcore.responses import spec as response_spec
-
-    draw_grid(ax, scenario.base_grid, bounds=bounds)
-    draw_obstacles(ax, scenario.obstacles)
-    draw_start_goal(ax, scenario.start, scenario.goal)
-    response = episode.response
-    colour = COLORS["trajectory"]
-    if response is not None:
-        colour = response_spec(response.name).colour
-    draw_trajectory(ax, episode.positions(), color=colour, lw=1.6)
-    records = episode.records
-
-    def at(t):
-        return records[min(int(t), len(records) - 1)].position
-
-    marks: dict = {}
-    for t, kind, detail in (response.events if response is not None else []):
-        detail = detail or {}
-        if kind == "plan" and detail.get("path"):
-            path = np.asarray(detail["path"], dtype=float).reshape(-1, 2)
-            ax.plot(path[:, 0], path[:, 1], "--", lw=0.9, color="#555555", alpha=0.7,
-                    zorder=4.5)
-        if kind in ("virtual_obstacle", "waypoint") and detail.get("point") is not None:
-            marks.setdefault(kind, []).append(detail["point"])
-        if kind in ("walk", "alarm", "stall"):
-            marks.setdefault(kind, []).append(at(t))
-    styles = {"virtual_obstacle": dict(marker="x", ms=8, mew=2, color=COLORS["stall"]),
-              "waypoint": dict(marker="*", ms=15, mec="k", mew=0.8, color=WAYPOINT_COLOUR),
-              "walk": dict(marker="^", ms=6, color="#555555"),
-              "alarm": dict(marker="D", ms=7, mec="k", color=COLORS["x_lm"]),
-              "stall": dict(marker="o", ms=4, color=COLORS["stall"])}
-    for key, style in styles.items():
-        if key in marks:
-            p = np.asarray(marks[key], dtype=float).reshape(-1, 2)
-            ax.plot(p[:, 0], p[:, 1], ls="none", zorder=8, **style)
-    ax.set_title(title or (response.name if response is not None else scenario.name),
-                 fontsize=9, parse_math=False)
-
-
-def responses_figure(scenario: Scenario, runs: dict, margin: float = 2.0):
-    """``runs`` (``{title: Episode}``, one per response) side by side on ``scenario``'s map,
-    zoomed on where they went (:func:`draw_response_run`), with a legend of the marks."""
-    from lmcore.labs.plotting import new_figure
-
-    fig, axes = new_figure(11.0, 4.2, ncols=len(runs))
-    pts = np.vstack([ep.positions() for ep in runs.values()]
-                    + [np.asarray([scenario.start, scenario.goal], dtype=float)])
-    (xmin, ymin), (xmax, ymax) = pts.min(axis=0) - margin, pts.max(axis=0) + margin
-    x0, x1, y0, y1 = scenario.grid.extent
-    bounds = (max(xmin, x0), min(xmax, x1), max(ymin, y0), min(ymax, y1))
-    for ax, (title, ep) in zip(axes, runs.items()):
-        draw_response_run(ax, scenario, ep, title=title, bounds=bounds)
-        ax.tick_params(labelsize=8)
-        ax.set_xlabel("x (m)", fontsize=8)
-        ax.set_ylabel("y (m)", fontsize=8)
-    handles = [
-        Line2D([], [], color="#555555", ls="--", lw=0.9, label="re-planned path"),
-        Line2D([], [], ls="none", marker="x", mew=2, color=COLORS["stall"],
-               label="virtual obstacle"),
-        Line2D([], [], ls="none", marker="*", ms=11, mec="k", color=WAYPOINT_COLOUR,
-               label="waypoint"),
-        Line2D([], [], ls="none", marker="^", color="#555555", label="random walk starts"),
-        Line2D([], [], ls="none", marker="D", mec="k", color=COLORS["x_lm"], label="alarm"),
-        Line2D([], [], ls="none", marker="o", ms=4, color=COLORS["stall"], label="stall"),
-    ]
-    fig.legend(handles=handles, loc="outside lower center", ncols=6, fontsize=8,
-               frameon=False)
-    return fig
