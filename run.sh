@@ -18,7 +18,9 @@
 #                           (lmcore train-hazard -> data/models/hazard.json), then regenerate
 #                           the bundled benchmark (data/results/): 10,000 development
 #                           episodes (seed 1) and 10,000 held-out test episodes (seed 2027),
-#                           then notebooks 07 and 08 from them; ARGS go to lmcore benchmark
+#                           then what an early warning buys (lmcore responses, 1,000 test
+#                           worlds -> data/results/responses/), then notebooks 07, 08 and
+#                           09 from them; ARGS go to lmcore benchmark
 #   bash run.sh refresh     re-execute the committed notebooks and normalise them
 #   bash run.sh setup       only set up
 set -euo pipefail
@@ -89,6 +91,10 @@ run_tests() {
     echo "== random-world benchmark, quick: 40 development and 40 test episodes, then 20 + 20 on local processes and on a Dask LocalCluster"
     "$VENV/bin/lmcore" benchmark --episodes 40 --seed 7 --jobs 2 --out results/benchmark-quick \
         --overwrite --compare-dask 20
+    echo "== what an early warning buys, quick: 12 test worlds, every predictor x response"
+    "$VENV/bin/lmcore" responses --episodes 12 --jobs 2 --out results/responses-quick
+    echo "== one replanning step on the office map (scripts/replan_cost.py)"
+    "$VENV/bin/python" scripts/replan_cost.py
 }
 
 # The student lab's root, build/lab/, staged at each start (lab/README.md) by tools/lab.py,
@@ -183,10 +189,12 @@ case "$cmd" in
         "$VENV/bin/lmcore" train-hazard --episodes 10000 --dev-seed 1 --jobs 2
         "$VENV/bin/lmcore" benchmark --episodes 10000 --dev-episodes 10000 --seed 2027 \
             --dev-seed 1 --jobs 2 --out data/results --overwrite "$@"
+        "$VENV/bin/lmcore" responses --episodes 1000 --jobs 2 --out data/results/responses
         "$VENV/bin/python" scripts/make_notebook07.py
         "$VENV/bin/python" scripts/make_notebook08.py
+        "$VENV/bin/python" scripts/make_notebook09.py
         "$VENV/bin/python" scripts/refresh_notebooks.py notebooks/07-how-often-does-it-work.ipynb \
-            notebooks/08-a-predictor-of-ours.ipynb ;;
+            notebooks/08-a-predictor-of-ours.ipynb notebooks/09-when-the-alarm-rings.ipynb ;;
     *) echo "usage: bash run.sh {reproduce|test|lab|demo|bench|book|refresh|results|setup}" >&2
         exit 2 ;;
 esac

@@ -165,9 +165,11 @@ def cmd_run(args) -> int:
         raise UsageError(f"--plot: the figure is written as PNG, name it *.png (got {shown_name(args.plot)})")
     scenario = _with_map_warnings(_scenario_of, args)
     _check_outputs(args, scenario)
+    response = _response_choice(scenario, args)
+    if response != scenario.response:  # the scenario that runs, --save-scenario included
+        scenario = scenario.with_changes(response=response)
     if args.save_scenario is not None:
         _save_scenario(scenario, args.save_scenario)
-    response = _response_choice(scenario, args)
     episode = run_scenario(scenario, gamma=args.gamma, response=response)
     for name, p in episode.predictors.items():  # e.g. the hazard without its model file
         if getattr(p, "unavailable", None):

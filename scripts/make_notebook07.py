@@ -12,6 +12,8 @@ from pathlib import Path
 
 import nbformat
 
+from notebook_file import write_notebook
+
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "notebooks" / "07-how-often-does-it-work.ipynb"
 
@@ -232,13 +234,7 @@ Each needs only the notebook's own data (`summary`, `tuning`, `rows`), no new ru
 
 
 def main() -> None:
-    nb = nbformat.v4.new_notebook()
-    nb.cells = CELLS
-    nb.metadata = {"kernelspec": {"display_name": "Python 3 (ipykernel)", "language": "python",
-                                  "name": "python3"},
-                   "language_info": {"name": "python"}}
-    nbformat.write(nb, OUT)
-    print(f"wrote {OUT.relative_to(ROOT)}")
+    write_notebook(CELLS, OUT, ROOT)
 
 
 if __name__ == "__main__":

@@ -17,6 +17,8 @@ from pathlib import Path
 
 import nbformat
 
+from notebook_file import write_notebook
+
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "notebooks" / "08-a-predictor-of-ours.ipynb"
 
@@ -297,13 +299,7 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--results", help="read this benchmark folder instead of data/results/")
     args = ap.parse_args(argv)
-    nb = nbformat.v4.new_notebook()
-    nb.cells = cells(args.results)
-    nb.metadata = {"kernelspec": {"display_name": "Python 3 (ipykernel)", "language": "python",
-                                  "name": "python3"},
-                   "language_info": {"name": "python"}}
-    nbformat.write(nb, OUT)
-    print(f"wrote {OUT.relative_to(ROOT)}")
+    write_notebook(cells(args.results), OUT, ROOT)
 
 
 if __name__ == "__main__":

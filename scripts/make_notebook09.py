@@ -22,6 +22,8 @@ from pathlib import Path
 
 import nbformat
 
+from notebook_file import write_notebook
+
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "notebooks" / "09-when-the-alarm-rings.ipynb"
 
@@ -122,6 +124,19 @@ if (bench / "summary.json").is_file():
 else:
     summary = None
     print("no data/results/responses/summary.json yet: run `lmcore responses`, then this notebook again")"""),
+        md("""How to read the table: each cell is the share of **trap episodes** (plain APF
+stalls there) in which the vehicle reached the goal, with its 95 % interval, then the median
+path length over the shortest path on the true map, then what false alarms cost on the
+episodes plain APF finishes anyway (extra path, %). The lines under it are paired
+differences on the same trap episodes: acting at an alarm minus acting at the stall.
+
+Two things stand out. **The response matters far more than the warning**: after the stall,
+re-planning on the seen map gets several times more trapped vehicles home than the random
+walk the paper assumes. **An early warning mostly buys a shorter path**: an alarm 30 steps
+ahead (the oracle) adds few goals to re-planning, but its paths are shorter; asking a human
+gains more from the early alarm, because a waypoint given before the vehicle is deep in the
+trap is easier to reach. Today's predictors ring only a few steps ahead, so they buy little
+of either."""),
         md("""The goal-reach rate in trap episodes against the alarm's lead (how many steps
 before the stall it rang), for the responses that act at the alarm:"""),
         code("""if (bench / "goal_vs_lead.png").is_file():
@@ -189,13 +204,7 @@ assert lab.asking and not lab.waypoints and lab.last_error is None"""),
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.parse_args(argv)
-    nb = nbformat.v4.new_notebook()
-    nb.cells = cells()
-    nb.metadata = {"kernelspec": {"display_name": "Python 3 (ipykernel)", "language": "python",
-                                  "name": "python3"},
-                   "language_info": {"name": "python"}}
-    nbformat.write(nb, OUT)
-    print(f"wrote {OUT.relative_to(ROOT)}")
+    write_notebook(cells(), OUT, ROOT)
 
 
 if __name__ == "__main__":

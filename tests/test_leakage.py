@@ -282,3 +282,38 @@ def test_every_predictor_runs_without_the_map(name):
     # and Method II's horizon is its readable reference, step by step
     assert [r.horizon for r in ep.predictors["method2"].records] == [
         method2_scan_horizon(r.angles, r.ranges, r.f_tot, scenario.lidar) for r in ep.records]
+
+
+# ---------------------------------------------------------------------------- the responses
+def _respond(scenario, grid, name):
+    """One episode on ``grid`` with the response ``name`` acting at stalls only."""
+    from lmcore.responses import make
+
+    return simulate(grid, scenario.start, scenario.goal, apf=scenario.apf,
+                    lidar=scenario.lidar, predictors={}, max_steps=scenario.max_steps,
+                    stuck=scenario.stuck, vehicle=scenario.vehicle, response=make(name))
+
+
+@pytest.mark.parametrize("response", ["random_walk", "virtual_obstacle", "replan"])
+@pytest.mark.parametrize("world", ["u_trap", ("u_trap", 3), ("clutter", 5), ("gap", 16),
+                                   ("mixture", 7)])
+def test_a_response_sees_only_the_scans(world, response):
+    """A response steers by what the sensor returned: in a world B that differs from A only
+    where no ray of A's whole episode looked, the vehicle drives the same path and the
+    response does the same things (the simulated helper of ask_human reads the true map by
+    design and is left out)."""
+    scenario = (load_scenario(bundled_scenarios()[world]) if isinstance(world, str)
+                else scenario_from_dict(generate_world(world[0], world[1], SPARSE).data))
+    ep_a = _respond(scenario, scenario.grid, response)
+    assert ep_a.stalls, "the response never acted: the test would prove nothing"
+    grid_b, added = unseen_world(scenario.grid, ep_a.records, scenario.lidar.range,
+                                 ep_a.positions())
+    assert added.any()
+    ep_b = _respond(scenario, grid_b, response)
+    assert ep_b.outcome == ep_a.outcome and ep_b.stalls == ep_a.stalls
+    np.testing.assert_array_equal(ep_b.positions(), ep_a.positions())
+    def done(ep):  # what the response did, without how long its planning took
+        return [(t, kind, {k: v for k, v in d.items() if k != "ms"})
+                for t, kind, d in ep.response.events]
+
+    assert same(done(ep_b), done(ep_a))

@@ -58,3 +58,19 @@ def test_the_instructors_answers_to_notebook_07_are_the_bundled_runs(summary):
     for m, v in summary["test"]["default"].items():
         counted = (v["hit"] + v["at_stall"]) / v["n_positive"]
         assert f"{v['at_stall']} " in page and f"{pct(v['recall'])} -> {pct(counted)}" in page, m
+
+
+@pytest.mark.parametrize("page", ["README.md", "docs/responses.md"])
+def test_the_responses_table_in_the_page_is_the_bundled_runs(page):
+    """The predictor x response table is what ``lmcore responses`` printed for the bundled
+    run (data/results/responses/summary.json), and that run is the test split's."""
+    from lmcore.analysis.benchmark import TEST_SEED
+    from lmcore.analysis.responses import format_table
+
+    summary = json.loads((data_dir() / "results" / "responses" / "summary.json").read_text())
+    assert summary["run"]["seed"] == TEST_SEED and summary["episodes"] >= 1000
+    assert not summary["errors"]
+    text = (ROOT / page).read_text()
+    assert format_table(summary) in text, (
+        f"{page}: the responses' table differs from format_table(data/results/responses/"
+        f"summary.json); paste what `lmcore responses` printed for the bundled run")

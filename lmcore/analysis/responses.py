@@ -468,10 +468,21 @@ def summarize(rows: list[dict], best: str = "hazard", resamples: int = BOOTSTRAP
             a = _pair_arrays(t, f"lead_{lead}", resp)
             a["present"] &= a["trap"]
             f = _figures(a)
-            lo, _mid, hi = ev.wilson_interval(f["trap_goals"], f["trap_episodes"])
+            _p, lo, hi = ev.wilson_interval(f["trap_goals"], f["trap_episodes"])
             sweep[resp][str(lead)] = {"goal_rate_trap": f["goal_rate_trap"],
                                       "trap_episodes": f["trap_episodes"],
                                       "ci": [lo, hi]}
+    # what acting early buys, per response: paired differences on the same trap episodes
+    early: dict = {}
+    for resp in RESPONSES:
+        early[resp] = {}
+        for trig in ("oracle", best):
+            a, b = arrays[(trig, resp)], arrays[("stall", resp)]
+            early[resp][f"{trig}_minus_stall"] = _difference(a, b, boots)
+    for resp in SWEPT:
+        a = _pair_arrays(t, f"lead_{max(LEADS)}", resp)
+        b = _pair_arrays(t, f"lead_{min(LEADS)}", resp)
+        early[resp][f"lead_{max(LEADS)}_minus_lead_{min(LEADS)}"] = _difference(a, b, boots)
     # the targets of the issue
     rp, rw = arrays[(best, "replan")], arrays[("stall", "random_walk")]
     ratio_draws = []
@@ -496,11 +507,24 @@ def summarize(rows: list[dict], best: str = "hazard", resamples: int = BOOTSTRAP
     }
     return {"episodes": len(t.episodes), "trap_episodes": none["trap_episodes"],
             "none": none, "pairs": pairs, "sweep": sweep, "targets": targets,
+            "early": early,
             "plan_ms": {"episodes": len(plan_ms),
                         "median_of_max": float(np.median(plan_ms)) if plan_ms else None,
                         "max": max(plan_ms) if plan_ms else None},
             "errors": [{k: r.get(k) for k in ("episode", "trigger", "response", "error")}
                        for r in t.errors]}
+
+
+def _difference(a: dict, b: dict, boots) -> dict:
+    """Pair ``a`` minus pair ``b`` on the same episodes: the goal rate in trap episodes
+    (points) and the median path ratio, each with its bootstrap interval."""
+    out = {}
+    for key in ("goal_rate_trap", "median_path_ratio"):
+        d0 = _figures(a)[key] - _figures(b)[key]
+        draws = [_figures(a, i)[key] - _figures(b, i)[key] for i in boots]
+        out[key] = float(d0)
+        out[key + "_ci"] = _interval(draws)
+    return out
 
 
 def _pct(v) -> str:
@@ -520,7 +544,10 @@ def format_table(summary: dict) -> str:
              "extra path %"]
     head = f"{'trigger':28s}" + "".join(f"{r:>30s}" for r in RESPONSES)
     lines.append(head)
-    for trig, by in summary["pairs"].items():
+    order = [k for k in (*BOUNDS, *TRIGGERS) if k in summary["pairs"]]
+    order += [k for k in summary["pairs"] if k not in order]  # in the order of the file
+    for trig in order:
+        by = summary["pairs"][trig]
         cells = []
         for resp in RESPONSES:
             f = by[resp]
@@ -538,6 +565,19 @@ def format_table(summary: dict) -> str:
         f"x{tg['replan_vs_random_walk']:.2f} [{lo:.2f}, {hi:.2f}] (target >= 1.5); median "
         f"path ratio {tg['replan_median_path_ratio']:.2f} (target <= 1.3); false alarms "
         f"cost {_pct(tg['replan_false_alarm_extra'])} % extra path (target <= 5)")
+    early = summary.get("early", {})
+    for resp in [r for r in RESPONSES if r in early]:
+        diffs = early[resp]
+        parts = []
+        names = sorted(diffs, key=lambda n: (not n.startswith("oracle"), n.startswith("lead"), n))
+        for name in names:
+            d = diffs[name]
+            lo, hi = d["goal_rate_trap_ci"]
+            plo, phi = d["median_path_ratio_ci"]
+            parts.append(f"{name.replace('_minus_', ' - ')}: goal {100 * d['goal_rate_trap']:+.1f} "
+                         f"[{100 * lo:+.1f}, {100 * hi:+.1f}] points, path ratio "
+                         f"{d['median_path_ratio']:+.2f} [{plo:+.2f}, {phi:+.2f}]")
+        lines.append(f"acting early, {resp}: " + "; ".join(parts))
     pm = summary["plan_ms"]
     if pm["max"] is not None:
         lines.append(f"replanning: the slowest plan of an episode took {pm['median_of_max']:.1f} "

@@ -218,9 +218,11 @@ class Response(Protocol):
     """What the vehicle does about a trap: one of :mod:`lmcore.responses`.
 
     Reset once per episode with the :class:`WorldContext`; like a predictor it must use only
-    what the sensor returned and the goal, never ``context.grid`` (a simulated helper that
-    stands for a person who knows the building is the one stated exception:
-    :mod:`lmcore.responses.ask_human`). Each step :func:`simulate` calls ``steer`` after
+    what the sensor returned, the robot's own state and the goal, never the cells of
+    ``context.grid``. Two stated exceptions: the map's outer rectangle
+    (``context.grid.extent``, the arena the robot is told it drives in) may be read, and a
+    simulated helper that stands for a person who knows the building reads the map itself
+    (:mod:`lmcore.responses.ask_human`). Each step :func:`simulate` calls ``steer`` after
     sensing, then ``alarm`` once when the trigger predictor first fires, and ``stalled``
     when the stuck detector fires. ``events`` keeps what it did, as
     ``(t, kind, detail)`` tuples for drawing and ``--json``.

@@ -174,6 +174,10 @@ class RandomWalk(ResponseBase):
     def __init__(self, params: RandomWalkParams = RandomWalkParams()):
         super().__init__(params)
         self.rng = None
+        self._clear()
+
+    def _clear(self) -> None:
+        """No walk yet, none under way."""
         self.walks = 0
         self.walk_steps = 0
         self.left = 0
@@ -187,14 +191,7 @@ class RandomWalk(ResponseBase):
         """Start an episode: a fresh generator from ``params.seed``, no walk."""
         super().reset(context)
         self.rng = np.random.default_rng(self.params.seed)
-        self.walks = 0
-        self.walk_steps = 0
-        self.left = 0
-        self.end_pending = False
-        self.direction = None
-        self.run_left = 0
-        self.first = None
-        self.moved = False
+        self._clear()
 
     def act(self, record, why: str) -> bool:
         """Start a walk from the next step; always taken (the budget is the base's)."""
