@@ -789,19 +789,31 @@ def cmd_responses(args) -> int:
 
     from lmcore.analysis import responses as rs
 
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {shown_name(args.out)}: is a file, not a folder")
     if args.tuning is not None:
         try:
             bench = json.loads(Path(args.tuning).read_text(encoding="utf-8"))
             tuning, best = bench["tuning"], bench.get("ours", {}).get("best", "hazard")
-        except (OSError, ValueError, KeyError, TypeError, AttributeError) as err:
+        except OSError as err:
+            raise UsageError(f"--tuning {shown_name(args.tuning)}: cannot read it "
+                             f"({err.strerror or err})") from None
+        except (ValueError, KeyError, TypeError, AttributeError) as err:
             raise UsageError(f"--tuning {shown_name(args.tuning)}: not a benchmark summary "
-                             f"({type(err).__name__}: {err})") from None
+                             f"(no {err} in it)" if isinstance(err, KeyError) else
+                             f"--tuning {shown_name(args.tuning)}: not a benchmark summary "
+                             f"({type(err).__name__})") from None
     else:
         bench = rs.bundled_summary()
         tuning, best = bench["tuning"], bench["ours"]["best"]
-    missing = [m for m in rs.TRIGGERS if m not in tuning]
-    if missing:
-        raise UsageError(f"--tuning: no operating point for {', '.join(missing)}")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise UsageError(f"--out {shown_name(args.out)}: {err.strerror or err}") from None
+    problem = rs.tuning_problem(tuning)
+    if problem is not None:
+        raise UsageError(f"--tuning {shown_name(args.tuning or 'the bundled summary')}: {problem}")
     t0 = _time.perf_counter()
     rows = rs.run(args.episodes, seed=args.seed, families=args.families, jobs=args.jobs,
                   tuning=tuning, sweep=not args.no_sweep)
@@ -809,7 +821,7 @@ def cmd_responses(args) -> int:
     meta = {"episodes": args.episodes, "seed": args.seed, "families": list(args.families),
             "jobs": args.jobs, "seconds": round(seconds, 1), "best": best}
     try:
-        summary = rs.write_outputs(rows, Path(args.out), best=best, meta=meta)
+        summary = rs.write_outputs(rows, out, best=best, meta=meta)
     except OSError as err:
         raise UsageError(f"{args.out}: {err.strerror or err}") from None
     print(rs.format_table(summary))

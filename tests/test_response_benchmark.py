@@ -116,3 +116,49 @@ def test_lmcore_responses_end_to_end(tmp_path, capsys):
     rows = rs.read_rows(out / "responses.csv.gz")
     assert {r["response"] for r in rows} == {"none", *BUILTIN}
     assert (out / "goal_vs_lead.png").stat().st_size > 1000
+
+
+def _tuning_file(tmp_path, change):
+    d = rs.bundled_summary()
+    change(d)
+    path = tmp_path / "t.json"
+    path.write_text(json.dumps(d))
+    return str(path)
+
+
+def _k999(d):
+    d["tuning"]["dbf"]["k"] = 999
+
+
+def _nope(d):
+    d["tuning"]["hazard"]["variant"] = "nope"
+
+
+def _gone(d):
+    del d["tuning"]["method1"]
+
+
+@pytest.mark.parametrize("change, message", [
+    (_k999, "dbf: k = 999 is not one of its 20 thresholds"),
+    (_nope, "hazard: no variant 'nope' of it"),
+    (_gone, "no operating point for method1"),
+])
+def test_a_bad_tuning_file_is_refused_before_any_world_runs(tmp_path, capsys, change, message):
+    from lmcore.cli import main
+
+    out = tmp_path / "out"
+    assert main(["responses", "--episodes", "2", "--tuning", _tuning_file(tmp_path, change),
+                 "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
+    assert not (out / "summary.json").exists()
+
+
+def test_out_that_is_a_file_is_refused_before_any_world_runs(tmp_path, capsys):
+    from lmcore.cli import main
+
+    f = tmp_path / "f"
+    f.write_text("mine")
+    assert main(["responses", "--episodes", "2", "--out", str(f)]) == 2
+    assert "is a file, not a folder" in capsys.readouterr().err
+    assert f.read_text() == "mine"

@@ -29,7 +29,8 @@ include_patterns = [
     "docs/method.md",
     # the reference pages moved out of the README
     "docs/setup.md", "docs/lab.md", "docs/cli.md", "docs/scenario-format.md", "docs/promises.md",
-    "docs/table1.md", "docs/figures.md", "docs/benchmark.md", "docs/speed.md",
+    "docs/table1.md", "docs/figures.md", "docs/benchmark.md", "docs/responses.md",
+    "docs/speed.md",
     "docs/architecture.md",
     "notebooks/*.ipynb",
     "notebooks/exercises/student/*.ipynb",

@@ -62,7 +62,7 @@ from lmcore.method.simulator import Alarm, simulate
 from lmcore.responses import BUILTIN as RESPONSES, make
 from lmcore.responses.paths import path_length, shortest_path, true_map_costs
 
-__all__ = ["AtStep", "LEADS", "TRAP_RADIUS", "BOOTSTRAP", "TRIGGERS", "episode_rows",
+__all__ = ["AtStep", "tuning_problem", "LEADS", "TRAP_RADIUS", "BOOTSTRAP", "TRIGGERS", "episode_rows",
            "run", "summarize", "format_table", "goal_vs_lead_figure", "main_rows_columns"]
 
 #: Leads of the sweep, steps before the stall (0: at the stall step itself).
@@ -140,6 +140,26 @@ def _tuned_alarms(scenario, ep, tuning: dict) -> dict:
             x_lm = None if rec is None else getattr(rec, "x_lm", None)
         out[method] = (crossing, x_lm)
     return out
+
+
+def tuning_problem(tuning) -> str | None:
+    """What is wrong with a benchmark's ``tuning`` for the triggers (None: nothing): every
+    method of :data:`TRIGGERS` needs a ``variant`` this lmcore runs and a whole ``k`` that is
+    an index into its thresholds."""
+    if not isinstance(tuning, dict):
+        return "its tuning is not an object"
+    vs = variants()
+    for method in TRIGGERS:
+        pick = tuning.get(method)
+        if not isinstance(pick, dict):
+            return f"no operating point for {method}"
+        v = vs.get(pick.get("variant"))
+        k = pick.get("k")
+        if v is None or v.method != method:
+            return f"{method}: no variant {pick.get('variant')!r} of it"
+        if isinstance(k, bool) or not isinstance(k, int) or not 0 <= k < len(v.thresholds):
+            return f"{method}: k = {k!r} is not one of its {len(v.thresholds)} thresholds"
+    return None
 
 
 def _in_trap(positions: np.ndarray, stall) -> int:

@@ -7,16 +7,16 @@ told the trigger predictor's first alarm and every stall of the stuck detector, 
 it may steer (:class:`~lmcore.method.simulator.Steer`: a sub-goal in place of ``X_g``,
 virtual obstacle points, a commanded direction, or holding still).
 
-=====================  =====================================================  ==============
-response               what it does                                           acts at
-=====================  =====================================================  ==============
-``random_walk``        seeded random moves for a stated number of steps, then  the stall
+=====================  =========================================================  ==========
+response               what it does                                               acts at
+=====================  =========================================================  ==========
+``random_walk``        seeded random moves for a stated number of steps, then     the stall
                        the APF again (Barraquand and Latombe's escape)
-``virtual_obstacle``   a repulsive point where the vehicle stalled             the stall
-``replan``             a minimum-cost path on the map seen so far, followed    the alarm
-                       as APF sub-goals, re-planned when it is blocked
-``ask_human``          halt, ask for a waypoint, drive to it, then the goal    the alarm
-=====================  =====================================================  ==============
+``virtual_obstacle``   a repulsive point where the vehicle stalled                the stall
+``replan``             a minimum-cost path on the map seen so far, followed as    the alarm
+                       APF sub-goals, re-planned when it is blocked
+``ask_human``          halt, ask for a waypoint, drive to it, then the goal       the alarm
+=====================  =========================================================  ==========
 
 Every response also acts at a stall (an alarm that never came is a stall), and the predictor
 that triggers it is a free choice (``trigger``): the response and the predictor are
