@@ -67,6 +67,7 @@ from lmcore.responses import ResponseChoice, responses, spec
 from lmcore.scenarios.scenario import bundled_scenarios, load_scenario
 
 trap = load_scenario(bundled_scenarios()[{SCENARIO!r}])
+TRIGGER = {TRIGGER!r}  # the predictor whose alarm the two alarm-driven responses are told
 print(f"{{trap.name}}: start {{trap.start.tolist()}} m, goal {{trap.goal.tolist()}} m, at most {{trap.max_steps}} steps")"""),
         md("""## 1 · One trap, four ways
 
@@ -77,13 +78,15 @@ print(f"{{trap.name}}: start {{trap.start.tolist()}} m, goal {{trap.goal.tolist(
 | `replan` | a minimum-cost path on the map *seen so far*, followed as sub-goals of the APF; re-planned when it is blocked | the alarm |
 | `ask_human` | halt, ask for a waypoint, drive to it, then to the goal; here the helper is simulated and answers from the true map | the alarm |
 
-Each runs with its own default trigger (`ResponseChoice.of(name)`): the two classic fixes
-act only when the vehicle is already stuck, the other two at the alarm. The outcome, the
+The two classic fixes act only when the vehicle is already stuck; the other two act at an
+alarm. Their default trigger is the hazard, but on this trap (an 8 m sensor) the hazard does
+not ring before the stall, so here they are told the look-ahead's alarm
+(`ResponseChoice.of(name, "lookahead")`), which rings 30 steps before it. The outcome, the
 steps and the path length:"""),
         code("""runs = {}
 print(f"{'response':18s} {'trigger':10s} {'outcome':10s} {'steps':>5s} {'path (m)':>8s} {'stalls':>6s}")
 for s in responses():
-    choice = ResponseChoice.of(s.name)
+    choice = ResponseChoice.of(s.name, None if s.trigger is None else TRIGGER)
     ep = run_scenario(trap, keep_areas=False, response=choice)
     runs[s.name] = ep
     print(f"{s.name:18s} {str(choice.trigger or 'stall'):10s} {ep.outcome:10s} {ep.steps:5d} "
@@ -94,8 +97,9 @@ walks began (triangles), the alarm (diamond) and the stalls (red dots):"""),
         code("""titles = {name: f"{spec(name).label}\\n{ep.outcome}, {ep.steps} steps" for name, ep in runs.items()}
 Image(png(responses_figure(trap, {titles[n]: ep for n, ep in runs.items()})))"""),
         md("""The order of the events is the point. The two fixes that wait for the stall begin
-inside the U, where the field pulls the vehicle back in; the two that act at the alarm begin
-before the vehicle is in it. Each response's events, in words:"""),
+inside the U, where the field pulls the vehicle back in; the two told the alarm begin 30
+steps earlier, before the vehicle is deep in it. Each response's events, in words (the
+step at which each kind of event happened):"""),
         code("""for name, ep in runs.items():
     kinds = {}
     for t, kind, _ in ep.response.events:
@@ -189,6 +193,9 @@ print(lab.message)"""),
 
 These cells fail if the facts above change (nbval runs them on every commit)."""),
         code("""assert set(runs) == {"random_walk", "virtual_obstacle", "replan", "ask_human"}
+# the alarm-driven responses acted before the stall of the classic ones
+first = {n: ep.response.events[0][0] for n, ep in runs.items()}
+assert first["replan"] < first["random_walk"] and first["ask_human"] < first["random_walk"]
 assert lab.asking and not lab.waypoints and lab.last_error is None"""),
         md("""## Exercises
 
