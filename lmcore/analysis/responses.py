@@ -551,57 +551,71 @@ def _pct(v) -> str:
     return "-" if v is None or not np.isfinite(v) else f"{100 * v:.1f}"
 
 
+#: The responses' short names in the table's header.
+_SHORT = {"random_walk": "random walk", "virtual_obstacle": "virtual obst.",
+          "replan": "replan", "ask_human": "ask a human"}
+
+
 def format_table(summary: dict) -> str:
-    """The predictor x response table as text (goal rate in trap episodes, %, with its
-    interval; path ratio; false-alarm cost), and the targets."""
+    """The predictor x response tables as text, at most 94 characters wide: the goal rate in
+    trap episodes (%, with its 95 % interval), then the median path ratio and the false
+    alarms' extra path (%), the targets, and the paired differences of acting early."""
     from lmcore.analysis.methods import methods
 
-    labels = {"stall": "none (act at the stall)", "oracle": "oracle (H steps ahead)",
-              **methods()}
-    lines = [f"{summary['episodes']} test episodes, {summary['trap_episodes']} trap episodes "
-             f"(plain APF reaches the goal in {_pct(summary['none']['goal_rate'])} % of all)",
-             "goal rate in trap episodes, % [95 % CI] / median path ratio / false-alarm "
-             "extra path %"]
-    head = f"{'trigger':28s}" + "".join(f"{r:>30s}" for r in RESPONSES)
-    lines.append(head)
+    labels = {"stall": "none (at the stall)", "oracle": "oracle (H ahead)", **methods()}
     order = [k for k in (*BOUNDS, *TRIGGERS) if k in summary["pairs"]]
     order += [k for k in summary["pairs"] if k not in order]  # in the order of the file
+    name = lambda trig: f"{labels.get(trig, trig)[:26]:26s}"
+    head = f"{'trigger':26s}" + "".join(f"{_SHORT.get(r, r)[:17]:>17s}" for r in RESPONSES)
+    lines = [f"{summary['episodes']} test episodes, {summary['trap_episodes']} trap episodes "
+             f"(plain APF reaches the goal in {_pct(summary['none']['goal_rate'])} % of all)",
+             "", "goal reached in trap episodes, % [95 % CI]", head]
     for trig in order:
-        by = summary["pairs"][trig]
         cells = []
         for resp in RESPONSES:
-            f = by[resp]
+            f = summary["pairs"][trig][resp]
             lo, hi = f["goal_rate_trap_ci"]
+            cells.append(f"{_pct(f['goal_rate_trap'])} [{_pct(lo)},{_pct(hi)}]")
+        lines.append(name(trig) + "".join(f"{c:>17s}" for c in cells))
+    lines += ["", "median path ratio (trap episodes reaching the goal) / false alarms' extra "
+                  "path, %", head]
+    for trig in order:
+        cells = []
+        for resp in RESPONSES:
+            f = summary["pairs"][trig][resp]
             ratio = f["median_path_ratio"]
-            cells.append(f"{_pct(f['goal_rate_trap'])} [{_pct(lo)},{_pct(hi)}] "
-                         f"{'-' if not np.isfinite(ratio) else f'{ratio:.2f}'} "
-                         f"{_pct(f['false_alarm_extra'])}")
-        lines.append(f"{labels.get(trig, trig)[:28]:28s}" + "".join(f"{c:>30s}" for c in cells))
+            shown = "-" if ratio is None or not np.isfinite(ratio) else f"{ratio:.2f}"
+            cells.append(f"{shown} / {_pct(f['false_alarm_extra'])}")
+        lines.append(name(trig) + "".join(f"{c:>17s}" for c in cells))
     tg = summary["targets"]
     lo, hi = tg["replan_vs_random_walk_ci"]
-    lines.append(
-        f"replan at the {tg['best']}'s alarm reaches the goal in {tg['replan_trap_goals']} "
-        f"trap episodes, random walk after the stall in {tg['random_walk_trap_goals']}: "
-        f"x{tg['replan_vs_random_walk']:.2f} [{lo:.2f}, {hi:.2f}] (target >= 1.5); median "
-        f"path ratio {tg['replan_median_path_ratio']:.2f} (target <= 1.3); false alarms "
-        f"cost {_pct(tg['replan_false_alarm_extra'])} % extra path (target <= 5)")
+    lines += ["",
+              f"replan at the {tg['best']}'s alarm reaches the goal in {tg['replan_trap_goals']} "
+              f"trap episodes, the random walk",
+              f"  after the stall in {tg['random_walk_trap_goals']}: "
+              f"x{tg['replan_vs_random_walk']:.2f} [{lo:.2f}, {hi:.2f}] (target >= 1.5);",
+              f"  median path ratio {tg['replan_median_path_ratio']:.2f} (target <= 1.3); "
+              f"false alarms cost {_pct(tg['replan_false_alarm_extra'])} % extra path "
+              f"(target <= 5)"]
     early = summary.get("early", {})
+    if early:
+        lines += ["", "acting early minus acting at the stall, on the same trap episodes: "
+                      "goal points, path ratio"]
     for resp in [r for r in RESPONSES if r in early]:
         diffs = early[resp]
-        parts = []
         names = sorted(diffs, key=lambda n: (not n.startswith("oracle"), n.startswith("lead"), n))
-        for name in names:
-            d = diffs[name]
+        for key in names:
+            d = diffs[key]
             lo, hi = d["goal_rate_trap_ci"]
             plo, phi = d["median_path_ratio_ci"]
-            parts.append(f"{name.replace('_minus_', ' - ')}: goal {100 * d['goal_rate_trap']:+.1f} "
-                         f"[{100 * lo:+.1f}, {100 * hi:+.1f}] points, path ratio "
+            what = key.replace("_minus_", " - ").replace("_", " ")
+            lines.append(f"  {resp:17s} {what:20s} {100 * d['goal_rate_trap']:+5.1f} "
+                         f"[{100 * lo:+5.1f}, {100 * hi:+5.1f}]   "
                          f"{d['median_path_ratio']:+.2f} [{plo:+.2f}, {phi:+.2f}]")
-        lines.append(f"acting early, {resp}: " + "; ".join(parts))
     pm = summary["plan_ms"]
     if pm["max"] is not None:
-        lines.append(f"replanning: the slowest plan of an episode took {pm['median_of_max']:.1f} "
-                     f"ms (median over {pm['episodes']} runs), {pm['max']:.1f} ms at most")
+        lines += ["", f"replanning: the slowest plan of a run took {pm['median_of_max']:.1f} ms "
+                      f"(median over {pm['episodes']} runs), {pm['max']:.1f} ms at most"]
     if summary["errors"]:
         lines.append(f"{len(summary['errors'])} runs raised an error (listed in summary.json)")
     return "\n".join(lines)
