@@ -66,6 +66,7 @@ __all__ = ["GAMMAS", "DEV_SEED", "TEST_SEED", "SPLITS", "BALANCE_WARN", "BOOTSTR
            "methods", "method_colours", "base_columns", "columns", "RunConfig", "Task",
            "simulate_task", "run_task", "run_chunk", "read_rows", "read_checked_rows",
            "EpisodeTable", "summarize_rows", "format_table", "run_benchmark", "RunResult",
+           "json_ready",
            "BenchmarkError", "compare_schedulers", "MAX_EPISODES", "LOCK_NAME",
            "stall_rate_interval", "TUNING_RULE", "tune_all", "variant_scores"]
 
@@ -871,14 +872,15 @@ def read_checked_rows(path: str | os.PathLike, config: RunConfig) -> list[dict]:
 # =============================================================================================
 
 
-def _clean(x):
-    """JSON-ready: floats rounded to 6 digits, ``nan`` as null, tuples as lists."""
+def json_ready(x):
+    """JSON-ready: floats rounded to 6 digits, ``nan`` as null, tuples and arrays as lists
+    (the summaries of ``lmcore benchmark`` and ``lmcore responses``)."""
     if isinstance(x, dict):
-        return {k: _clean(v) for k, v in x.items()}
+        return {k: json_ready(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
+        return [json_ready(v) for v in x]
     if isinstance(x, np.ndarray):
-        return _clean(x.tolist())
+        return json_ready(x.tolist())
     if isinstance(x, (float, np.floating)):
         return None if not math.isfinite(x) else round(float(x), 6)
     if isinstance(x, np.integer):
@@ -1363,7 +1365,7 @@ def summarize_rows(rows: list[dict], config: RunConfig) -> dict:
     summary["calibration_steps"] = {
         name: ev.reliability(counts.sum(axis=0)) for name, counts in test.reliability.items()}
     summary["ours"] = _ours(dev, test, tuned, H, rng, config.families) if tuned else {}
-    return _clean(summary)
+    return json_ready(summary)
 
 
 def _pct(v) -> str:

@@ -46,7 +46,6 @@ from concurrent.futures import ProcessPoolExecutor
 import csv
 import io
 import json
-import math
 import os
 from pathlib import Path
 import sys
@@ -692,20 +691,6 @@ def read_rows(path: Path) -> list[dict]:
         return list(csv.DictReader(fh))
 
 
-def _json_safe(x):
-    if isinstance(x, dict):
-        return {k: _json_safe(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_json_safe(v) for v in x]
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, (np.floating,)):
-        return _json_safe(float(x))
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    return x
-
-
 def write_outputs(rows: list[dict], out: Path, best: str = "hazard",
                   resamples: int = BOOTSTRAP, meta: dict | None = None) -> dict:
     """Write ``responses.csv.gz``, ``summary.json`` and ``goal_vs_lead.png`` into ``out``.
@@ -722,7 +707,7 @@ def write_outputs(rows: list[dict], out: Path, best: str = "hazard",
     write_rows(rows, out / "responses.csv.gz")
     summary = summarize(rows, best=best, resamples=resamples)
     summary["run"] = dict(meta or {})
-    text = json.dumps(_json_safe(summary), indent=1, sort_keys=True) + "\n"
+    text = json.dumps(bm.json_ready(summary), indent=1, sort_keys=True) + "\n"
     tmp = out / "summary.json.tmp"
     tmp.write_text(text, encoding="utf-8")
     os.replace(tmp, out / "summary.json")
