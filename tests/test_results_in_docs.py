@@ -71,6 +71,11 @@ def test_the_responses_table_in_the_page_is_the_bundled_runs(page):
     assert summary["run"]["seed"] == TEST_SEED and summary["episodes"] >= 1000
     assert not summary["errors"]
     text = (ROOT / page).read_text()
-    assert format_table(summary) in text, (
+    table = format_table(summary)
+    if page == "README.md":  # the front door: the goal rates and the targets only
+        blocks = table.split("\n\n")
+        table = "\n\n".join([blocks[0], blocks[1], blocks[3]])
+        assert "targets" not in blocks[1] and "target >= 1.5" in blocks[3]
+    assert table in text, (
         f"{page}: the responses' table differs from format_table(data/results/responses/"
         f"summary.json); paste what `lmcore responses` printed for the bundled run")
