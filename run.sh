@@ -17,7 +17,7 @@
 #                           set up, then fit the learned hazard on the development split
 #                           (lmcore train-hazard -> data/models/hazard.json), then regenerate
 #                           the bundled benchmark (data/results/): 10,000 development
-#                           episodes (seed 1) and 10,000 held-out test episodes (seed 2027),
+#                           episodes (seed 1) and 10,000 held-out test episodes (seed 2028),
 #                           then what an early warning buys (lmcore responses, 1,000 test
 #                           worlds -> data/results/responses/), then notebooks 07, 08 and
 #                           09 from them; ARGS go to lmcore benchmark
@@ -187,7 +187,7 @@ case "$cmd" in
     refresh) setup; shift; "$VENV/bin/python" scripts/refresh_notebooks.py "$@" ;;
     results) setup; shift
         "$VENV/bin/lmcore" train-hazard --episodes 10000 --dev-seed 1 --jobs 2
-        "$VENV/bin/lmcore" benchmark --episodes 10000 --dev-episodes 10000 --seed 2027 \
+        "$VENV/bin/lmcore" benchmark --episodes 10000 --dev-episodes 10000 --seed 2028 \
             --dev-seed 1 --jobs 2 --out data/results --overwrite "$@"
         "$VENV/bin/lmcore" responses --episodes 1000 --jobs 2 --out data/results/responses
         "$VENV/bin/python" scripts/make_notebook07.py

@@ -42,7 +42,7 @@ hard to fool:
   whose threshold is its alarm (the DBF's belief; Method II's horizon over the sensor range;
   Method I's widest gap), and its free parameters are chosen on development worlds (seed 1)
   by one rule: the highest recall among the operating points with precision >= 0.9.
-- **One held-out test.** The test worlds (seed 2027, written in the README before the run)
+- **One held-out test.** The test worlds (seed 2028, written in the README before the run)
   are used for nothing but the table, evaluated once with the tuned parameters, and once
   with the defaults.
 - **Trivial baselines** a real predictor must beat: alarm at step k, alarm once a fraction

@@ -145,9 +145,10 @@ $$\hat F_{tot}(\hat X_k) = \xi (X_g - \hat X_k) + \sum_{p \in M_t,\ d < \rho_0} 
 \eta \Big(\frac{1}{d} - \frac{1}{\rho_0}\Big) \frac{1}{d^2}\, \frac{\hat X_k - p}{d},
 \qquad \hat X_{k+1} = \hat X_k + \Delta \frac{\hat F_{tot}}{|\hat F_{tot}|},$$
 
-with $d = |\hat X_k - p|$ and $w(d) = c / (d\, \delta\theta)$ the number of rays that would hit
-a cell of size $c$ at distance $d$ ($\delta\theta$ the angle between rays): the continuum form of
-the real ray sum. On the imagined path it applies the simulator's own stuck rule (the force
+with $d = |\hat X_k - p|$ and $w(d) = n_p d_p / d$ the number of rays that would hit $p$'s cell
+from a distance $d$: the latest scan that hit the cell did so with $n_p$ rays from a distance
+$d_p$, so the cell spans $n_p d_p\, \delta\theta$ across the line of sight ($\delta\theta$ the
+angle between rays). At the pose of that scan this is the real ray sum again. On the imagined path it applies the simulator's own stuck rule (the force
 reverses, or the net motion over the last $W$ steps is too small). An imagined stall at step
 $k \le K$ gives
 
@@ -196,8 +197,8 @@ seen later, so the first imagined stall and the alarm come later too. The score 
 stall step:"""),
         code("""display(score_figure(runs, LookaheadParams().threshold))"""),
         md(r"""The look-ahead is only as good as its memory: a wall it has not seen cannot stop
-the imagined robot, and its imagined force leaves out occlusion and the angle a ray meets a
-surface (`lmcore/predictors/lookahead.py` says how much). It predicts *where* too: the
+the imagined robot, and its imagined force leaves out occlusion, and weighs a cell by the
+angle its latest scan met it at (`lmcore/predictors/lookahead.py` says how much). It predicts *where* too: the
 imagined stall point.
 
 ## 3 · The learned hazard

@@ -18,7 +18,7 @@ from lmcore.method.forces import repulsive_force
 from lmcore.method.sensor import Scanner
 from lmcore.method.simulator import StepRecord, WorldContext, simulate
 from lmcore.method.vehicle import vehicle_step, wrap_angle as vehicle_wrap
-from lmcore.method.world import Rectangle, empty_grid, rasterize
+from lmcore.method.world import OccupancyGrid, Rectangle, empty_grid, rasterize
 from lmcore.predictors import lookahead, predictors, spec
 from lmcore.predictors.lookahead import (LookaheadParams, LookaheadPredictor, LookaheadRecord,
                                          Rollout, SeenMemory, imagine, imagine_reference,
@@ -46,13 +46,13 @@ def _context(goal=(4.0, 0.0), apf=ApfParams(), lidar=Lidar(), stuck=StuckParams(
 UNIT_CELL = math.pi / 180.0
 
 
-def _both(points, position, heading, past, t, rollout):
+def _both(points, position, heading, past, t, rollout, weights=None):
     """The reference and the kernel; asserts they agree to the bit, returns the reference."""
-    ref = imagine_reference(points, position, heading, past, t, rollout)
+    ref = imagine_reference(points, position, heading, past, t, rollout, weights=weights)
     before = Warmup.enabled
     Warmup.enabled = False
     try:
-        fast = imagine(points, position, heading, past, t, rollout)
+        fast = imagine(points, position, heading, past, t, rollout, weights=weights)
     finally:
         Warmup.enabled = before
     assert ref.steps_ahead == fast.steps_ahead
@@ -200,7 +200,8 @@ def test_the_imagined_f_rep_is_the_real_scans_within_25_percent(rho0, distances,
                                                                  rays):
     # facing a straight wall at distance h: the real F_rep of an actual scan (lmcore's own
     # Scanner, eq. 1 over one hit per ray) against the imagined F_rep at the same pose from the
-    # memory of that scan. The continuum form leaves out the incidence factor cos(alpha)
+    # memory of that scan, every point with the face-on weight c / dtheta (weights=None, for
+    # points whose scans are not known). It leaves out the incidence factor cos(alpha)
     # (module docstring): near the wall it is too strong by int cos^3 / int cos^4
     # = (4/3) / (3 pi / 8) = 1.13, less as the cut-off rho0 narrows the wall seen
     lidar = Lidar(fov_deg=fov_deg, n_rays=rays, range=rho0)
@@ -226,6 +227,63 @@ def test_the_imagined_f_rep_is_the_real_scans_within_25_percent(rho0, distances,
             assert ratio == pytest.approx((4.0 / 3.0) / (3.0 * math.pi / 8.0), abs=0.03)
 
 
+@pytest.mark.parametrize("rho0,distances", [(5.0, (1.0, 2.0, 3.0)), (3.0, (0.5, 1.0, 2.0))])
+@pytest.mark.parametrize("fov_deg,rays", [(180.0, 181), (360.0, 360)])
+@pytest.mark.parametrize("angle_deg", [0.0, 30.0, 45.0])
+def test_the_weighted_memory_gives_back_the_scans_own_f_rep(rho0, distances, fov_deg, rays,
+                                                           angle_deg):
+    # the memory weighs each cell by the rays of its latest scan times their distance, so at
+    # the pose of that scan the imagined F_rep is the real one up to where in its cell each
+    # hit fell (one point per cell stands for its rays): within 3 %, for a wall face on and
+    # turned 30 and 45 degrees to the map's axes (its cells a staircase, where the face-on
+    # weight c / dtheta counts up to twice the rays)
+    lidar = Lidar(fov_deg=fov_deg, n_rays=rays, range=rho0)
+    a = math.radians(angle_deg)
+    normal = np.array((-math.sin(a), math.cos(a)))  # the wall's normal, towards the robot
+    along = np.array((math.cos(a), math.sin(a)))
+    centre = np.array((15.0, 12.0))
+    rows, cols = empty_grid(30.0, 24.0).shape
+    xs, ys = np.meshgrid((np.arange(cols) + 0.5) * 0.05, (np.arange(rows) + 0.5) * 0.05)
+    rel = np.stack((xs - centre[0], ys - centre[1]), axis=-1)
+    across, side = rel @ normal, rel @ along
+    grid = OccupancyGrid((across > 0.0) & (across < 0.5) & (np.abs(side) < 12.0), 0.05)
+    scanner = Scanner(grid, lidar)
+    r = Rollout.from_context(_context(lidar=lidar), LookaheadParams())
+    for h in distances:
+        x, y = centre - h * normal
+        psi = math.atan2(normal[1], normal[0])
+        _, _, points = scanner.sense(x, y, psi)
+        real = repulsive_force(np.array((x, y)), points, r.eta, rho0)
+        memory = SeenMemory(0.1)
+        memory.add(np.ascontiguousarray(points), origin=(x, y))
+        fx, fy = lookahead._force_reference(memory.points, x, y, psi, r, memory.weights)
+        imagined = np.array((fx - r.xi * (r.goal_x - x), fy - r.xi * (r.goal_y - y)))
+        assert np.linalg.norm(imagined - real) <= 0.03 * np.linalg.norm(real), (h, imagined,
+                                                                              real)
+
+
+def test_a_cells_weight_is_its_latest_scans_rays_times_their_distance(kernels):
+    for fast in (True, False):
+        memory = SeenMemory(0.1)
+        # three hits in the cell of (2, 0) and one in the cell of (0, 3), seen from (0, 0)
+        memory.add(np.array([[2.0, 0.0], [2.02, 0.01], [2.04, 0.0], [0.0, 3.0]]), fast=fast,
+                   origin=(0.0, 0.0))
+        assert np.array_equal(memory.points, [[2.0, 0.0], [0.0, 3.0]])
+        # the last hit of the cell sets its distance: 3 rays at 2.04 m, 1 ray at 3 m
+        assert memory.weights.tolist() == [3 * 2.04, 3.0]
+        # a later scan from (1, 0) hits the first cell twice: its weight is that scan's alone;
+        # the other cell, not hit, keeps its own
+        memory.add(np.array([[2.01, 0.0], [2.03, 0.0]]), fast=fast, origin=(1.0, 0.0))
+        assert memory.weights == pytest.approx([2 * 1.03, 3.0], abs=1e-15)
+        # points without an origin are remembered, not weighed
+        memory.add(np.array([[5.0, 5.0]]), fast=fast)
+        assert memory.points.shape == (3, 2) and math.isnan(memory.weights[2])
+        with pytest.raises(ValueError, match="origin"):
+            imagine(memory.points, (0.0, 0.0), 0.0, np.zeros((1, 2)), 0,
+                    Rollout.from_context(_context(), LookaheadParams()),
+                    weights=memory.weights)
+
+
 # ----------------------------------------------------------------------------- memory
 def test_the_memory_keeps_the_first_hit_per_cell_and_grows(kernels):
     memory = SeenMemory(0.1)
@@ -238,14 +296,26 @@ def test_the_memory_keeps_the_first_hit_per_cell_and_grows(kernels):
     rng = np.random.default_rng(1)
     scans = [np.ascontiguousarray(rng.uniform(-20, 20, (181, 2))) for _ in range(40)]
     fast, slow = SeenMemory(0.1), SeenMemory(0.1)
-    for scan in scans:
-        fast.add(scan)
-        slow.add(scan, fast=False)
+    for i, scan in enumerate(scans):
+        fast.add(scan, origin=(i * 0.1, 0.0))
+        slow.add(scan, fast=False, origin=(i * 0.1, 0.0))
     every = np.vstack(scans)
     cells = np.floor(every / 0.1 + 0.25).astype(np.int64)
     _, first = np.unique(cells, axis=0, return_index=True)
     expected = every[np.sort(first)]
     assert np.array_equal(fast.points, expected) and np.array_equal(slow.points, expected)
+    # the weights survive the table's rehashing: each cell's is that of its latest scan
+    assert np.array_equal(fast.weights, slow.weights)
+    origins = np.repeat(np.arange(40) * 0.1, 181)
+    latest = {}
+    for j, (p, ox) in enumerate(zip(every, origins)):
+        key = tuple(np.floor(p / 0.1 + 0.25).astype(np.int64))
+        scan = j // 181
+        n, s_, _ = latest.get(key, (0, -1, 0.0))
+        n = n + 1 if s_ == scan else 1
+        latest[key] = (n, scan, n * math.sqrt((p[0] - ox) ** 2 + (p[1] - 0.0) ** 2))
+    keys = [tuple(k) for k in np.floor(expected / 0.1 + 0.25).astype(np.int64)]
+    assert fast.weights.tolist() == pytest.approx([latest[k][2] for k in keys], rel=1e-14)
 
 
 # ----------------------------------------------------------------- fast path = reference
@@ -282,6 +352,9 @@ def test_the_kernel_is_the_reference_on_random_scenes(model, seed):
                                      step=float(rng.choice([0.05, 0.1, 0.2]))))
     r = Rollout.from_context(context, LookaheadParams(horizon_steps=int(rng.integers(1, 300))))
     _both(points, position, heading, past, t, r)
+    # the weights a memory gives (ray counts times distances), here drawn
+    _both(points, position, heading, past, t, r,
+          weights=rng.integers(1, 12, len(points)) * rng.uniform(0.2, 8.0, len(points)))
 
 
 @pytest.mark.parametrize("name", ["u_trap", "side_opening", "office"])
@@ -309,6 +382,8 @@ def test_an_episode_through_the_kernels_is_the_reference_episode(bundled, name):
         assert (x.score, x.steps_ahead, x.alarm) == (y.score, y.steps_ahead, y.alarm)
         assert np.array_equal(x.path, y.path) and np.array_equal(x.end, y.end)
     assert np.array_equal(a.memory.points, b.memory.points)
+    assert np.array_equal(a.memory.weights, b.memory.weights)
+    assert np.isfinite(a.memory.weights).all() and (a.memory.weights > 0).all()
 
 
 # -------------------------------------------------------------------- registry, leakage

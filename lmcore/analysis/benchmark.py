@@ -74,8 +74,10 @@ __all__ = ["GAMMAS", "DEV_SEED", "TEST_SEED", "SPLITS", "BALANCE_WARN", "BOOTSTR
 DEV_SEED = 1
 
 #: The test split's seed, pre-registered: stated in the README before the bundled run and
-#: never used for a choice.
-TEST_SEED = 2027
+#: never used for a choice. 2027 was the test split of our predictors' first version; after
+#: it had been read, the look-ahead's imagined sensor was corrected (on the development
+#: split), so the corrected version is judged on a split no one has looked at.
+TEST_SEED = 2028
 
 #: The splits, in episode order.
 SPLITS = ("dev", "test")
@@ -1192,13 +1194,48 @@ OURS = ("lookahead", "hazard")
 PAPER_METHODS = ("method1", "method2", "dbf", "dbf_literal")
 
 
+def _dev_wins(dev: EpisodeTable, tuned: dict, candidate: str, others, paper, horizon: int) -> int:
+    """How many (method, group) pairs ``candidate`` wins on the development split, by point
+    estimates: the groups are ``all`` and every family; it wins against ``m`` in a group when
+    its precision there is at least the development bar (0.9, or the development precision of
+    the paper method with the highest development recall, if higher) and either its recall
+    and its median lead are both higher than ``m``'s, or ``m``'s pick never reached the
+    precision target. The same comparison as on the test split, without intervals, so that
+    which of ours is "our best" is settled before the test split is read."""
+    if not len(dev):
+        return 0
+    pt = {m: _point(dev, tuned[m]["variant"], tuned[m]["k"], horizon) for m in tuned}
+    leader = max(paper, key=lambda m: pt[m]["recall"] or 0.0) if paper else None
+    bar = max(ev.PRECISION_TARGET, (pt[leader]["precision"] or 0.0) if leader else 0.0)
+    alarms = {m: dev.alarm(tuned[m]["variant"], tuned[m]["k"]) for m in [candidate, *others]}
+    wins = 0
+    for g in sorted(set(np.asarray(dev.family).tolist())) + ["all"]:
+        sel = np.ones(len(dev), bool) if g == "all" else np.asarray(dev.family) == g
+        point = {m: ev.operating_point(a[sel], dev.stuck[sel], horizon=horizon)
+                 for m, a in alarms.items()}
+        ours = point[candidate]
+        if not (ours["precision"] is not None and math.isfinite(ours["precision"])
+                and ours["precision"] >= bar):
+            continue
+        for m in others:
+            theirs = point[m]
+            reaches = tuned[m].get("reason", "").startswith("recall at precision")
+
+            def higher(key):
+                a, b = ours[key], theirs[key]
+                return a is not None and math.isfinite(a) and (
+                    b is None or not math.isfinite(b) or a > b)
+            wins += bool(not reaches or (higher("recall") and higher("median_lead")))
+    return wins
+
+
 def _ours(dev: EpisodeTable, test: EpisodeTable, tuned: dict, horizon: int, rng,
           families) -> dict:
     """Our best predictor against every other method, on the test split.
 
-    Our best is the one of :data:`OURS` whose tuned point reaches the precision target on
-    the development split (with 95 % confidence) with the higher development recall (if
-    none does, the higher recall): chosen on the development split, never the test. The precision bar is the test
+    Our best is chosen on the development split, never the test, by the comparison itself
+    (:func:`_dev_wins`): the one of :data:`OURS` that wins against the most (method, group)
+    pairs there, then the one with the higher development recall. The precision bar is the test
     precision of the best of :data:`PAPER_METHODS` (the highest test recall) at its tuned
     point, and not less than :data:`~lmcore.analysis.evaluation.PRECISION_TARGET`. Against
     each other method ``m`` and in each group (``all`` and every family), and in
@@ -1217,9 +1254,9 @@ def _ours(dev: EpisodeTable, test: EpisodeTable, tuned: dict, horizon: int, rng,
     leader = max(paper, key=lambda m: test_pt[m]["recall"] or 0.0) if paper else None
     bar = max(ev.PRECISION_TARGET, test_pt[leader]["precision"] or 0.0) if leader else \
         ev.PRECISION_TARGET
-    best = max(ours, key=lambda m: ((tuned[m].get("precision_low") or 0.0)
-                                    >= ev.PRECISION_TARGET, tuned[m].get("recall") or 0.0))
     others = [m for m in tuned if m not in OURS]
+    dev_wins = {m: _dev_wins(dev, tuned, m, others, paper, horizon) for m in ours}
+    best = max(ours, key=lambda m: (dev_wins[m], tuned[m].get("recall") or 0.0))
 
     def compare(t: EpisodeTable, picks: dict, groups) -> dict:
         reaches = {m: p.get("reason", "").startswith("recall at precision")
@@ -1261,7 +1298,8 @@ def _ours(dev: EpisodeTable, test: EpisodeTable, tuned: dict, horizon: int, rng,
         s = test.select(test.family == fam)
         if len(s):
             lofo[fam] = compare(s, picks, s.family)["all"]
-    return {"best": best, "chosen_by": "development precision target, then recall",
+    return {"best": best, "dev_wins": dev_wins,
+            "chosen_by": "development split: the most (method, group) wins, then recall",
             "precision_bar": bar, "paper_leader": leader,
             "precision": test_pt[best]["precision"],
             "meets_bar": bool(test_pt[best]["precision"] is not None

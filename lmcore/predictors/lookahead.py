@@ -27,39 +27,44 @@ the repulsion keeps it off what it has seen).
 
 **Only what the sensor returned.** The memory holds the hit points of every scan
 (``StepRecord.points``), deduplicated on a grid of ``memory_cell`` metres (one point per
-cell: the first hit that fell in it, :class:`SeenMemory`). The robot's own positions and
-headings, the goal and the parameters of the context (``apf``, ``lidar``, ``stuck``,
-``vehicle``) are the rest; ``context.grid`` and ``context.scanner`` are never read
-(tests/test_leakage.py).
+cell: the first hit that fell in it, :class:`SeenMemory`), each with the weight its latest
+scan gave it (below). The robot's own positions and headings, the goal and the parameters of
+the context (``apf``, ``lidar``, ``stuck``, ``vehicle``) are the rest; ``context.grid`` and
+``context.scanner`` are never read (tests/test_leakage.py).
 
-**The imagined sensor: an approximation.** Casting the ``n_rays`` rays of the LiDAR at every
-imagined step would need surfaces to cast them on (the memory only holds sampled points) and
-``K`` scans per real step, each as costly as the simulator's own: far over the budget of
-100 us per step at ``K = 100``. Instead the ray sum of eq. 1 is replaced by its continuum form. The real
-``F_rep`` sums eq. 1 over one hit per ray, rays ``dtheta`` apart (``fov / (n_rays - 1)``, or
-``2 pi / n_rays`` for a full circle; :func:`lmcore.predictors.method2.ray_half_spacing`). A
-piece of surface of length ``c`` (one memory cell) at distance ``d``, seen face on, subtends
-``c / d`` radians and so is hit by about ``c / (d dtheta)`` rays. The imagined ``F_rep`` at
-``x`` with heading ``psi`` is therefore::
+**The imagined sensor: the scans' own ray counts.** Casting the ``n_rays`` rays of the LiDAR
+at every imagined step would need surfaces to cast them on (the memory only holds sampled
+points) and ``K`` scans per real step, each as costly as the simulator's own: far over the
+budget of 100 us per step at ``K = 100``. Instead each memory point stands for the rays that
+hit its cell. The real ``F_rep`` sums eq. 1 over one hit per ray; when the latest scan that
+hit cell ``i`` did so with ``n_i`` rays from a distance ``d_i``, the cell spans
+``n_i d_i dtheta`` metres across the line of sight (rays ``dtheta`` apart), and from a
+distance ``d`` the same span is hit by about ``n_i d_i / d`` rays. The cell's weight is
+``w_i = n_i d_i`` (ray-metres, :attr:`SeenMemory.weights`), and the imagined ``F_rep`` at
+``x`` with heading ``psi`` is::
 
-    F_rep(x) = sum over memory points p with 0 < d < rho0 and angle(p - x, psi) <= fov/2 of
-               w(d) * eta * (1/d - 1/rho0) / d^2 * (x - p) / d,     w(d) = c / (d dtheta)
+    F_rep(x) = sum over memory points p_i with 0 < d < rho0 and angle(p_i - x, psi) <= fov/2 of
+               (w_i / d) * eta * (1/d - 1/rho0) / d^2 * (x - p_i) / d
 
-(all points for a 360-degree sensor), with ``d = |x - p|``. What this leaves out:
+(all points for a 360-degree sensor), with ``d = |x - p_i|``. At the pose of the scan this
+gives back the scan's own ``F_rep`` up to where in its cell each hit fell (within 3 % facing a
+wall, also one turned to the map's axes; tests/test_lookahead.py), and it keeps the angle at
+which the surface was seen. What it leaves out:
 
 * **occlusion**: a point behind a nearer obstacle still counts (the memory has no surfaces to
   occlude with);
-* **incidence**: a surface seen at the angle ``alpha`` from its normal is hit by
-  ``c cos(alpha) / (d dtheta)`` rays per cell, not ``c / (d dtheta)``; the normal is not known
-  from the points alone. On a straight wall at distance ``h`` well inside ``rho0`` the force
-  falls as ``1/d^3 = cos^3(phi) / h^3`` with the ray angle ``phi`` from the normal, so the
-  real normal force goes as ``int cos^4 = 3 pi / 8`` and the imagined as ``int cos^3 = 4/3``
-  over the half plane ahead: the imagined force is about 13 % too strong near a wall, less
-  further away (the cut-off ``rho0`` keeps only the nearly face-on part).
-  ``tests/test_lookahead.py`` measures the two on a real scan of a wall (within 25 %); no
-  correction is applied;
-* **sampling**: where rays hit a surface more sparsely than one hit per cell (far and
-  oblique), the cells hit are those some ray reached, from this or an earlier pose.
+* **a change of viewpoint**: a cell seen at a grazing angle, then met face on, keeps the
+  weight of its latest scan until a scan hits it again; cells no ray reaches any more keep
+  theirs.
+
+A first version weighed every point as a cell of length ``c`` seen face on,
+``w = c / dtheta``: on the benchmark's worlds (obstacles at any angle, on a 0.05 m map) that
+counted 1.3 to 2.2 times the real force, because a surface at an angle to the memory's grid
+fills more cells than its length over ``c`` and its hits straddle two rows of cells; the
+imagined robot then stalled where the real one drove on (on 1,200 development worlds its
+precision at an imagined stall within 3 steps was 0.81; with the scans' ray counts, 0.95).
+``weights=None`` in :func:`imagine` still gives that face-on
+weight (``Rollout.weight``) to points whose scans are not known.
 
 The memory's grid is offset by a quarter cell (cell index ``floor(p / c + 1/4)``) so that an
 obstacle face on a map cell edge (a multiple of the map resolution, 0.05 m on the bundled
@@ -161,35 +166,74 @@ _HASH_Y = 19349663
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _remember_kernel(points, cell, memory, n, keys_x, keys_y, used):
-    """Append to ``memory`` each point of ``points`` whose cell is new; returns the new count.
-
-    ``memory`` (capacity rows, 2) holds ``n`` points; ``keys_x``, ``keys_y``, ``used`` are an
-    open-addressing hash set of the cells (linear probing; the size a power of two, at least
-    twice the number of cells: the caller grows them). The cell of ``(x, y)`` is
-    ``(floor(x / cell + 1/4), floor(y / cell + 1/4))``.
-    """
+def _cell_slot(cx, cy, keys_x, keys_y, used):
+    """The slot of cell ``(cx, cy)`` in the open-addressing table: where it is, or the empty
+    slot where it goes (linear probing; the table is never full)."""
     mask = used.shape[0] - 1
+    h = ((cx * _HASH_X) ^ (cy * _HASH_Y)) & mask
+    while used[h]:
+        if keys_x[h] == cx and keys_y[h] == cy:
+            return h
+        h = (h + 1) & mask
+    return h
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _remember_kernel(points, cell, memory, n, keys_x, keys_y, index, used, origin_x, origin_y,
+                     scan, counts, last_scan, weights):
+    """Remember one scan: append each point whose cell is new, and count the scan's rays per
+    cell; returns the new number of points.
+
+    ``memory`` (capacity rows, 2) holds ``n`` points; ``keys_x``, ``keys_y``, ``index``,
+    ``used`` are an open-addressing hash table from a cell to its row of ``memory`` (the size
+    a power of two, at least twice the number of cells: the caller grows it). The cell of
+    ``(x, y)`` is ``(floor(x / cell + 1/4), floor(y / cell + 1/4))``. For the row ``i`` of
+    every cell this scan hits, ``counts[i]`` becomes the number of its points (rays) in this
+    scan (``last_scan[i] = scan``) and ``weights[i] = counts[i] * d`` with ``d`` the distance
+    from ``(origin_x, origin_y)`` to the cell's last hit of the scan, metres; with a NaN
+    origin the weights of new rows are NaN and the others are left alone.
+    """
+    counted = origin_x == origin_x and origin_y == origin_y  # not NaN
     for i in range(points.shape[0]):
         px = points[i, 0]
         py = points[i, 1]
         cx = int(math.floor(px / cell + 0.25))
         cy = int(math.floor(py / cell + 0.25))
-        h = ((cx * _HASH_X) ^ (cy * _HASH_Y)) & mask
-        new = True
-        while used[h]:
-            if keys_x[h] == cx and keys_y[h] == cy:
-                new = False
-                break
-            h = (h + 1) & mask
-        if new:
+        h = _cell_slot(cx, cy, keys_x, keys_y, used)
+        if not used[h]:
             used[h] = True
             keys_x[h] = cx
             keys_y[h] = cy
+            index[h] = n
             memory[n, 0] = px
             memory[n, 1] = py
+            counts[n] = 0
+            last_scan[n] = -1
+            weights[n] = math.nan
             n += 1
+        if counted:
+            j = index[h]
+            if last_scan[j] != scan:
+                last_scan[j] = scan
+                counts[j] = 0
+            counts[j] += 1
+            dx = px - origin_x
+            dy = py - origin_y
+            weights[j] = counts[j] * math.sqrt(dx * dx + dy * dy)
     return n
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _rehash_kernel(memory, n, cell, keys_x, keys_y, index, used):
+    """Enter rows ``0 .. n - 1`` of ``memory`` (one point per cell) into an empty table."""
+    for i in range(n):
+        cx = int(math.floor(memory[i, 0] / cell + 0.25))
+        cy = int(math.floor(memory[i, 1] / cell + 0.25))
+        h = _cell_slot(cx, cy, keys_x, keys_y, used)
+        used[h] = True
+        keys_x[h] = cx
+        keys_y[h] = cy
+        index[h] = i
 
 
 def _python(kernel):
@@ -198,7 +242,13 @@ def _python(kernel):
 
 
 class SeenMemory:
-    """The hit points seen so far, one per cell of a ``cell``-metre grid (the first hit in it).
+    """The hit points seen so far, one per cell of a ``cell``-metre grid (the first hit in it),
+    each with the weight its latest scan gives it.
+
+    The weight of a cell is ``n d``: the number ``n`` of rays of the latest scan that hit it
+    times their distance ``d`` (metres; ray-metres). A cell of surface that ``n`` rays
+    ``dtheta`` apart hit from ``d`` spans ``n d dtheta`` metres across the line of sight, so
+    from a distance ``d'`` it would be hit by about ``n d / d'`` rays (module docstring).
 
     Deterministic: the points are kept in the order they were first seen. The arrays grow by
     doubling (amortised constant cost per point).
@@ -212,12 +262,17 @@ class SeenMemory:
     def __init__(self, cell: float):
         self.cell = float(cell)
         self.n = 0
+        self.scans = 0
         self._points = np.empty((256, 2))
+        self._counts = np.zeros(256, dtype=np.int64)
+        self._last = np.full(256, -1, dtype=np.int64)
+        self._weights = np.full(256, np.nan)
         self._new_table(1024)
 
     def _new_table(self, size: int) -> None:
         self._keys_x = np.zeros(size, dtype=np.int64)
         self._keys_y = np.zeros(size, dtype=np.int64)
+        self._index = np.zeros(size, dtype=np.int64)
         self._used = np.zeros(size, dtype=np.bool_)
 
     @property
@@ -225,37 +280,56 @@ class SeenMemory:
         """The remembered points, shape (n, 2), metres (a view: copy to keep)."""
         return self._points[:self.n]
 
-    def add(self, points: np.ndarray, fast: bool = True) -> None:
-        """Remember the points of one scan whose cells are new.
+    @property
+    def weights(self) -> np.ndarray:
+        """Each point's weight ``n d`` from its latest scan, shape (n,), ray-metres (a view);
+        NaN for a point added without an ``origin``."""
+        return self._weights[:self.n]
+
+    def add(self, points: np.ndarray, fast: bool = True, origin=None) -> None:
+        """Remember the points of one scan whose cells are new, and weigh every cell it hits.
 
         Parameters
         ----------
         points : numpy.ndarray, shape (k, 2)
-            Hit points in metres, C-contiguous float64 (``StepRecord.points``).
+            Hit points in metres, C-contiguous float64 (``StepRecord.points``), one per ray
+            that returned a hit.
         fast : bool
             Through the compiled kernel (else the same code as plain Python).
+        origin : array_like, shape (2,), optional
+            Where the scan was taken from, metres (``StepRecord.position``). Without it the
+            points are remembered but not weighed.
         """
         k = points.shape[0]
+        scan = self.scans
+        self.scans += 1
         if k == 0:
             return
         kernel = _remember_kernel if fast else _python(_remember_kernel)
         need = self.n + k
         if need > self._points.shape[0]:
-            grown = np.empty((max(need, 2 * self._points.shape[0]), 2))
-            grown[:self.n] = self._points[:self.n]
-            self._points = grown
+            size = max(need, 2 * self._points.shape[0])
+            for name, fill in (("_points", None), ("_counts", 0), ("_last", -1),
+                               ("_weights", np.nan)):
+                old = getattr(self, name)
+                grown = np.empty((size,) + old.shape[1:], dtype=old.dtype)
+                grown[:self.n] = old[:self.n]
+                setattr(self, name, grown)
         if 2 * need > self._used.shape[0]:
-            # rehash: the remembered points are one per cell, so remembering them again into
-            # a larger table rebuilds the same set, in the same order
+            # the remembered points are one per cell: entering them into a larger table
+            # rebuilds the same map from a cell to its row
             size = self._used.shape[0]
             while 2 * need > size:
                 size *= 2
             self._new_table(size)
-            old = self._points[:self.n].copy()
-            self.n = kernel(old, self.cell, self._points, 0, self._keys_x, self._keys_y,
-                            self._used)
+            rehash = _rehash_kernel if fast else _python(_rehash_kernel)
+            rehash(self._points, self.n, self.cell, self._keys_x, self._keys_y, self._index,
+                   self._used)
+        ox, oy = (math.nan, math.nan) if origin is None else (float(origin[0]),
+                                                              float(origin[1]))
         self.n = kernel(points, self.cell, self._points, self.n, self._keys_x, self._keys_y,
-                        self._used)
+                        self._index, self._used, ox, oy, scan, self._counts, self._last,
+                        self._weights)
 
 
 # ============================================================================================
@@ -278,8 +352,9 @@ class Rollout:
     delta : float
         The step ``Delta`` in metres.
     weight : float
-        ``c / dtheta`` in metres per radian: a memory point at distance ``d`` counts
-        ``weight / d`` times (the rays that would hit its cell).
+        ``c / dtheta`` in metres per radian: the weight of a point given without its scan's
+        ray count (``weights=None`` in :func:`imagine`): a cell of length ``c`` seen face on,
+        hit by ``weight / d`` rays from a distance ``d``.
     full_circle : bool
         A 360-degree sensor (every point is in view).
     cos_half_fov : float
@@ -402,10 +477,10 @@ def _move(holonomic, x, y, psi, f_x, f_y, delta, max_turn):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _force_kernel(px, py, n, x, y, psi, goal_x, goal_y, xi, weight_eta, rho0_sq, inv_rho0,
+def _force_kernel(px, py, pw, n, x, y, psi, goal_x, goal_y, xi, eta, rho0_sq, inv_rho0,
                   full_circle, cos_half_fov):
     """Imagined ``F_tot`` at ``(x, y)``, heading ``psi``, from the ``n`` points ``(px, py)``
-    (see the module docstring); returns ``(F_x, F_y)``."""
+    of weights ``pw`` (see the module docstring); returns ``(F_x, F_y)``."""
     c = math.cos(psi)
     s = math.sin(psi)
     fx = 0.0
@@ -420,20 +495,20 @@ def _force_kernel(px, py, n, x, y, psi, goal_x, goal_y, xi, weight_eta, rho0_sq,
         # in view: the angle between p - x = -(dx, dy) and the heading is at most fov / 2
         if not full_circle and -(c * dx + s * dy) < cos_half_fov * d:
             continue
-        # w(d) eta (1/d - 1/rho0) / d^2 / d = (c/dtheta) eta (1/d - 1/rho0) / d^4, times
-        # (dx, dy) below: one division per point (weight_eta = c eta / dtheta)
+        # (w / d) eta (1/d - 1/rho0) / d^2 / d = w eta (1/d - 1/rho0) / d^4, times (dx, dy)
+        # below: one division per point
         inv_d = 1.0 / d
         inv_d2 = inv_d * inv_d
-        g = weight_eta * (inv_d - inv_rho0) * (inv_d2 * inv_d2)
+        g = (pw[i] * eta) * (inv_d - inv_rho0) * (inv_d2 * inv_d2)
         fx += g * dx
         fy += g * dy
     return xi * (goal_x - x) + fx, xi * (goal_y - y) + fy
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _crop(src_x, src_y, n, x, y, radius_sq, dst_x, dst_y):
+def _crop(src_x, src_y, src_w, n, x, y, radius_sq, dst_x, dst_y, dst_w):
     """Copy, in order, the points of ``(src_x, src_y)[:n]`` within ``sqrt(radius_sq)`` of
-    ``(x, y)`` into ``dst``; returns their count."""
+    ``(x, y)``, and their weights ``src_w``, into ``dst``; returns their count."""
     m = 0
     for i in range(n):
         dx = x - src_x[i]
@@ -441,12 +516,13 @@ def _crop(src_x, src_y, n, x, y, radius_sq, dst_x, dst_y):
         if dx * dx + dy * dy <= radius_sq:
             dst_x[m] = src_x[i]
             dst_y[m] = src_y[i]
+            dst_w[m] = src_w[i]
             m += 1
     return m
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _imagine_kernel(points, x, y, psi, past, t, goal_x, goal_y, xi, eta, rho0, delta, weight,
+def _imagine_kernel(points, weights, x, y, psi, past, t, goal_x, goal_y, xi, eta, rho0, delta,
                     full_circle, cos_half_fov, holonomic, max_turn, cos_reverse, window,
                     min_progress, goal_tolerance, horizon, path):
     """The rollout, compiled (:func:`imagine_reference` is the readable version).
@@ -467,19 +543,20 @@ def _imagine_kernel(points, x, y, psi, past, t, goal_x, goal_y, xi, eta, rho0, d
     reach = rho0 + horizon * delta * 1.000001
     near_x = np.empty(n)
     near_y = np.empty(n)
-    n_near = _crop(all_x, all_y, n, x, y, reach * reach, near_x, near_y)
+    near_w = np.empty(n)
+    n_near = _crop(all_x, all_y, weights, n, x, y, reach * reach, near_x, near_y, near_w)
     seg_x = np.empty(n_near)
     seg_y = np.empty(n_near)
+    seg_w = np.empty(n_near)
     seg_reach = rho0 + SEGMENT * delta * 1.000001
     seg_reach_sq = seg_reach * seg_reach
-    n_seg = _crop(near_x, near_y, n_near, x, y, seg_reach_sq, seg_x, seg_y)
+    n_seg = _crop(near_x, near_y, near_w, n_near, x, y, seg_reach_sq, seg_x, seg_y, seg_w)
     n_past = past.shape[0]
     first = t - n_past + 1  # the trail index of past[0]
 
     path[0, 0] = x
     path[0, 1] = y
-    weight_eta = weight * eta
-    fx, fy = _force_kernel(seg_x, seg_y, n_seg, x, y, psi, goal_x, goal_y, xi, weight_eta,
+    fx, fy = _force_kernel(seg_x, seg_y, seg_w, n_seg, x, y, psi, goal_x, goal_y, xi, eta,
                            rho0_sq, inv_rho0, full_circle, cos_half_fov)
     if fx == 0.0 and fy == 0.0:  # it cannot move: stuck where it stands
         path[1, 0] = x
@@ -494,10 +571,11 @@ def _imagine_kernel(points, x, y, psi, past, t, goal_x, goal_y, xi, eta, rho0, d
         if math.sqrt(gx * gx + gy * gy) <= goal_tolerance:
             return 0, k + 1
         if k % SEGMENT == 0:
-            n_seg = _crop(near_x, near_y, n_near, x, y, seg_reach_sq, seg_x, seg_y)
+            n_seg = _crop(near_x, near_y, near_w, n_near, x, y, seg_reach_sq, seg_x, seg_y,
+                          seg_w)
         prev_x, prev_y = fx, fy
-        fx, fy = _force_kernel(seg_x, seg_y, n_seg, x, y, psi, goal_x, goal_y, xi,
-                               weight_eta, rho0_sq, inv_rho0, full_circle, cos_half_fov)
+        fx, fy = _force_kernel(seg_x, seg_y, seg_w, n_seg, x, y, psi, goal_x, goal_y, xi,
+                               eta, rho0_sq, inv_rho0, full_circle, cos_half_fov)
         norm = math.sqrt(fx * fx + fy * fy)
         if norm == 0.0:
             return k, k + 1
@@ -531,8 +609,22 @@ def _check_past(past, t: int, window: int) -> np.ndarray:
     return past[past.shape[0] - need:]
 
 
+def _check_weights(weights, n: int, rollout: Rollout) -> np.ndarray:
+    """The points' weights as C-contiguous float64, shape (n,): ``rollout.weight`` for each
+    when ``weights`` is None; ValueError when they are not ``n`` finite values >= 0."""
+    if weights is None:
+        return np.full(n, rollout.weight)
+    w = np.ascontiguousarray(np.asarray(weights, dtype=float).reshape(-1))
+    if w.shape[0] != n:
+        raise ValueError(f"weights needs one value per point ({n}), got {w.shape[0]}")
+    if not np.all(np.isfinite(w) & (w >= 0.0)):
+        raise ValueError("weights must be finite and >= 0 (a point remembered without the "
+                         "origin of its scan has none: SeenMemory.add(..., origin=...))")
+    return w
+
+
 def imagine(points: np.ndarray, position, heading: float, past: np.ndarray, t: int,
-            rollout: Rollout, out: np.ndarray | None = None) -> Imagined:
+            rollout: Rollout, out: np.ndarray | None = None, weights=None) -> Imagined:
     """The look-ahead rollout through the compiled kernel: :func:`imagine_reference` to the bit.
 
     Parameters
@@ -551,6 +643,9 @@ def imagine(points: np.ndarray, position, heading: float, past: np.ndarray, t: i
         Goal, field, sensor, vehicle and stuck parameters, horizon.
     out : numpy.ndarray, shape (at least K + 1, 2), optional
         A buffer for the path (the returned ``path`` is then a view of it: copy to keep).
+    weights : array_like, shape (n,), optional
+        Each point's weight ``n d`` in ray-metres (:attr:`SeenMemory.weights`); None: every
+        point the face-on ``rollout.weight``.
 
     Returns
     -------
@@ -558,40 +653,43 @@ def imagine(points: np.ndarray, position, heading: float, past: np.ndarray, t: i
         The step of the imagined stall (None when none within ``K``) and the imagined path.
     """
     points = np.ascontiguousarray(np.asarray(points, dtype=float).reshape(-1, 2))
+    weights = _check_weights(weights, points.shape[0], rollout)
     past = _check_past(past, t, rollout.window)
     if out is None:
         out = np.empty((rollout.horizon + 1, 2))
     r = rollout
-    k, m = _imagine_kernel(points, float(position[0]), float(position[1]), float(heading), past,
-                           int(t), r.goal_x, r.goal_y, r.xi, r.eta, r.rho0, r.delta, r.weight,
-                           r.full_circle, r.cos_half_fov, r.holonomic, r.max_turn,
+    k, m = _imagine_kernel(points, weights, float(position[0]), float(position[1]),
+                           float(heading), past, int(t), r.goal_x, r.goal_y, r.xi, r.eta,
+                           r.rho0, r.delta, r.full_circle, r.cos_half_fov, r.holonomic, r.max_turn,
                            r.cos_reverse, r.window, r.min_progress, r.goal_tolerance,
                            r.horizon, out)
     return Imagined(None if k == 0 else int(k), out[:m])
 
 
-def _force_reference(points, x, y, psi, r: Rollout) -> tuple[float, float]:
+def _force_reference(points, x, y, psi, r: Rollout, weights=None) -> tuple[float, float]:
     """Imagined ``F_tot`` (module docstring) in NumPy: the points in range and in view, their
-    terms summed in memory order (NumPy sums the rows of a (k, 2) array one after another)."""
+    terms summed in memory order (NumPy sums the rows of a (k, 2) array one after another).
+    ``weights`` as in :func:`imagine` (None: the face-on ``r.weight``)."""
+    w = _check_weights(weights, points.shape[0], r)
     dx = x - points[:, 0]
     dy = y - points[:, 1]
     d2 = dx * dx + dy * dy
     near = (d2 > 0.0) & (d2 < r.rho0 * r.rho0)
-    dx, dy, d2 = dx[near], dy[near], d2[near]
+    dx, dy, d2, w = dx[near], dy[near], d2[near], w[near]
     d = np.sqrt(d2)
     if not r.full_circle:
         seen = -(math.cos(psi) * dx + math.sin(psi) * dy) >= r.cos_half_fov * d
-        dx, dy, d2, d = dx[seen], dy[seen], d2[seen], d[seen]
+        dx, dy, d2, d, w = dx[seen], dy[seen], d2[seen], d[seen], w[seen]
     inv_d = 1.0 / d
     inv_d2 = inv_d * inv_d
-    # w(d) eta (1/d - 1/rho0) / d^2 / d = (c/dtheta) eta (1/d - 1/rho0) / d^4
-    g = (r.weight * r.eta) * (inv_d - 1.0 / r.rho0) * (inv_d2 * inv_d2)
+    # (w / d) eta (1/d - 1/rho0) / d^2 / d = w eta (1/d - 1/rho0) / d^4
+    g = (w * r.eta) * (inv_d - 1.0 / r.rho0) * (inv_d2 * inv_d2)
     rep = np.column_stack((g * dx, g * dy)).sum(axis=0)
     return r.xi * (r.goal_x - x) + float(rep[0]), r.xi * (r.goal_y - y) + float(rep[1])
 
 
 def imagine_reference(points: np.ndarray, position, heading: float, past: np.ndarray, t: int,
-                      rollout: Rollout) -> Imagined:
+                      rollout: Rollout, weights=None) -> Imagined:
     """The look-ahead rollout, readable: ``K`` steps of the robot's own controller on the
     remembered points, watched by the simulator's stuck rule (module docstring).
 
@@ -610,6 +708,9 @@ def imagine_reference(points: np.ndarray, position, heading: float, past: np.nda
         The real step (the trail index of ``X(t)``).
     rollout : Rollout
         Goal, field, sensor, vehicle and stuck parameters, horizon.
+    weights : array_like, shape (n,), optional
+        Each point's weight in ray-metres (:attr:`SeenMemory.weights`); None: every point
+        the face-on ``rollout.weight``.
 
     Returns
     -------
@@ -618,12 +719,13 @@ def imagine_reference(points: np.ndarray, position, heading: float, past: np.nda
     """
     r = rollout
     points = np.asarray(points, dtype=float).reshape(-1, 2)
+    weights = _check_weights(weights, points.shape[0], r)
     past = _check_past(past, t, r.window)
     move = _python(_move)
     x, y, psi = float(position[0]), float(position[1]), float(heading)
     path = [(x, y)]
     first = t - past.shape[0] + 1
-    fx, fy = _force_reference(points, x, y, psi, r)
+    fx, fy = _force_reference(points, x, y, psi, r, weights)
     if fx == 0.0 and fy == 0.0:
         return Imagined(1, np.array([(x, y), (x, y)]))
     for k in range(1, r.horizon + 1):
@@ -632,7 +734,7 @@ def imagine_reference(points: np.ndarray, position, heading: float, past: np.nda
         if math.sqrt((r.goal_x - x) ** 2 + (r.goal_y - y) ** 2) <= r.goal_tolerance:
             return Imagined(None, np.array(path))  # goal reached in imagination
         prev_x, prev_y = fx, fy
-        fx, fy = _force_reference(points, x, y, psi, r)
+        fx, fy = _force_reference(points, x, y, psi, r, weights)
         norm = math.sqrt(fx * fx + fy * fy)
         stalled = norm == 0.0  # zero force
         if not stalled:  # reversal: the angle between consecutive forces above reverse_deg
@@ -736,7 +838,7 @@ class LookaheadPredictor:
         if (type(points) is not np.ndarray or points.dtype != np.float64
                 or not points.flags.c_contiguous or points.ndim != 2):
             points = np.ascontiguousarray(np.asarray(points, dtype=float).reshape(-1, 2))
-        self.memory.add(points, fast=not reference)
+        self.memory.add(points, fast=not reference, origin=record.position)
         if self._n_trail == self._trail.shape[0]:
             self._trail = np.concatenate((self._trail, np.empty_like(self._trail)))
         t = self._n_trail  # the trail index of X(t) (== record.t in the simulator)
@@ -746,10 +848,12 @@ class LookaheadPredictor:
         past = self._trail[max(0, t + 1 - r.window):t + 1]
         if reference:
             steps_ahead, path = imagine_reference(self.memory.points, record.position,
-                                                  record.heading, past, t, r)
+                                                  record.heading, past, t, r,
+                                                  weights=self.memory.weights)
         else:
             steps_ahead, path = imagine(self.memory.points, record.position, record.heading,
-                                        past, t, r, out=self._path)
+                                        past, t, r, out=self._path,
+                                        weights=self.memory.weights)
         score = 0.0 if steps_ahead is None else 1.0 - (steps_ahead - 1) / r.horizon
         x_lm = None if steps_ahead is None else path[steps_ahead].copy()
         alarm = score >= self.params.threshold
