@@ -247,8 +247,9 @@ with precision at least 0.9, with 95 % confidence), then tested once on the held
 print(ours.format_test_table(summary, order))
 print()
 print(ours.format_families(summary, order))"""),
-        md("""**Ours against each.** Our best predictor is chosen on the development split (the
-one that reaches the precision target there, then the higher recall). Against each other
+        md("""**Ours against each.** Our best predictor is chosen on the development split, by the
+same comparison as below without intervals: the one of ours that wins against the most
+(method, group) pairs there, then the higher recall. Against each other
 method: the paired bootstrap differences of recall (points) and of median lead (steps), with
 their 95 % intervals. It **wins** when its own precision is at least the bar (the best paper
 method's test precision, and not below 0.9) and either both intervals lie above 0, or the
@@ -278,10 +279,14 @@ missed = [(d, c) for d, c in zip(devs, classes["dbf"]) if ours.ours_failure(d, b
           == "miss: never alarms"]
 caught = sum(c == "hit" for _, c in missed)
 print(f"of the {len(missed)} stalls ours never announces, the DBF (our life) announces {caught}")"""),
-        md("""One reason for the misses is visible in part 2: the look-ahead, the hazard's
-strongest cue, can only imagine a stall against walls it has seen. A trap whose back wall comes into view only in the last
-few steps, or a stall in clutter where the real repulsion of a many-ray scan differs from the
-imagined one, gives it nothing to go on until it is too late.
+        md("""What is left are mostly false alarms, the largest share of them in clutter, and a
+few alarms too early. Both come from the look-ahead's picture of the world. It knows only
+what it has seen: a trap whose back wall comes into view only in the last few steps gives it
+nothing to go on until late. And it counts every remembered point as if nothing nearer hid it
+(it leaves out occlusion, `lmcore/predictors/lookahead.py`): among many small obstacles the
+robot remembers faces it no longer sees, so the imagined push can be stronger than the real
+one, and the imagined robot stalls in a gap the real one gets through. That last reading is
+our guess; exercise 05 is a place to test it.
 
 ## Exercises
 

@@ -79,9 +79,9 @@ print(f"{{trap.name}}: start {{trap.start.tolist()}} m, goal {{trap.goal.tolist(
 | `ask_human` | halt, ask for a waypoint, drive to it, then to the goal; here the helper is simulated and answers from the true map | the alarm |
 
 The two classic fixes act only when the vehicle is already stuck; the other two act at an
-alarm. Their default trigger is the hazard, but on this trap (an 8 m sensor) the hazard does
-not ring before the stall, so here they are told the look-ahead's alarm
-(`ResponseChoice.of(name, "lookahead")`), which rings 30 steps before it. The outcome, the
+alarm. Their default trigger is the hazard, but on this trap (an 8 m sensor) the hazard rings
+only a few steps before the stall, so here they are told the look-ahead's alarm
+(`ResponseChoice.of(name, "lookahead")`), which rings about 30 steps before it. The outcome, the
 steps and the path length:"""),
         code("""runs = {}
 print(f"{'response':18s} {'trigger':10s} {'outcome':10s} {'steps':>5s} {'path (m)':>8s} {'stalls':>6s}")
@@ -139,8 +139,8 @@ re-planning on the seen map gets several times more trapped vehicles home than t
 walk the paper assumes. **An early warning mostly buys a shorter path**: an alarm 30 steps
 ahead (the oracle) adds few goals to re-planning, but its paths are shorter; asking a human
 gains more from the early alarm, because a waypoint given before the vehicle is deep in the
-trap is easier to reach. Today's predictors ring only a few steps ahead, so they buy little
-of either."""),
+trap is easier to reach. Our look-ahead rings about 8 steps ahead, the paper's methods fewer:
+they buy a part of either, the oracle's 30 steps more."""),
         md("""The goal-reach rate in trap episodes against the alarm's lead (how many steps
 before the stall it rang), for the responses that act at the alarm:"""),
         code("""if (bench / "goal_vs_lead.png").is_file():

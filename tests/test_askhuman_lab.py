@@ -3,7 +3,7 @@
 browser").
 
 The facts used below (``u_trap`` with the look-ahead as the trigger): the look-ahead fires at
-step 108 and the vehicle halts at (20.0, 18.9) m, asking; a waypoint at (10, 18) m, left of
+step 105 and the vehicle halts at (20.0, 18.6) m, asking; a waypoint at (10, 18) m, left of
 the U and level with its open side, leads it round the U to the goal; one in the U's back
 wall (y from 25 to 25.5 m) is refused.
 """
@@ -63,7 +63,7 @@ def status(lab) -> str:
 def test_the_vehicle_halts_at_the_alarm_and_asks(lab):
     ep = lab.episode
     alarm = ep.predictions["lookahead"]
-    assert alarm is not None and alarm.step == 108
+    assert alarm is not None and alarm.step == 105
     assert lab.asking and lab.waypoints == []
     assert waiting_step(ep) == lab.step
     # it asked at the alarm, and holds where it was from the next step on
@@ -81,7 +81,7 @@ def test_the_vehicle_halts_at_the_alarm_and_asks(lab):
     assert len(v.scene.trajectory.get_xdata()) == lab.step + 1  # the path up to now only
     assert v.score.get_xdata()[-1] == lab.step  # the trace up to now
     # the prompt
-    assert "click a waypoint" in lab.message and "alarm at step 108" in lab.message
+    assert "click a waypoint" in lab.message and "alarm at step 105" in lab.message
     assert "click a waypoint" in status(lab) and lab.message_level == "info"
 
 

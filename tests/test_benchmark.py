@@ -609,3 +609,54 @@ def test_a_written_world_reopens_in_the_explorer(family, tmp_path, monkeypatch):
         assert explorer.scenario == world_scenario(world)
     finally:
         explorer.close()
+
+
+class _FakeTable:
+    """What :func:`lmcore.analysis.benchmark._dev_wins` reads of an episode table: the
+    families, the stall steps and each variant's first alarms (one threshold each)."""
+
+    def __init__(self, stuck, family, alarms):
+        self.stuck = np.asarray(stuck)
+        self.family = np.asarray(family)
+        self.alarms = {v: np.asarray(a) for v, a in alarms.items()}
+
+    def __len__(self):
+        return len(self.stuck)
+
+    def alarm(self, variant, k):
+        return self.alarms[variant]
+
+
+def test_ours_is_the_one_that_wins_on_the_development_split_not_the_higher_recall():
+    # 20 episodes stall at step 50, 20 do not. By hand:
+    #   "long" (ours): 18 stalls announced at step 40 (lead 10), one false alarm:
+    #                  precision 18/19 = 0.947, recall 0.9, lead 10;
+    #   "soon" (ours): all 20 at step 46 (lead 4), no false alarm: precision 1, recall 1;
+    #   "paper": 4 stalls at step 42 (lead 8) and one false alarm: precision 0.8, recall 0.2,
+    #            so the bar is 0.9 (its precision is lower).
+    # Against "paper" in each group (the family and "all"): "long" has the higher recall
+    # and the longer lead (2 wins); "soon" the higher recall but the shorter lead (0 wins)
+    stuck = [50] * 20 + [-1] * 20
+    family = ["wall"] * 40
+    none = [-1] * 20
+    table = _FakeTable(stuck, family, {
+        "long": [40] * 18 + [-1] * 2 + [30] + [-1] * 19,
+        "soon": [46] * 20 + none,
+        "paper": [42] * 4 + [-1] * 16 + [30] + [-1] * 19})
+    reached = "recall at precision >= 0.9 with 95 % confidence"
+    tuned = {"lookahead": {"variant": "long", "k": 0, "reason": reached},
+             "hazard": {"variant": "soon", "k": 0, "reason": reached},
+             "method1": {"variant": "paper", "k": 0, "reason": reached}}
+    wins = {m: bm._dev_wins(table, tuned, m, ["method1"], ["method1"], 30)
+            for m in ("lookahead", "hazard")}
+    assert wins == {"lookahead": 2, "hazard": 0}
+    # a method whose pick never reached the precision target has no point at the bar: both
+    # of ours win against it wherever their own precision holds the bar
+    tuned["method1"]["reason"] = "no point reaches the precision target: the most precise"
+    wins = {m: bm._dev_wins(table, tuned, m, ["method1"], ["method1"], 30)
+            for m in ("lookahead", "hazard")}
+    assert wins == {"lookahead": 2, "hazard": 2}
+    # under the bar, no win: two more false alarms take "long" to 18/21 = 0.857
+    table.alarms["long"][21] = 30
+    table.alarms["long"][22] = 30
+    assert bm._dev_wins(table, tuned, "lookahead", ["method1"], ["method1"], 30) == 0

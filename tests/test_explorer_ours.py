@@ -6,8 +6,8 @@ sections through save and load.
 The hazard reads a model file; these tests give it a small hand-made one
 (:data:`SYNTHETIC_MODEL`, through ``hazard.bundled_model_path``), so that they do not depend
 on the bundled ``data/models/hazard.json`` and its contributions are known: on ``u_trap``
-the hazard then fires at step 92 at threshold 0.2, 103 at 0.5, 108 at 0.6 and never at 0.7;
-the look-ahead fires at 94 at threshold 0.5, 108 at 0.71 (its default), 124 at 0.9.
+the hazard then fires at step 91 at threshold 0.2, 102 at 0.5, 107 at 0.6 and never at 0.7;
+the look-ahead fires at 92 at threshold 0.5, 105 at 0.71 (its default), 126 at 0.9.
 """
 
 from __future__ import annotations
@@ -122,7 +122,7 @@ def test_the_imagined_path_is_drawn_where_the_lookahead_imagines_a_stall(u_trap)
     _, ex = u_trap
     look = ex.episode.predictors["lookahead"]
     alarm = ex.episode.predictions["lookahead"]
-    assert alarm is not None and alarm.step == 108
+    assert alarm is not None and alarm.step == 105
     view, colour = ex.view, spec("lookahead").colour
     assert ex.show_step(alarm.step) == alarm.step
     rec = look.records[alarm.step]
@@ -153,10 +153,10 @@ def test_the_imagined_path_is_drawn_where_the_lookahead_imagines_a_stall(u_trap)
 
 def test_the_readout_says_what_the_lookahead_imagines(u_trap):
     _, ex = u_trap
-    rec = ex.episode.predictors["lookahead"].records[108]
-    ex.show_step(108)
+    rec = ex.episode.predictors["lookahead"].records[105]
+    ex.show_step(105)
     label = spec("lookahead").label
-    assert (f"{label} at step 108: the imagined robot stalls {rec.steps_ahead} steps ahead at "
+    assert (f"{label} at step 105: the imagined robot stalls {rec.steps_ahead} steps ahead at "
             f"({rec.x_lm[0]:.2f}, {rec.x_lm[1]:.2f}) m") in text(ex.readout)
     ex.show_step(0)
     assert f"{label} at step 0: no imagined stall" in text(ex.readout)
@@ -176,9 +176,9 @@ def test_the_hazard_trace_and_threshold_are_beside_the_belief(u_trap):
     assert list(trace.get_xdata()) == [r.t for r in records]
     assert list(trace.get_ydata()) == [r.hazard for r in records]
     assert list(line.get_ydata()) == [0.5, 0.5]  # HazardParams' default threshold
-    assert art["hazard"].get_visible() and art["hazard"].get_xdata()[0] == 103  # its alarm
+    assert art["hazard"].get_visible() and art["hazard"].get_xdata()[0] == 102  # its alarm
     ex.sliders["hazard_threshold"].value = 0.2
-    assert list(line.get_ydata()) == [0.2, 0.2] and art["hazard"].get_xdata()[0] == 92
+    assert list(line.get_ydata()) == [0.2, 0.2] and art["hazard"].get_xdata()[0] == 91
 
 
 def test_the_hazard_contributions_at_the_inspected_step_are_in_the_readout(u_trap):
@@ -258,7 +258,7 @@ def test_the_threshold_sliders_rescore_when_the_dbf_halts_the_robot(u_trap, spie
     assert spies == [] and ex.last_error is None, ex.message
     fresh = run_scenario(with_threshold(halting, "lookahead", 0.5))
     assert_same_alarm(ex.episode.predictions["lookahead"], fresh.predictions["lookahead"])
-    assert ex.episode.predictions["lookahead"].step == 94
+    assert ex.episode.predictions["lookahead"].step == 92
 
 
 def test_set_threshold_refuses_what_the_schema_refuses(u_trap):
@@ -273,7 +273,7 @@ def test_set_threshold_refuses_what_the_schema_refuses(u_trap):
     assert ex.sliders["hazard_threshold"].value == 1.0 and ex.sliders["hazard_threshold"].max == 1.0
     # after the refusals the slider still re-scores
     ex.sliders["lookahead_threshold"].value = 0.9
-    assert ex.episode.predictions["lookahead"].step == 124
+    assert ex.episode.predictions["lookahead"].step == 126
 
 
 def test_rescored_equals_resimulated_on_the_wall_for_every_threshold():
@@ -313,8 +313,8 @@ def test_our_sections_round_trip_through_save_and_load(u_trap, tmp_path):
     assert again.sliders["hazard_threshold"].value == 0.2
     for name in ("lookahead", "hazard"):  # simulated afresh: the alarms re-scoring gave
         assert_same_alarm(again.episode.predictions[name], ex.episode.predictions[name], name)
-    assert again.episode.predictions["lookahead"].step == 124
-    assert again.episode.predictions["hazard"].step == 92
+    assert again.episode.predictions["lookahead"].step == 126
+    assert again.episode.predictions["hazard"].step == 91
 
 
 def test_a_file_with_other_thresholds_sets_the_sliders(tmp_path):
@@ -327,7 +327,7 @@ def test_a_file_with_other_thresholds_sets_the_sliders(tmp_path):
     assert ex.sliders["lookahead_threshold"].value == 0.3
     assert ex.sliders["hazard_threshold"].value == 0.6
     assert ex.episode.predictions["lookahead"].step == 91
-    assert ex.episode.predictions["hazard"].step == 108
+    assert ex.episode.predictions["hazard"].step == 107
 
 
 # ---------------------------------------------------------------------------------------------
@@ -394,10 +394,10 @@ def test_the_snapshot_shows_the_new_layers_too(u_trap, monkeypatch):
             made.append(self)
 
     monkeypatch.setattr(explorer_module, "SceneView", Recording)
-    ex.show_step(108)
+    ex.show_step(105)
     assert ex.snapshot(dpi=30)[:4] == b"\x89PNG"
     (view,) = made
     records = ex.episode.predictors["hazard"].records
     assert list(view.belief_artists["hazard_score"].get_ydata()) == [r.hazard for r in records]
     np.testing.assert_array_equal(view.look_path.get_xydata(),
-                                  ex.episode.predictors["lookahead"].records[108].path)
+                                  ex.episode.predictors["lookahead"].records[105].path)

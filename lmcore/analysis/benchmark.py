@@ -1497,7 +1497,12 @@ def _ours_lines(summary: dict) -> list[str]:
     meth = summary["methods"]
     best = meth[o["best"]]["label"]
     sign = lambda v: "n/a" if v is None else f"{v:+.1f}"
-    out = [f"ours: {best} (chosen on the development split), precision "
+    dev = o.get("dev_wins") or {}
+    chosen = "chosen on the development split"
+    if o["best"] in dev:
+        rest = "".join(f", {meth[m]['label']} {n}" for m, n in dev.items() if m != o["best"])
+        chosen += (f": it wins against {dev[o['best']]} (method, group) pairs there{rest}")
+    out = [f"ours: {best} ({chosen}), precision "
            f"{_pct(o['precision'])} % against the bar {_pct(o['precision_bar'])} % (the best "
            f"paper method's, at least {100 * ev.PRECISION_TARGET:.0f} %); against each method, "
            "the recall (points) and median-lead (steps) differences with 95 % intervals, and "

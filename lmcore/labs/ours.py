@@ -598,8 +598,13 @@ def format_ours(summary: dict, groups=("all", "wall", "clutter"), lofo: bool = T
     and (``lofo``) in leave-one-family-out."""
     ours = summary["ours"]
     best = ours["best"]
+    dev = ours.get("dev_wins") or {}
+    won = "; ".join(f"{summary['methods'][m]['label']} wins against {n}"
+                    for m, n in dev.items())
     lines = [f"our best (chosen on the development split): {summary['methods'][best]['label']}; "
              f"precision bar {100 * ours['precision_bar']:.1f} %"]
+    if won:
+        lines.append(f"on the development split, (method, group) pairs: {won}")
     for g in groups:
         if g not in ours["groups"]:
             continue
