@@ -59,7 +59,7 @@ which the surface was seen. What it leaves out:
 
 A first version weighed every point as a cell of length ``c`` seen face on,
 ``w = c / dtheta``: on the benchmark's worlds (obstacles at any angle, on a 0.05 m map) that
-counted 1.3 to 2.2 times the real force, because a surface at an angle to the memory's grid
+counted 1.2 to 2.3 times the real force, because a surface at an angle to the memory's grid
 fills more cells than its length over ``c`` and its hits straddle two rows of cells; the
 imagined robot then stalled where the real one drove on (on 1,200 development worlds its
 precision at an imagined stall within 3 steps was 0.81; with the scans' ray counts, 0.95).
