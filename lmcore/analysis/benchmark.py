@@ -1194,6 +1194,26 @@ OURS = ("lookahead", "hazard")
 PAPER_METHODS = ("method1", "method2", "dbf", "dbf_literal")
 
 
+def _precision_bar(points: dict, paper) -> tuple:
+    """The paper method of ``paper`` with the highest recall in ``points`` (an operating
+    point per method), and the precision bar: its precision, and not less than
+    :data:`~lmcore.analysis.evaluation.PRECISION_TARGET`. Returns ``(leader, bar)``."""
+    leader = max(paper, key=lambda m: points[m]["recall"] or 0.0) if paper else None
+    bar = max(ev.PRECISION_TARGET, (points[leader]["precision"] or 0.0) if leader else 0.0)
+    return leader, bar
+
+
+def _reaches_target(pick: dict) -> bool:
+    """Whether a tuned pick reached the precision target (:func:`~lmcore.analysis.evaluation.tune`
+    says so in its ``reason``; else the pick is the method's most precise point)."""
+    return pick.get("reason", "").startswith("recall at precision")
+
+
+def _holds(precision, bar: float) -> bool:
+    """Whether a precision (None or NaN: no alarm) is at least ``bar``."""
+    return precision is not None and math.isfinite(precision) and precision >= bar
+
+
 def _dev_wins(dev: EpisodeTable, tuned: dict, candidate: str, others, paper, horizon: int) -> int:
     """How many (method, group) pairs ``candidate`` wins on the development split, by point
     estimates: the groups are ``all`` and every family; it wins against ``m`` in a group when
@@ -1204,9 +1224,8 @@ def _dev_wins(dev: EpisodeTable, tuned: dict, candidate: str, others, paper, hor
     which of ours is "our best" is settled before the test split is read."""
     if not len(dev):
         return 0
-    pt = {m: _point(dev, tuned[m]["variant"], tuned[m]["k"], horizon) for m in tuned}
-    leader = max(paper, key=lambda m: pt[m]["recall"] or 0.0) if paper else None
-    bar = max(ev.PRECISION_TARGET, (pt[leader]["precision"] or 0.0) if leader else 0.0)
+    _, bar = _precision_bar({m: _point(dev, tuned[m]["variant"], tuned[m]["k"], horizon)
+                             for m in tuned}, paper)
     alarms = {m: dev.alarm(tuned[m]["variant"], tuned[m]["k"]) for m in [candidate, *others]}
     wins = 0
     for g in sorted(set(np.asarray(dev.family).tolist())) + ["all"]:
@@ -1214,18 +1233,17 @@ def _dev_wins(dev: EpisodeTable, tuned: dict, candidate: str, others, paper, hor
         point = {m: ev.operating_point(a[sel], dev.stuck[sel], horizon=horizon)
                  for m, a in alarms.items()}
         ours = point[candidate]
-        if not (ours["precision"] is not None and math.isfinite(ours["precision"])
-                and ours["precision"] >= bar):
+        if not _holds(ours["precision"], bar):
             continue
         for m in others:
             theirs = point[m]
-            reaches = tuned[m].get("reason", "").startswith("recall at precision")
 
             def higher(key):
                 a, b = ours[key], theirs[key]
                 return a is not None and math.isfinite(a) and (
                     b is None or not math.isfinite(b) or a > b)
-            wins += bool(not reaches or (higher("recall") and higher("median_lead")))
+            wins += bool(not _reaches_target(tuned[m])
+                         or (higher("recall") and higher("median_lead")))
     return wins
 
 
@@ -1251,16 +1269,13 @@ def _ours(dev: EpisodeTable, test: EpisodeTable, tuned: dict, horizon: int, rng,
         return {}
     paper = [m for m in PAPER_METHODS if m in tuned]
     test_pt = {m: _point(test, tuned[m]["variant"], tuned[m]["k"], horizon) for m in tuned}
-    leader = max(paper, key=lambda m: test_pt[m]["recall"] or 0.0) if paper else None
-    bar = max(ev.PRECISION_TARGET, test_pt[leader]["precision"] or 0.0) if leader else \
-        ev.PRECISION_TARGET
+    leader, bar = _precision_bar(test_pt, paper)
     others = [m for m in tuned if m not in OURS]
     dev_wins = {m: _dev_wins(dev, tuned, m, others, paper, horizon) for m in ours}
     best = max(ours, key=lambda m: (dev_wins[m], tuned[m].get("recall") or 0.0))
 
     def compare(t: EpisodeTable, picks: dict, groups) -> dict:
-        reaches = {m: p.get("reason", "").startswith("recall at precision")
-                   for m, p in picks.items()}
+        reaches = {m: _reaches_target(p) for m, p in picks.items()}
         alarms = {m: t.alarm(p["variant"], p["k"]) for m, p in picks.items()
                   if m == best or m in others}
         diffs = ev.bootstrap_differences(alarms, t.stuck, groups, [(best, m) for m in others],
@@ -1276,7 +1291,7 @@ def _ours(dev: EpisodeTable, test: EpisodeTable, tuned: dict, horizon: int, rng,
                 d = diffs[(best, m)][g]
                 pb, pm = point[best]["precision"], point[m]["precision"]
                 lo_r, lo_l = d["recall"][1], d["median_lead"][1]
-                held = pb is not None and math.isfinite(pb) and pb >= bar
+                held = _holds(pb, bar)
                 both = all(v is not None and math.isfinite(v) and v > 0 for v in (lo_r, lo_l))
                 # a method whose development pick never reached the precision target has no
                 # operating point at the bar: its recall there is 0
