@@ -537,12 +537,12 @@ def summarize(rows: list[dict], best: str = "hazard", resamples: int = BOOTSTRAP
 def _difference(a: dict, b: dict, boots) -> dict:
     """Pair ``a`` minus pair ``b`` on the same episodes: the goal rate in trap episodes
     (points) and the median path ratio, each with its bootstrap interval."""
+    whole = (_figures(a), _figures(b))
+    drawn = [(_figures(a, i), _figures(b, i)) for i in boots]
     out = {}
     for key in ("goal_rate_trap", "median_path_ratio"):
-        d0 = _figures(a)[key] - _figures(b)[key]
-        draws = [_figures(a, i)[key] - _figures(b, i)[key] for i in boots]
-        out[key] = float(d0)
-        out[key + "_ci"] = _interval(draws)
+        out[key] = float(whole[0][key] - whole[1][key])
+        out[key + "_ci"] = _interval([fa[key] - fb[key] for fa, fb in drawn])
     return out
 
 

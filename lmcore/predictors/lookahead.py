@@ -669,8 +669,9 @@ def imagine(points: np.ndarray, position, heading: float, past: np.ndarray, t: i
 def _force_reference(points, x, y, psi, r: Rollout, weights=None) -> tuple[float, float]:
     """Imagined ``F_tot`` (module docstring) in NumPy: the points in range and in view, their
     terms summed in memory order (NumPy sums the rows of a (k, 2) array one after another).
-    ``weights`` as in :func:`imagine` (None: the face-on ``r.weight``)."""
-    w = _check_weights(weights, points.shape[0], r)
+    ``weights``: one float per point, already checked (:func:`imagine_reference` checks them
+    once per rollout); None: the face-on ``r.weight``."""
+    w = np.full(points.shape[0], r.weight) if weights is None else weights
     dx = x - points[:, 0]
     dy = y - points[:, 1]
     d2 = dx * dx + dy * dy
